@@ -2,8 +2,12 @@
 
 Quick start::
 
-    from glaredet import representations
-    maps = representations.compute(image, ["rgb", "photometric"])  # (H, W, 6) float32
+    from glaredet import GlareDetector
+    from glaredet.io import read_image
+
+    det = GlareDetector.from_pretrained()
+    result = det.detect(read_image("frame.jpg"))   # (H, W, 3) uint8 RGB in
+    result.has_glare, result.mask                 # bool, (H, W) bool
 """
 
 from __future__ import annotations
@@ -19,9 +23,25 @@ from glaredet.errors import (
 
 __version__ = "0.1.0"
 
+
+def __getattr__(name: str) -> object:
+    # GlareDetector and GlareResult import torch: load them only when asked for
+    if name == "GlareDetector":
+        from glaredet.detector import GlareDetector
+
+        return GlareDetector
+    if name == "GlareResult":
+        from glaredet.decision import GlareResult
+
+        return GlareResult
+    raise AttributeError(f"module 'glaredet' has no attribute {name!r}")
+
+
 __all__ = [
     "DatasetError",
     "GlareDetError",
+    "GlareDetector",
+    "GlareResult",
     "ImageReadError",
     "InvalidImageError",
     "ModelFileError",

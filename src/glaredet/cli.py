@@ -9,8 +9,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from glaredet.errors import GlareDetError
 
@@ -82,9 +83,10 @@ def _cmd_represent(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------- demo
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from glaredet.detector import GlareDetector
     from glaredet.io import read_image, write_image
     from glaredet.synthetic import example_scene
-    from glaredet.visualize import representation_panel
+    from glaredet.visualize import overlay, representation_panel
 
     out = Path(args.out)
     if args.image:
@@ -93,13 +95,181 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     else:
         image, _ = example_scene()
         stem = "example"
+    detector = GlareDetector.load(args.model) if args.model else GlareDetector.from_pretrained()
+    result = detector.detect(image)
+    if not args.image:
         write_image(out / f"{stem}.png", image)
+    write_image(out / f"{stem}_mask.png", result.mask.astype("uint8") * 255)
+    write_image(out / f"{stem}_overlay.jpg", overlay(image, result.mask))
     write_image(out / f"{stem}_panel.png", representation_panel(image))
+    verdict = "GLARE" if result.has_glare else "no glare"
     print(
-        f"{stem}: {image.shape[1]}x{image.shape[0]}; representations panel: "
-        f"{out / (stem + '_panel.png')}"
+        f"{stem}: {image.shape[1]}x{image.shape[0]}: {verdict}, "
+        f"{result.glare_fraction:.1%} of the image in {len(result.regions)} region(s), "
+        f"threshold {result.threshold:.2f}; wrote {out}/{stem}_mask.png, "
+        f"{stem}_overlay.jpg, {stem}_panel.png"
     )
     return 0
+
+
+# ---------------------------------------------------------------- detect
+def _cmd_detect(args: argparse.Namespace) -> int:
+    from glaredet.batch import plan_jobs, run_jobs
+    from glaredet.decision import DecisionConfig
+    from glaredet.detector import GlareDetector
+    from glaredet.io import atomic_open
+
+    out = Path(args.out)
+    jobs = plan_jobs(args.inputs, out, args.overlay)
+    outputs = [p for j in jobs if j.error is None for p in (j.mask_out, j.overlay_out) if p]
+    if args.jsonl and args.jsonl != "-":
+        outputs.append(Path(args.jsonl))
+    _refuse_existing(outputs, args.force)
+    detector = GlareDetector.load(args.model) if args.model else GlareDetector.from_pretrained()
+    if args.p_min is not None or args.min_area is not None:
+        d = detector.decision
+        detector.decision = DecisionConfig(
+            d.method,
+            d.p_min if args.p_min is None else args.p_min,
+            d.min_area if args.min_area is None else args.min_area,
+        )
+    progress = sys.stderr.isatty() and len(jobs) > 1
+    if args.jsonl == "-":
+        ok, failed = run_jobs(jobs, detector, sys.stdout, progress)
+    elif args.jsonl:
+        with atomic_open(args.jsonl, "w") as fh:
+            ok, failed = run_jobs(jobs, detector, fh, progress)
+    else:
+        ok, failed = run_jobs(jobs, detector, None, progress)
+    print(f"{ok} image(s) done, {failed} failed; outputs in {out}/", file=sys.stderr)
+    return 1 if failed else 0
+
+
+# ---------------------------------------------------------------- train
+def _cmd_train(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from glaredet.dataset import dataset_version
+    from glaredet.training import recipe, train
+
+    model, tcfg = recipe(args.recipe, args.representations)
+    if args.epochs is not None:
+        tcfg = replace(tcfg, epochs=args.epochs)
+    if args.threads is not None:
+        tcfg = replace(tcfg, threads=args.threads)
+    if args.seed is not None:
+        tcfg = replace(tcfg, seed=args.seed)
+    log = _logger(args.log)
+    log(f"train recipe={args.recipe} model={model.to_dict()} train={tcfg.to_dict()}")
+    res = train(
+        args.data,
+        model,
+        tcfg,
+        args.out,
+        resume=args.resume,
+        progress=True,
+        log=log,
+        extra={"recipe_name": args.recipe, "dataset_version": dataset_version(args.data)},
+    )
+    print(
+        f"model written to {res.out_dir}/ (best epoch {res.best_epoch}, "
+        f"validation F1 {res.best_val_f1:.4f}, p_min {res.decision.p_min})"
+    )
+    return 0
+
+
+# ---------------------------------------------------------------- experiments
+def _cmd_cv(args: argparse.Namespace) -> int:
+    from glaredet.experiments import run_cv
+
+    log = _logger(args.log, echo=True)
+    folds = [int(k) for k in args.folds.split(",")] if args.folds else None
+    doc = run_cv(
+        args.data,
+        args.representations,
+        args.recipe,
+        args.folds_file,
+        args.out,
+        args.work,
+        only_folds=folds,
+        log=log,
+    )
+    _print_cv(doc, args.representations)
+    return 0
+
+
+def _print_cv(doc: dict[str, Any] | None, combo: object) -> None:
+    if doc is None:
+        print(f"{combo}: some folds still to do; rerun to continue")
+        return
+    s = doc["summary"]["default"]
+    print(
+        f"{doc['combo']}: per-image F1 {s['f1']:.4f} ± {s['f1_std']:.4f}, precision "
+        f"{s['precision']:.4f}, recall {s['recall']:.4f}, pooled F1 {s['pooled_f1']:.4f}"
+    )
+
+
+def _cmd_ablation(args: argparse.Namespace) -> int:
+    from glaredet.dataset import find_samples
+    from glaredet.experiments import ALL_COMBOS, combo_name, run_cv
+    from glaredet.training import prepare, recipe
+
+    log = _logger(args.log, echo=True)
+    combos = ALL_COMBOS
+    if args.only:
+        wanted = {combo_name(c) for c in args.only.split(";")}
+        combos = tuple(c for c in ALL_COMBOS if combo_name(c) in wanted)
+    model, _ = recipe(args.recipe)
+    prepared = None
+    for c in combos:
+        if (Path(args.out) / f"{combo_name(c)}.json").exists():
+            log(f"{combo_name(c)}: done, skipped")
+            continue
+        if prepared is None:
+            samples = [s for s in find_samples(args.data) if s.complete]
+            prepared = prepare(samples, model.input_size)
+        doc = run_cv(
+            args.data,
+            c,
+            args.recipe,
+            args.folds_file,
+            args.out,
+            args.work,
+            log=log,
+            prepared=prepared,
+        )
+        _print_cv(doc, combo_name(c))
+    return 0
+
+
+def _cmd_baseline(args: argparse.Namespace) -> int:
+    from glaredet.experiments import BASELINES, run_baseline
+
+    for name in args.names.split(",") if args.names else list(BASELINES):
+        doc = run_baseline(args.data, name, args.folds_file, args.out)
+        _print_cv(doc, name)
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from glaredet.report import write_report
+
+    text = write_report(args.results, args.paper, args.out, args.figures)
+    print(text)
+    return 0
+
+
+def _logger(path: str | None, echo: bool = False) -> Callable[[str], None]:
+    import time
+
+    def log(msg: str) -> None:
+        if path:
+            with open(path, "a", encoding="utf-8") as fh:
+                fh.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {msg}\n")
+        if echo and not msg.startswith("{"):
+            print(msg, file=sys.stderr)
+
+    return log
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -131,10 +301,76 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--force", action="store_true", help="replace existing outputs")
     rep.set_defaults(func=_cmd_represent)
 
-    demo = sub.add_parser("demo", help="run on the built-in example scene (or --image)")
+    demo = sub.add_parser("demo", help="detect glare in the built-in example scene (or --image)")
     demo.add_argument("--image", default=None)
+    demo.add_argument("--model", default=None, help="model directory (default: shipped)")
     demo.add_argument("--out", default="demo_out")
     demo.set_defaults(func=_cmd_demo)
+
+    det = sub.add_parser("detect", help="detect glare in images, folders or globs")
+    det.add_argument("inputs", nargs="+", help="image files, folders (recursive) or globs")
+    det.add_argument("--out", required=True, help="output folder for <stem>_mask.png")
+    det.add_argument("--overlay", action="store_true", help="also write <stem>_overlay.jpg")
+    det.add_argument("--jsonl", default=None, help="one JSON object per input (- for stdout)")
+    det.add_argument("--model", default=None, help="model directory (default: shipped)")
+    det.add_argument("--p-min", type=float, default=None, help="override the probability floor")
+    det.add_argument(
+        "--min-area",
+        type=float,
+        default=None,
+        help="override the minimum glare fraction for has_glare",
+    )
+    det.add_argument("--force", action="store_true", help="replace existing outputs")
+    det.set_defaults(func=_cmd_detect)
+
+    tr = sub.add_parser("train", help="train a model on the dataset")
+    tr.add_argument("--data", required=True, help="dataset folder")
+    tr.add_argument(
+        "--representations",
+        default=None,
+        help="comma-separated subset of rgb,hsv,contrast,photometric (default: the recipe's)",
+    )
+    tr.add_argument("--recipe", default="default", help="default, ablation, paper-loss, tiny")
+    tr.add_argument("--out", required=True, help="model directory to write")
+    tr.add_argument("--epochs", type=int, default=None)
+    tr.add_argument("--seed", type=int, default=None)
+    tr.add_argument("--threads", type=int, default=None)
+    tr.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    tr.add_argument("--log", default=None, help="append progress lines to this file")
+    tr.set_defaults(func=_cmd_train)
+
+    def _cv_common(sp: argparse.ArgumentParser, out: str) -> None:
+        sp.add_argument("--data", required=True, help="dataset folder")
+        sp.add_argument("--recipe", default="ablation")
+        sp.add_argument("--folds-file", default="results/folds.json")
+        sp.add_argument("--out", default=out, help="results folder")
+        sp.add_argument("--work", default="runs/cv", help="checkpoints of folds in progress")
+        sp.add_argument("--log", default=None, help="append progress lines to this file")
+
+    cv = sub.add_parser("cv", help="8-fold cross-validation of one combination")
+    _cv_common(cv, "results/cv")
+    cv.add_argument("--representations", default="rgb,photometric")
+    cv.add_argument("--folds", default=None, help="only these folds, e.g. 0,1 (default all)")
+    cv.set_defaults(func=_cmd_cv)
+
+    ab = sub.add_parser("ablation", help="cross-validate all 15 combinations (resumable)")
+    _cv_common(ab, "results/cv")
+    ab.add_argument("--only", default=None, help="only these combos, ';'-separated")
+    ab.set_defaults(func=_cmd_ablation)
+
+    bl = sub.add_parser("baseline", help="learning-free baselines under the CV protocol")
+    bl.add_argument("--data", required=True)
+    bl.add_argument("--names", default=None, help="baseline-photometric-otsu,baseline-v240")
+    bl.add_argument("--folds-file", default="results/folds.json")
+    bl.add_argument("--out", default="results/cv")
+    bl.set_defaults(func=_cmd_baseline)
+
+    rp = sub.add_parser("report", help="tables and figures from stored results")
+    rp.add_argument("results", nargs="*", default=["results/cv_default", "results/cv"])
+    rp.add_argument("--paper", default="../shared/paper/table1.csv")
+    rp.add_argument("--out", default="results/REPORT.md")
+    rp.add_argument("--figures", default="results/figures")
+    rp.set_defaults(func=_cmd_report)
     return p
 
 

@@ -34,6 +34,7 @@ __all__ = [
     "Sample",
     "binarize_mask",
     "check_dataset",
+    "dataset_version",
     "find_samples",
     "load_folds",
     "load_mask",
@@ -90,6 +91,34 @@ def _first_image(folder: Path) -> Path | None:
         f for f in folder.iterdir() if f.is_file() and f.suffix.lower() in IMAGE_EXTENSIONS
     )
     return files[0] if files else None
+
+
+def dataset_version(root: str | os.PathLike[str]) -> str:
+    """Which release a dataset folder is: its git commit, else the commit named in ABOUT.md."""
+    import re
+    import subprocess
+
+    base = Path(root)
+    try:
+        r = subprocess.run(
+            ["git", "-C", str(base), "rev-parse", "--show-toplevel", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=False,
+        )
+        lines = r.stdout.split()
+        if r.returncode == 0 and len(lines) == 2 and Path(lines[0]).resolve() == base.resolve():
+            return f"git:{lines[1]}"
+    except (OSError, subprocess.SubprocessError):
+        pass
+    for name in ("ABOUT.md", "README.md"):
+        f = base / name
+        if f.is_file():
+            m = re.search(r"commit\s+([0-9a-f]{7,40})", f.read_text(errors="replace"))
+            if m:
+                return f"maesfahani/glaredetection@{m.group(1)}"
+    return "unknown"
 
 
 def find_samples(root: str | os.PathLike[str]) -> list[Sample]:

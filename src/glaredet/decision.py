@@ -1,0 +1,211 @@
+"""From glare probabilities to a decision (SPEC section 4 and 6).
+
+The paper thresholds the network output with Otsu's method. Otsu always splits an image
+in two, so on a glare-free frame it still "finds" glare. glaredet keeps Otsu and adds what
+a sensor-check unit needs: a pixel is glare only if its probability is also at least
+``p_min``, and the frame has glare only if the glare area is at least ``min_area`` (a
+fraction of the image); otherwise the mask is emptied.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+__all__ = [
+    "DecisionConfig",
+    "GlareResult",
+    "Region",
+    "decide",
+    "feature_mask",
+    "otsu_threshold",
+    "regions",
+]
+
+
+@dataclass(frozen=True)
+class DecisionConfig:
+    """Decision parameters.
+
+    Attributes:
+        method: ``"otsu+floor"`` (the project's rule), ``"otsu"`` (the paper's: plain Otsu,
+            no floor, no minimum area) or ``"fixed"`` (``probability >= p_min``).
+        p_min: probability floor in [0, 1].
+        min_area: minimum glare fraction of the image for ``has_glare``; below it the mask
+            is emptied.
+    """
+
+    method: str = "otsu+floor"
+    p_min: float = 0.5
+    min_area: float = 0.002
+
+    def __post_init__(self) -> None:
+        if self.method not in ("otsu+floor", "otsu", "fixed"):
+            raise ValueError(
+                f"unknown decision method {self.method!r}; valid: otsu+floor, otsu, fixed"
+            )
+        if not 0.0 <= self.p_min <= 1.0:
+            raise ValueError(f"p_min must be in [0, 1], got {self.p_min}")
+        if not 0.0 <= self.min_area <= 1.0:
+            raise ValueError(f"min_area must be in [0, 1], got {self.min_area}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def otsu_threshold(prob: np.ndarray, bins: int = 256) -> float:
+    """Otsu's threshold of values in [0, 1]: ``(H, W) float -> float`` in [0, 1].
+
+    Maximises the between-class variance over a ``bins``-bin histogram; pixels strictly
+    above the returned value form the upper class. A constant map returns its value.
+    """
+    p = np.asarray(prob, dtype=np.float64).ravel()
+    if p.size == 0:
+        return 0.5
+    hist, edges = np.histogram(np.clip(p, 0, 1), bins=bins, range=(0.0, 1.0))
+    w0 = np.cumsum(hist).astype(np.float64)
+    w1 = w0[-1] - w0
+    centers = (edges[:-1] + edges[1:]) / 2
+    s0 = np.cumsum(hist * centers)
+    m0 = np.divide(s0, w0, out=np.zeros_like(s0), where=w0 > 0)
+    m1 = np.divide(s0[-1] - s0, w1, out=np.zeros_like(s0), where=w1 > 0)
+    between = w0 * w1 * (m0 - m1) ** 2
+    if not np.any(between > 0):
+        return float(p.max())
+    return float(edges[int(np.argmax(between)) + 1])
+
+
+@dataclass(frozen=True)
+class Region:
+    """One connected glare region. ``bbox`` is ``(x, y, width, height)`` in pixels."""
+
+    bbox: tuple[int, int, int, int]
+    area: int
+    centroid: tuple[float, float]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"bbox": list(self.bbox), "area": self.area, "centroid": list(self.centroid)}
+
+
+def regions(mask: np.ndarray) -> list[Region]:
+    """Connected regions (8-connectivity) of a ``(H, W) bool`` mask, largest first."""
+    m = np.asarray(mask, np.uint8)
+    if not m.any():
+        return []
+    n, _, stats, cents = cv2.connectedComponentsWithStats(m, connectivity=8)
+    out = [
+        Region(
+            bbox=(int(s[0]), int(s[1]), int(s[2]), int(s[3])),
+            area=int(s[4]),
+            centroid=(round(float(c[0]), 2), round(float(c[1]), 2)),
+        )
+        for s, c in zip(stats[1:n], cents[1:n], strict=True)
+    ]
+    return sorted(out, key=lambda r: -r.area)
+
+
+def feature_mask(mask: np.ndarray, margin: int = 8) -> np.ndarray:
+    """SPEC section 6: 255 where a feature detector may look, 0 on glare plus ``margin`` px.
+
+    ``(H, W) bool -> (H, W) uint8``, usable as the ``mask`` argument of OpenCV detectors
+    (``cv2.ORB_create().detect(gray, feature_mask(m))``).
+    """
+    m = np.asarray(mask, np.uint8)
+    if margin < 0:
+        raise ValueError(f"margin must be >= 0, got {margin}")
+    if margin > 0 and m.any():
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1, 2 * margin + 1))
+        m = np.asarray(cv2.dilate(m, k), np.uint8)
+    return np.where(m > 0, 0, 255).astype(np.uint8)
+
+
+@dataclass
+class GlareResult:
+    """What :meth:`glaredet.GlareDetector.detect` returns for one image.
+
+    Attributes:
+        mask: ``(H, W) bool``, glare pixels at the input's size.
+        probability: ``(H, W) float32`` in [0, 1], glare probability per pixel.
+        has_glare: whether the frame has glare (area >= the decision's ``min_area``).
+        glare_fraction: fraction of pixels in ``mask``.
+        threshold: the probability threshold applied (Otsu, floored by ``p_min``).
+        otsu_threshold: Otsu's threshold on this image's probabilities alone.
+        regions: connected glare regions, largest first.
+    """
+
+    mask: np.ndarray
+    probability: np.ndarray
+    has_glare: bool
+    glare_fraction: float
+    threshold: float
+    otsu_threshold: float
+    regions: list[Region] = field(default_factory=list)
+
+    def feature_mask(self, margin: int = 8) -> np.ndarray:
+        """255 where features may be extracted, 0 on glare and ``margin`` px around it."""
+        return feature_mask(self.mask, margin)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (no arrays): SPEC section 6 stats."""
+        h, w = self.mask.shape
+        return {
+            "width": int(w),
+            "height": int(h),
+            "has_glare": bool(self.has_glare),
+            "glare_fraction": round(float(self.glare_fraction), 6),
+            "threshold": round(float(self.threshold), 6),
+            "regions": [r.to_dict() for r in self.regions],
+        }
+
+
+def threshold_for(prob: np.ndarray, config: DecisionConfig) -> tuple[float, float]:
+    """(threshold applied, Otsu threshold) for a probability map under ``config``."""
+    t_otsu = otsu_threshold(prob)
+    if config.method == "otsu":
+        return t_otsu, t_otsu
+    if config.method == "fixed":
+        return config.p_min, t_otsu
+    return max(t_otsu, config.p_min), t_otsu
+
+
+def decide(
+    prob: np.ndarray,
+    config: DecisionConfig | None = None,
+    out_size: tuple[int, int] | None = None,
+    with_regions: bool = True,
+) -> GlareResult:
+    """Turn a probability map into a :class:`GlareResult`.
+
+    Args:
+        prob: ``(h, w) float32`` in [0, 1] (at network resolution).
+        config: the decision rule; default :class:`DecisionConfig`.
+        out_size: ``(width, height)`` to upsample the probabilities to (bilinear) before
+            thresholding; the threshold is computed at network resolution.
+        with_regions: compute connected regions (skip for speed in evaluation loops).
+    """
+    config = config or DecisionConfig()
+    p = np.asarray(prob, np.float32)
+    t, t_otsu = threshold_for(p, config)
+    if out_size is not None and (p.shape[1], p.shape[0]) != tuple(out_size):
+        p = np.asarray(cv2.resize(p, tuple(out_size), interpolation=cv2.INTER_LINEAR), np.float32)
+        np.clip(p, 0.0, 1.0, out=p)
+    mask = p > t if config.method == "otsu" else p >= t
+    if config.method == "otsu+floor":
+        mask &= p > t_otsu
+    fraction = float(mask.mean()) if mask.size else 0.0
+    has = fraction > 0 if config.method == "otsu" else fraction >= max(config.min_area, 1e-12)
+    if not has and config.method != "otsu":
+        mask[:] = False
+        fraction = 0.0
+    return GlareResult(
+        mask=mask,
+        probability=p,
+        has_glare=bool(has),
+        glare_fraction=fraction,
+        threshold=float(t),
+        otsu_threshold=float(t_otsu),
+        regions=regions(mask) if with_regions else [],
+    )

@@ -1,0 +1,261 @@
+"""Cross-validation and the representation ablation (SPEC section 5), resumable.
+
+For each fold of ``results/folds.json`` the model is trained on the other folds (its
+validation images, used for checkpoint selection and the decision floor, are taken from
+those training folds only), then tested on the fold at each mask's native resolution.
+Each finished fold is stored at once (``<out>/parts/<combo>/fold_<k>.json``), so a rerun
+skips it; an interrupted fold resumes from its last epoch checkpoint under ``work_dir``.
+When all folds are done, ``<out>/<combo>.json`` holds the recipe, the decision parameters
+and one record per test image.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from glaredet import representations as reps
+from glaredet.dataset import find_samples, load_folds, load_sample
+from glaredet.decision import DecisionConfig, decide, otsu_threshold
+from glaredet.errors import DatasetError
+from glaredet.io import atomic_open
+from glaredet.metrics import counts, scores, summarize
+from glaredet.model import ModelConfig
+from glaredet.modelio import load_network, read_model_files
+from glaredet.training import (
+    Prepared,
+    TrainConfig,
+    predict_probabilities,
+    prepare,
+    recipe,
+    train_prepared,
+)
+
+__all__ = [
+    "ALL_COMBOS",
+    "BASELINES",
+    "combo_name",
+    "run_baseline",
+    "run_cv",
+]
+
+ALL_COMBOS: tuple[tuple[str, ...], ...] = tuple(
+    c for r in range(1, 5) for c in itertools.combinations(reps.NAMES, r)
+)
+BASELINES: dict[str, str] = {
+    "baseline-photometric-otsu": "Otsu on the photometric map I_G (mean of its channels)",
+    "baseline-v240": "V = max(R, G, B) >= 240",
+}
+PROTOCOL = "8-fold CV over results/folds.json; per-image metrics at native mask resolution"
+
+
+def combo_name(names: Sequence[str] | str) -> str:
+    """``("photometric", "rgb") -> "rgb+photometric"`` (canonical order)."""
+    return "+".join(reps.canonical(names))
+
+
+def _write_json(path: Path, doc: Any) -> None:
+    with atomic_open(path, "w") as fh:
+        json.dump(doc, fh, indent=1)
+        fh.write("\n")
+
+
+def _image_record(
+    sample_id: str, fold: int, pred_by_rule: dict[str, np.ndarray], truth: np.ndarray
+) -> dict[str, Any]:
+    rec: dict[str, Any] = {"id": sample_id, "fold": fold}
+    for rule, pred in pred_by_rule.items():
+        c = counts(pred, truth)
+        entry = {**{k: round(v, 6) for k, v in scores(c).items()}, **c.to_dict()}
+        if rule == "default":
+            rec.update(entry)
+        else:
+            rec[rule] = entry
+    return rec
+
+
+def _assemble(
+    out: Path, combo: str, parts: list[dict[str, Any]], meta: dict[str, Any]
+) -> dict[str, Any]:
+    images = sorted((r for p in parts for r in p["images"]), key=lambda r: r["id"])
+    doc = {
+        **meta,
+        "combo": combo,
+        "folds": [
+            {k: v for k, v in p.items() if k != "images"}
+            for p in sorted(parts, key=lambda p: p["fold"])
+        ],
+        "summary": {
+            "default": summarize(images),
+            **{
+                rule: summarize(images, key=rule)
+                for rule in ("otsu", "fixed_0.5")
+                if images and rule in images[0]
+            },
+        },
+        "images": images,
+    }
+    _write_json(out / f"{combo}.json", doc)
+    return doc
+
+
+def _test_masks(samples_by_id: dict[str, Any], ids: Sequence[str]) -> dict[str, np.ndarray]:
+    import warnings
+
+    out = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for i in ids:
+            out[i] = load_sample(samples_by_id[i])[1]
+    return out
+
+
+def run_cv(
+    data_dir: str | os.PathLike[str],
+    representations: Sequence[str] | str,
+    recipe_name: str = "ablation",
+    folds_path: str | os.PathLike[str] = "results/folds.json",
+    out_dir: str | os.PathLike[str] = "results/cv",
+    work_dir: str | os.PathLike[str] = "runs/cv",
+    only_folds: Sequence[int] | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] | None = None,
+    prepared: list[Prepared] | None = None,
+    model_override: ModelConfig | None = None,
+    train_override: TrainConfig | None = None,
+) -> dict[str, Any] | None:
+    """Cross-validate one representation combination; returns the assembled document
+    when every fold is done (else None, after finishing the folds asked for)."""
+    model, tcfg = recipe(recipe_name, representations)
+    model = model_override or model
+    tcfg = train_override or tcfg
+    combo = combo_name(model.representations)
+    out = Path(out_dir)
+    parts_dir = out / "parts" / combo
+    say = log or (lambda s: None)
+    folds = load_folds(folds_path)
+    samples = {s.id: s for s in find_samples(data_dir) if s.complete}
+    missing = sorted(set().union(*folds) - set(samples))
+    if missing:
+        raise DatasetError(f"{data_dir}: fold ids without a complete pair: {missing[:5]}")
+    todo = [k for k in range(len(folds)) if only_folds is None or k in only_folds]
+    pending = [k for k in todo if not (parts_dir / f"fold_{k}.json").exists()]
+    if pending and prepared is None:
+        ids = sorted(set().union(*folds))
+        prepared = prepare([samples[i] for i in ids], model.input_size, progress=progress)
+    by_id = {p.id: p for p in prepared or []}
+    for k in pending:
+        t0 = time.perf_counter()
+        test_ids = sorted(folds[k])
+        train_ids = sorted(i for j, f in enumerate(folds) if j != k for i in f)
+        assert not set(test_ids) & set(train_ids), "a test image is in the training set"
+        say(f"{combo} fold {k}: train {len(train_ids)}, test {len(test_ids)}")
+        res = train_prepared(
+            [by_id[i] for i in train_ids],
+            model,
+            tcfg,
+            Path(work_dir) / recipe_name / combo / f"fold_{k}",
+            resume=True,
+            progress=progress,
+            log=say,
+        )
+        files = read_model_files(res.out_dir)
+        val_ids = set(files.training.get("val_ids", []))
+        assert not val_ids & set(test_ids), "a test image was used for validation"
+        net = load_network(files)
+        probs = predict_probabilities(net, [by_id[i].image for i in test_ids], model)
+        truths = _test_masks(samples, test_ids)
+        rules = {
+            "default": files.decision,
+            "otsu": DecisionConfig("otsu"),
+            "fixed_0.5": DecisionConfig("fixed", p_min=0.5, min_area=0.0),
+        }
+        images = []
+        for i, p in zip(test_ids, probs, strict=True):
+            t = truths[i]
+            size = (t.shape[1], t.shape[0])
+            preds = {
+                r: decide(p, d, out_size=size, with_regions=False).mask for r, d in rules.items()
+            }
+            images.append(_image_record(i, k, preds, t))
+        part = {
+            "fold": k,
+            "test_ids": test_ids,
+            "best_epoch": res.best_epoch,
+            "val_f1": res.best_val_f1,
+            "decision": files.decision.to_dict(),
+            "seconds": round(time.perf_counter() - t0, 1),
+            "images": images,
+        }
+        _write_json(parts_dir / f"fold_{k}.json", part)
+        f1 = float(np.mean([r["f1"] for r in images]))
+        say(f"{combo} fold {k} done: mean F1 {f1:.4f} ({part['seconds']} s)")
+    done = sorted(parts_dir.glob("fold_*.json")) if parts_dir.exists() else []
+    if len(done) < len(folds):
+        return None
+    parts = [json.loads(p.read_text()) for p in done]
+    meta = {
+        "recipe_name": recipe_name,
+        "model": model.to_dict(),
+        "train": tcfg.to_dict(),
+        "protocol": PROTOCOL,
+        "decisions": {
+            "default": "otsu+floor; p_min tuned on validation images of the training folds",
+            "otsu": "plain Otsu (the paper's)",
+            "fixed_0.5": "probability >= 0.5",
+        },
+    }
+    return _assemble(out, combo, parts, meta)
+
+
+def baseline_mask(image: np.ndarray, name: str) -> np.ndarray:
+    """Learning-free baselines: ``(H, W, 3) uint8 -> (H, W) bool``.
+
+    - ``baseline-photometric-otsu``: Otsu on the photometric map I_G (mean of its three
+      channels), the Andalibi-Chandler idea the paper reviews;
+    - ``baseline-v240``: V = max(R, G, B) >= 240.
+    """
+    if name == "baseline-v240":
+        return np.asarray(image.max(axis=2) >= 240)
+    if name == "baseline-photometric-otsu":
+        g = reps.photometric(image).mean(axis=2)
+        return np.asarray(g > otsu_threshold(g))
+    raise ValueError(f"unknown baseline {name!r}; valid: {', '.join(BASELINES)}")
+
+
+def run_baseline(
+    data_dir: str | os.PathLike[str],
+    name: str,
+    folds_path: str | os.PathLike[str] = "results/folds.json",
+    out_dir: str | os.PathLike[str] = "results/cv",
+    progress: bool = True,
+) -> dict[str, Any]:
+    """A learning-free baseline under the same protocol (every image tested once, native size)."""
+    import warnings
+
+    from tqdm import tqdm
+
+    folds = load_folds(folds_path)
+    samples = {s.id: s for s in find_samples(data_dir) if s.complete}
+    parts = []
+    for k, f in enumerate(folds):
+        images = []
+        for i in tqdm(sorted(f), desc=f"{name} fold {k}", disable=not progress, leave=False):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                image, truth = load_sample(samples[i])
+            images.append(_image_record(i, k, {"default": baseline_mask(image, name)}, truth))
+        parts.append({"fold": k, "images": images})
+    meta = {
+        "recipe_name": name,
+        "protocol": PROTOCOL + "; no training",
+        "decisions": {"default": BASELINES[name]},
+    }
+    return _assemble(Path(out_dir), name, parts, meta)

@@ -1,0 +1,176 @@
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from glaredet.cli import main
+from glaredet.decision import DecisionConfig
+from glaredet.io import read_image, write_image
+from glaredet.model import ModelConfig, build_model
+from glaredet.modelio import save_model
+from glaredet.synthetic import example_scene
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory):
+    torch.manual_seed(0)
+    net = build_model(ModelConfig(("rgb",), width=4, depth=2, input_size=32))
+    return str(save_model(tmp_path_factory.mktemp("m") / "model", net, DecisionConfig()))
+
+
+@pytest.fixture()
+def inputs(tmp_path):
+    d = tmp_path / "in"
+    img, _ = example_scene(50, 30)
+    write_image(d / "a.png", img)
+    write_image(d / "sub" / "b.jpg", img[:20, :40])
+    (d / "sub" / "corrupt.jpg").write_bytes(b"\xff\xd8\xff\xe0" + b"junk" * 50)
+    (d / "notes.txt").write_text("not an image and not an image extension")
+    (d / "empty.png").write_bytes(b"")
+    (d / "fake.png").write_text("text pretending to be a png")
+    return d
+
+
+def test_single_image(tmp_path, model_dir, inputs, capsys):
+    out = tmp_path / "out"
+    rc = main(
+        [
+            "detect",
+            str(inputs / "a.png"),
+            "--out",
+            str(out),
+            "--model",
+            model_dir,
+            "--overlay",
+            "--jsonl",
+            "-",
+        ]
+    )
+    assert rc == 0
+    recs = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert len(recs) == 1
+    r = recs[0]
+    assert {
+        "path",
+        "width",
+        "height",
+        "has_glare",
+        "glare_fraction",
+        "threshold",
+        "regions",
+    } <= set(r)
+    assert (r["width"], r["height"]) == (50, 30)
+    mask = np.asarray(Image.open(out / "a_mask.png"))
+    assert mask.shape == (30, 50) and set(np.unique(mask)) <= {0, 255}
+    assert read_image(out / "a_overlay.jpg").shape == (30, 50, 3)
+
+
+def test_folder_with_bad_files(tmp_path, model_dir, inputs, capsys):
+    out = tmp_path / "out"
+    jl = tmp_path / "stats.jsonl"
+    rc = main(["detect", str(inputs), "--out", str(out), "--model", model_dir, "--jsonl", str(jl)])
+    assert rc == 1
+    recs = {r["path"].split("/")[-1]: r for r in map(json.loads, jl.read_text().splitlines())}
+    assert set(recs) == {"a.png", "b.jpg", "corrupt.jpg", "empty.png", "fake.png"}
+    for bad in ("corrupt.jpg", "empty.png", "fake.png"):
+        assert "error" in recs[bad] and "width" not in recs[bad]
+    for good in ("a.png", "b.jpg"):
+        assert "error" not in recs[good]
+    assert sorted(p.name for p in out.iterdir()) == ["a_mask.png", "b_mask.png"]
+    err = capsys.readouterr().err.splitlines()
+    assert sum(line.startswith("glaredet: error: ") for line in err) == 3
+
+
+def test_glob_and_missing(tmp_path, model_dir, inputs, capsys):
+    out = tmp_path / "out"
+    rc = main(
+        [
+            "detect",
+            str(inputs / "**" / "*.jpg"),
+            str(inputs / "nope.png"),
+            "--out",
+            str(out),
+            "--model",
+            model_dir,
+            "--jsonl",
+            "-",
+        ]
+    )
+    assert rc == 1
+    recs = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert [r.get("error") is None for r in recs] == [True, False, False]
+    assert "no such file" in recs[-1]["error"]
+
+
+def test_existing_outputs_need_force(tmp_path, model_dir, inputs, capsys):
+    out = tmp_path / "out"
+    args = ["detect", str(inputs / "a.png"), "--out", str(out), "--model", model_dir]
+    assert main(args) == 0
+    before = (out / "a_mask.png").read_bytes()
+    capsys.readouterr()
+    assert main(args) == 2
+    assert "--force" in capsys.readouterr().err
+    assert (out / "a_mask.png").read_bytes() == before
+    assert main([*args, "--force"]) == 0
+
+
+@pytest.mark.parametrize("damage", ["missing", "bad-json", "truncated", "not-a-dir"])
+def test_wrong_model(tmp_path, model_dir, inputs, capsys, damage):
+    import shutil
+
+    m = tmp_path / "model"
+    shutil.copytree(model_dir, m)
+    if damage == "missing":
+        shutil.rmtree(m)
+    elif damage == "bad-json":
+        (m / "config.json").write_text("{")
+    elif damage == "truncated":
+        data = (m / "model.safetensors").read_bytes()
+        (m / "model.safetensors").write_bytes(data[:100])
+    else:
+        shutil.rmtree(m)
+        m.write_text("x")
+    out = tmp_path / "out"
+    rc = main(["detect", str(inputs / "a.png"), "--out", str(out), "--model", str(m)])
+    assert rc == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("glaredet: error: ") and "model" in err[0]
+    assert not out.exists() or list(out.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "make",
+    [lambda p: p.write_bytes(b""), lambda p: p.write_text("text"), lambda p: p.mkdir()],
+    ids=["empty", "text", "directory"],
+)
+def test_single_bad_input(tmp_path, model_dir, capsys, make):
+    bad = tmp_path / "bad.jpg"
+    make(bad)
+    out = tmp_path / "out"
+    rc = main(
+        [
+            "detect",
+            str(bad),
+            "--out",
+            str(out),
+            "--model",
+            model_dir,
+            "--jsonl",
+            str(tmp_path / "s.jsonl"),
+        ]
+    )
+    assert rc == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("glaredet: error: ") and "bad.jpg" in err[0]
+    assert not out.exists() or list(out.iterdir()) == []
+    assert "error" in json.loads((tmp_path / "s.jsonl").read_text())
+
+
+def test_usage_error_exit_2(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["detect"])
+    assert exc.value.code == 2

@@ -1,0 +1,126 @@
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from glaredet.decision import DecisionConfig, decide, feature_mask, otsu_threshold, regions
+from glaredet.metrics import Counts, counts, scores, summarize
+
+
+def test_otsu_matches_opencv_on_uint8():
+    rng = np.random.default_rng(0)
+    img = np.concatenate([rng.normal(60, 10, 500), rng.normal(190, 15, 300)])
+    img = np.clip(img, 0, 255).astype(np.uint8).reshape(20, 40)
+    t_cv, _ = cv2.threshold(img, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    ours = otsu_threshold(img / 255.0) * 255
+    assert abs(ours - t_cv) <= 1.5
+    assert np.array_equal(img / 255.0 > otsu_threshold(img / 255.0), img > t_cv)
+
+
+def test_glare_free_map_gives_no_glare():
+    # Otsu alone still "finds" glare in a map of low noise; the floor removes it
+    p = np.random.default_rng(0).uniform(0.0, 0.1, (40, 50)).astype(np.float32)
+    plain = decide(p, DecisionConfig("otsu"))
+    assert plain.has_glare and plain.mask.any()
+    ours = decide(p)
+    assert not ours.has_glare and not ours.mask.any() and ours.glare_fraction == 0
+    assert ours.regions == []
+
+
+def test_min_area_empties_small_detections():
+    p = np.zeros((100, 100), np.float32)
+    p[0, 0] = 0.99  # 0.01% of the image
+    r = decide(p, DecisionConfig(min_area=0.001))
+    assert not r.has_glare and not r.mask.any()
+    p[:20, :20] = 0.95
+    r = decide(p, DecisionConfig(min_area=0.001))
+    assert r.has_glare and r.glare_fraction == pytest.approx(0.04, abs=1e-3)
+
+
+def test_upsampling_and_regions():
+    p = np.zeros((10, 20), np.float32)
+    p[2:5, 3:8] = 0.9
+    p[7:9, 15:19] = 0.8
+    r = decide(p, out_size=(200, 100))
+    assert r.mask.shape == (100, 200) and r.probability.shape == (100, 200)
+    assert len(r.regions) == 2 and r.regions[0].area >= r.regions[1].area
+    x, y, _w, _h = r.regions[0].bbox
+    assert 25 <= x <= 35 and 15 <= y <= 25
+    d = r.to_dict()
+    assert d["width"] == 200 and d["height"] == 100 and len(d["regions"]) == 2
+
+
+def test_feature_mask_margin():
+    m = np.zeros((50, 50), bool)
+    m[20:30, 20:30] = True
+    f0 = feature_mask(m, 0)
+    f5 = feature_mask(m, 5)
+    assert f0.dtype == np.uint8 and set(np.unique(f0)) == {0, 255}
+    assert (f0 == 0).sum() == 100
+    assert f5[16, 25] == 0 and f5[10, 25] == 255
+    kp = cv2.ORB_create().detect(np.random.default_rng(0).integers(0, 255, (50, 50), np.uint8), f5)
+    assert all(f5[int(k.pt[1]), int(k.pt[0])] == 255 for k in kp)
+    assert (feature_mask(np.zeros((3, 3), bool), 4) == 255).all()
+
+
+def test_regions_empty():
+    assert regions(np.zeros((4, 4), bool)) == []
+
+
+def test_bad_decision_config():
+    with pytest.raises(ValueError):
+        DecisionConfig(method="magic")
+    with pytest.raises(ValueError):
+        DecisionConfig(p_min=2)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    arrays(
+        np.float32,
+        st.tuples(st.integers(1, 30), st.integers(1, 30)),
+        elements=st.floats(0, 1, width=32),
+    )
+)
+def test_decide_any_probability_map(p):
+    for method in ("otsu+floor", "otsu", "fixed"):
+        r = decide(p, DecisionConfig(method))
+        assert r.mask.shape == p.shape and r.mask.dtype == bool
+        assert 0.0 <= r.threshold <= 1.0
+        assert r.has_glare == bool(r.mask.any())
+        assert r.glare_fraction == pytest.approx(r.mask.mean())
+        if method == "otsu+floor":
+            assert not (r.mask & (p < 0.5)).any()
+
+
+def test_scores_golden():
+    # hand-computed: tp=2, fp=1, fn=3, tn=4
+    s = scores(Counts(2, 1, 3, 4))
+    assert s["precision"] == pytest.approx(2 / 3)
+    assert s["recall"] == pytest.approx(2 / 5)
+    assert s["f1"] == pytest.approx(2 * (2 / 3) * (2 / 5) / (2 / 3 + 2 / 5))
+    assert s["accuracy"] == pytest.approx(6 / 10)
+    assert s["iou"] == pytest.approx(2 / 6)
+
+
+def test_scores_empty_prediction():
+    s = scores(counts(np.zeros((3, 3), bool), np.eye(3, dtype=bool)))
+    assert s["precision"] == 0 and s["f1"] == 0 and s["recall"] == 0
+
+
+def test_summarize_pooled_and_folds():
+    recs = []
+    for i, c in enumerate([Counts(1, 1, 0, 8), Counts(3, 0, 1, 6)]):
+        recs.append({**scores(c), **c.to_dict(), "fold": i})
+    s = summarize(recs)
+    assert s["images"] == 2
+    assert s["f1"] == pytest.approx(
+        (scores(Counts(1, 1, 0, 8))["f1"] + scores(Counts(3, 0, 1, 6))["f1"]) / 2
+    )
+    assert s["pooled_precision"] == pytest.approx(4 / 5)
+    assert s["pooled_recall"] == pytest.approx(4 / 5)
+    assert "f1_fold_std" in s

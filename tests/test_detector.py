@@ -1,0 +1,95 @@
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from glaredet import GlareDetector, GlareResult
+from glaredet.decision import DecisionConfig
+from glaredet.detector import pretrained_dir
+from glaredet.errors import InvalidImageError, UnknownNameError
+from glaredet.io import to_rgb8
+from glaredet.model import ModelConfig, build_model
+from glaredet.modelio import save_model
+from glaredet.synthetic import example_scene
+
+GOLDEN = Path(__file__).parent / "data" / "golden_default.npz"
+
+
+@pytest.fixture(scope="module")
+def random_model_dir(tmp_path_factory):
+    torch.manual_seed(0)
+    net = build_model(ModelConfig(("rgb", "photometric"), width=4, depth=3, input_size=64))
+    return save_model(tmp_path_factory.mktemp("m") / "model", net, DecisionConfig())
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    return GlareDetector.from_pretrained()
+
+
+@pytest.mark.parametrize("hw", [(1, 1), (1, 9), (7, 3), (31, 17), (480, 640), (5000, 40)])
+def test_any_size_gives_mask_of_input_size(random_model_dir, hw):
+    det = GlareDetector.load(random_model_dir)
+    img = np.random.default_rng(0).integers(0, 256, (*hw, 3), dtype=np.uint8)
+    r = det.detect(img)
+    assert isinstance(r, GlareResult)
+    assert r.mask.shape == hw and r.mask.dtype == bool
+    assert r.probability.shape == hw and r.probability.dtype == np.float32
+    assert 0 <= r.probability.min() and r.probability.max() <= 1
+    assert r.feature_mask(3).shape == hw
+
+
+def test_large_image(random_model_dir):
+    det = GlareDetector.load(random_model_dir)
+    r = det.detect(np.zeros((3456, 5184, 3), np.uint8))
+    assert r.mask.shape == (3456, 5184)
+
+
+def test_bad_arrays(random_model_dir):
+    det = GlareDetector.load(random_model_dir)
+    with pytest.raises(InvalidImageError, match="to_rgb8"):
+        det.detect(np.zeros((10, 10), np.uint8))
+    with pytest.raises(InvalidImageError):
+        det.detect(np.zeros((10, 10, 3), np.float64))
+    # the documented conversion makes them work
+    assert det.detect(to_rgb8(np.zeros((10, 10), np.uint16))).mask.shape == (10, 10)
+
+
+def test_unknown_pretrained():
+    with pytest.raises(UnknownNameError, match="default"):
+        GlareDetector.from_pretrained("huge")
+
+
+# --------------------------------------------------------------- the shipped model
+def test_shipped_config_records_the_recipe():
+    cfg = json.loads((pretrained_dir() / "config.json").read_text())
+    assert cfg["format"] == "glaredet-model"
+    assert cfg["model"]["representations"] == ["rgb", "photometric"]
+    t = cfg["training"]
+    assert t["recipe"]["epochs"] >= 1 and t["dataset_version"].endswith("27d26f9")
+    assert t["images"] == 199 and t["recipe_name"] == "default"
+    assert {"method", "p_min", "min_area"} <= set(cfg["decision"])
+    size = sum(p.stat().st_size for p in pretrained_dir().iterdir())
+    assert size < 5_000_000
+
+
+def test_shipped_golden(shipped):
+    """A stored input and the shipped model's probabilities for it (see make_golden.py)."""
+    g = np.load(GOLDEN)
+    prob = shipped.probability(g["image"])
+    np.testing.assert_allclose(prob, g["probability"], atol=2e-4)
+
+
+def test_shipped_finds_the_sun_in_the_example(shipped):
+    image, truth = example_scene()
+    r = shipped.detect(image)
+    assert r.has_glare
+    # the sun's centre is glare, the road in front of the camera is not
+    ys, xs = np.nonzero(image.min(axis=2) == 255)
+    assert r.mask[int(ys.mean()), int(xs.mean())]
+    assert not r.mask[-5:, :].any()
+    assert r.regions and r.regions[0].area > 0.005 * truth.size

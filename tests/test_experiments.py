@@ -1,0 +1,153 @@
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import glaredet.experiments as ex
+from glaredet.dataset import make_folds, save_folds
+from glaredet.metrics import summarize
+from glaredet.report import (
+    load_paper_table,
+    load_results,
+    markdown_table,
+    paper_combo,
+    write_report,
+)
+from glaredet.training import RECIPES
+from tests.helpers import make_synthetic_dataset
+
+PAPER = """representations,precision,precision_std,recall,recall_std,f1,f1_std,accuracy,accuracy_std
+RGB,0.4979,0.2875,0.5756,0.2620,0.4352,0.1838,0.8831,0.0836
+RGB+G,0.4458,0.2520,0.7616,0.1772,0.4927,0.1894,0.8695,0.0848
+"""
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    root = tmp_path_factory.mktemp("cv")
+    data = make_synthetic_dataset(root / "data", n=6)
+    folds = make_folds([f"try_{i:03d}" for i in range(6)], k=2, seed=0)
+    save_folds(root / "folds.json", folds)
+    return root, data
+
+
+def _tiny_train():
+    return replace(RECIPES["tiny"][1], threads=1)
+
+
+def test_cv_end_to_end_resume_and_no_leak(setup, monkeypatch):
+    root, data = setup
+    out, work = root / "results", root / "work"
+    seen_train: list[set[str]] = []
+    real_train = ex.train_prepared
+
+    def spy(prepared, *a, **kw):
+        seen_train.append({p.id for p in prepared})
+        return real_train(prepared, *a, **kw)
+
+    monkeypatch.setattr(ex, "train_prepared", spy)
+    # only fold 0 first: nothing assembled yet
+    assert (
+        ex.run_cv(
+            data,
+            "rgb",
+            "tiny",
+            root / "folds.json",
+            out,
+            work,
+            only_folds=[0],
+            progress=False,
+            train_override=_tiny_train(),
+        )
+        is None
+    )
+    assert (out / "parts" / "rgb" / "fold_0.json").exists()
+    doc = ex.run_cv(
+        data,
+        "rgb",
+        "tiny",
+        root / "folds.json",
+        out,
+        work,
+        progress=False,
+        train_override=_tiny_train(),
+    )
+    assert len(seen_train) == 2  # fold 0 was not redone
+    folds = json.loads((root / "folds.json").read_text())["folds"]
+    for k, ids in enumerate(seen_train):
+        assert not ids & set(folds[k if k == 0 else 1])
+    assert doc is not None and (out / "rgb.json").exists()
+    assert len(doc["images"]) == 6
+    rec = doc["images"][0]
+    assert {
+        "id",
+        "fold",
+        "precision",
+        "recall",
+        "f1",
+        "accuracy",
+        "iou",
+        "otsu",
+        "fixed_0.5",
+    } <= set(rec)
+    # a third run does nothing new
+    ex.run_cv(
+        data,
+        "rgb",
+        "tiny",
+        root / "folds.json",
+        out,
+        work,
+        progress=False,
+        train_override=_tiny_train(),
+    )
+    assert len(seen_train) == 2
+
+
+def test_report_reproduces_summary(setup, tmp_path):
+    root, data = setup
+    # runs the CV if the test above has not (finished folds are reused, not redone)
+    ex.run_cv(
+        data,
+        "rgb",
+        "tiny",
+        root / "folds.json",
+        root / "results",
+        root / "work",
+        progress=False,
+        train_override=_tiny_train(),
+    )
+    res = load_results(root / "results")
+    doc = json.loads((root / "results" / "rgb.json").read_text())
+    s = summarize(doc["images"])
+    assert res["rgb"]["summary"]["default"]["f1"] == pytest.approx(s["f1"])
+    assert s["f1"] == pytest.approx(np.mean([r["f1"] for r in doc["images"]]))
+    (tmp_path / "t1.csv").write_text(PAPER)
+    paper = load_paper_table(tmp_path / "t1.csv")
+    table = markdown_table(res, paper)
+    assert f"{s['f1']:.4f}" in table and "0.4352" in table
+    text = write_report(
+        [root / "results"], tmp_path / "t1.csv", tmp_path / "R.md", tmp_path / "fig"
+    )
+    assert (tmp_path / "fig" / "f1.png").exists() and "rgb" in text
+
+
+def test_paper_names():
+    assert paper_combo("RGB+G") == "rgb+photometric"
+    assert paper_combo("G+HSV+C") == "hsv+contrast+photometric"
+    assert ex.combo_name(["photometric", "rgb"]) == "rgb+photometric"
+
+
+def test_baselines(setup, tmp_path):
+    root, data = setup
+    doc = ex.run_baseline(data, "baseline-v240", root / "folds.json", tmp_path, progress=False)
+    assert len(doc["images"]) == 6 and doc["summary"]["default"]["images"] == 6
+    img = np.zeros((4, 4, 3), np.uint8)
+    img[0, 0] = 250
+    assert ex.baseline_mask(img, "baseline-v240").sum() == 1
+    assert ex.baseline_mask(img, "baseline-photometric-otsu").shape == (4, 4)
+    with pytest.raises(ValueError):
+        ex.baseline_mask(img, "nope")

@@ -1,0 +1,54 @@
+"""Bright is not glare: the shipped model's false-alarm rate on glare-free images."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from glaredet import GlareDetector
+from glaredet.dataset import find_samples, load_sample
+from glaredet.detector import pretrained_dir
+from glaredet.glarefree import false_alarm_rate, glare_free_crops
+from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene
+
+MAX_FALSE_ALARMS = 0.05
+
+
+@pytest.fixture(scope="module")
+def detector():
+    return GlareDetector.from_pretrained()
+
+
+def test_glare_free_crops_hold_no_glare():
+    img = np.zeros((200, 300, 3), np.uint8)
+    mask = np.zeros((200, 300), bool)
+    mask[10:40, 10:40] = True
+    crops = list(glare_free_crops(img, mask, fraction=0.3, max_crops=3))
+    assert crops and all(c.shape == (60, 90, 3) for c in crops)
+    assert list(glare_free_crops(img, np.ones((200, 300), bool))) == []
+
+
+def test_synthetic_glare_free_scenes(detector):
+    scenes = [glare_free_scene(k, seed=s) for k in GLARE_FREE_KINDS for s in range(5)]
+    rate, alarms, n = false_alarm_rate(detector, scenes)
+    assert n == 20
+    assert rate <= MAX_FALSE_ALARMS, f"{alarms}/{n} glare-free synthetic scenes flagged"
+
+
+def test_real_glare_free_crops_of_held_out_images(detector, dataset_dir):
+    """Crops with no glare (and a margin) from the images the shipped model held out."""
+    val_ids = set(json.loads((pretrained_dir() / "config.json").read_text())["training"]["val_ids"])
+    assert val_ids, "the shipped model records its held-out validation images"
+    crops = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for s in find_samples(dataset_dir):
+            if s.id in val_ids and s.complete:
+                image, mask = load_sample(s)
+                crops += list(glare_free_crops(image, mask))
+    assert len(crops) >= 10
+    rate, alarms, n = false_alarm_rate(detector, crops)
+    assert rate <= MAX_FALSE_ALARMS, f"{alarms}/{n} glare-free crops flagged"

@@ -1,0 +1,127 @@
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from glaredet.decision import DecisionConfig
+from glaredet.errors import ModelFileError, UnknownNameError
+from glaredet.experiments import ALL_COMBOS
+from glaredet.model import ModelConfig, build_model
+from glaredet.modelio import load_network, read_model_files, save_model
+
+
+def test_fifteen_combos():
+    assert len(ALL_COMBOS) == 15 and len(set(ALL_COMBOS)) == 15
+
+
+@pytest.mark.parametrize("combo", ALL_COMBOS, ids=["+".join(c) for c in ALL_COMBOS])
+def test_every_subset_forward(combo):
+    cfg = ModelConfig(representations=combo, width=4, depth=3, input_size=32)
+    net = build_model(cfg).eval()
+    x = torch.rand(2, sum(cfg.in_channels), 21, 35)
+    with torch.no_grad():
+        y = net(x)
+    assert y.shape == (2, 1, 21, 35)
+    assert len(net.encoders) == len(combo)
+
+
+@pytest.mark.parametrize("hw", [(1, 1), (1, 7), (17, 3), (16, 16), (33, 65)])
+def test_any_size(hw):
+    cfg = ModelConfig(representations=("rgb",), width=2, depth=4, input_size=16)
+    net = build_model(cfg).eval()
+    with torch.no_grad():
+        assert net(torch.rand(1, 3, *hw)).shape == (1, 1, *hw)
+
+
+def test_paper_sized_unet_parameter_count():
+    # width 64, depth 4, one RGB branch: the paper-sized U-Net (about 31 M parameters)
+    n = sum(p.numel() for p in build_model(ModelConfig(("rgb",), width=64)).parameters())
+    assert 30e6 < n < 32e6
+
+
+def test_config_validation():
+    with pytest.raises(UnknownNameError):
+        ModelConfig(representations=("rgb", "depth"))
+    with pytest.raises(ValueError):
+        ModelConfig(depth=0)
+    with pytest.raises(ValueError, match="unknown model config keys"):
+        ModelConfig.from_dict({"width": 4, "colour": 1})
+    cfg = ModelConfig(representations=("photometric", "rgb"))
+    assert cfg.representations == ("rgb", "photometric")
+    assert ModelConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+
+
+def _saved(tmp_path, **kw):
+    cfg = ModelConfig(representations=("rgb", "contrast"), width=4, depth=2, input_size=32, **kw)
+    torch.manual_seed(0)
+    net = build_model(cfg)
+    save_model(tmp_path / "m", net, DecisionConfig(p_min=0.4), {"note": "test"})
+    return net, tmp_path / "m"
+
+
+def test_save_load_round_trip(tmp_path):
+    net, d = _saved(tmp_path)
+    assert sorted(p.name for p in d.iterdir()) == ["config.json", "model.safetensors"]
+    files = read_model_files(d)
+    assert files.decision.p_min == 0.4 and files.training["note"] == "test"
+    loaded = load_network(files)
+    x = torch.rand(1, 4, 20, 24)
+    net.eval()
+    with torch.no_grad():
+        np.testing.assert_allclose(net(x).numpy(), loaded(x).numpy(), atol=1e-6)
+    assert b"pickle" not in (d / "model.safetensors").read_bytes()[:200]
+
+
+def test_truncated_weights(tmp_path):
+    _, d = _saved(tmp_path)
+    data = (d / "model.safetensors").read_bytes()
+    (d / "model.safetensors").write_bytes(data[: len(data) // 2])
+    with pytest.raises(ModelFileError, match=r"model\.safetensors.*corrupt or truncated"):
+        load_network(read_model_files(d))
+
+
+def test_mismatched_weights(tmp_path):
+    _, d = _saved(tmp_path)
+    cfg = json.loads((d / "config.json").read_text())
+    cfg["model"]["width"] = 8
+    (d / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(ModelFileError, match="shape"):
+        load_network(read_model_files(d))
+    cfg["model"]["representations"] = ["rgb"]
+    (d / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(ModelFileError, match="do not match"):
+        load_network(read_model_files(d))
+
+
+@pytest.mark.parametrize(
+    "damage, words",
+    [
+        (lambda d: (d / "config.json").write_text("{nope"), "not valid JSON"),
+        (lambda d: (d / "config.json").write_text('{"a": 1}'), "not a glaredet model"),
+        (lambda d: (d / "config.json").unlink(), "missing"),
+        (lambda d: (d / "model.safetensors").unlink(), "missing"),
+        (
+            lambda d: (d / "config.json").write_text(
+                '{"format": "glaredet-model", "model": {"width": -1}}'
+            ),
+            "invalid model config",
+        ),
+    ],
+    ids=["bad-json", "not-ours", "no-config", "no-weights", "bad-values"],
+)
+def test_bad_model_dirs(tmp_path, damage, words):
+    _, d = _saved(tmp_path)
+    damage(d)
+    with pytest.raises(ModelFileError, match=words):
+        read_model_files(d)
+
+
+def test_missing_model_dir(tmp_path):
+    with pytest.raises(ModelFileError, match="no such model directory"):
+        read_model_files(tmp_path / "none")
+    (tmp_path / "file.bin").write_bytes(b"x")
+    with pytest.raises(ModelFileError, match="expected a model directory"):
+        read_model_files(tmp_path / "file.bin")

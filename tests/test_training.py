@@ -1,0 +1,121 @@
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from safetensors.numpy import load_file
+
+from glaredet.errors import GlareDetError, UnknownNameError
+from glaredet.training import RECIPES, TrainConfig, lr_at, recipe, train, tune_decision
+from tests.helpers import make_synthetic_dataset
+
+
+@pytest.fixture(scope="module")
+def tiny_data(tmp_path_factory):
+    return make_synthetic_dataset(tmp_path_factory.mktemp("data"), n=6)
+
+
+def _tiny(epochs: int):
+    model, tc = RECIPES["tiny"]
+    return model, replace(tc, epochs=epochs, threads=1)
+
+
+def _weights(d):
+    return load_file(str(d / "checkpoint.safetensors"))
+
+
+def test_tiny_run_writes_model_and_checkpoint(tiny_data, tmp_path):
+    model, tc = _tiny(2)
+    res = train(tiny_data, model, tc, tmp_path / "m", progress=False)
+    names = sorted(p.name for p in (tmp_path / "m").iterdir())
+    assert names == ["checkpoint.safetensors", "config.json", "model.safetensors"]
+    assert len(res.history) == 2 and 1 <= res.best_epoch <= 2
+    with pytest.raises(GlareDetError, match="exists; pass resume"):
+        train(tiny_data, model, tc, tmp_path / "m", progress=False)
+
+
+def test_resume_gives_the_same_weights(tiny_data, tmp_path):
+    """2 epochs in one go == 1 epoch, interrupted, then resumed for the second."""
+    model, tc2 = _tiny(2)
+    train(tiny_data, model, tc2, tmp_path / "a", progress=False)
+
+    def stop_after_first_epoch(msg: str) -> None:
+        if '"epoch": 1' in msg:
+            raise KeyboardInterrupt  # as a Ctrl-C right after the checkpoint of epoch 1
+
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny_data, model, tc2, tmp_path / "b", progress=False, log=stop_after_first_epoch)
+    one = _weights(tmp_path / "b")
+    res = train(tiny_data, model, tc2, tmp_path / "b", resume=True, progress=False)
+    assert [h["epoch"] for h in res.history] == [1, 2]
+    a, b = _weights(tmp_path / "a"), _weights(tmp_path / "b")
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    assert not all(np.array_equal(a[k], one[k]) for k in a)  # epoch 2 did change them
+
+
+def _run_cli(args, **kw):
+    return subprocess.Popen([sys.executable, "-m", "glaredet.cli", *args], **kw)
+
+
+def test_kill_9_then_resume_matches_uninterrupted(tiny_data, tmp_path):
+    args = [
+        "train",
+        "--data",
+        str(tiny_data),
+        "--recipe",
+        "tiny",
+        "--epochs",
+        "40",
+        "--threads",
+        "1",
+    ]
+    full = _run_cli([*args, "--out", str(tmp_path / "full")], stderr=subprocess.DEVNULL)
+    proc = _run_cli([*args, "--out", str(tmp_path / "cut")], stderr=subprocess.DEVNULL)
+    ckpt = tmp_path / "cut" / "checkpoint.safetensors"
+    deadline = time.time() + 120
+    while not ckpt.exists() and time.time() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert full.wait(timeout=300) == 0
+    # no temporary file is taken for the checkpoint; resume finishes the run
+    r = _run_cli([*args, "--out", str(tmp_path / "cut"), "--resume"], stderr=subprocess.DEVNULL)
+    assert r.wait(timeout=300) == 0
+    a, b = _weights(tmp_path / "full"), _weights(tmp_path / "cut")
+    assert a.keys() == b.keys()
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+
+
+def test_resume_with_another_recipe_is_refused(tiny_data, tmp_path):
+    model, tc = _tiny(1)
+    train(tiny_data, model, tc, tmp_path / "m", progress=False)
+    with pytest.raises(GlareDetError, match="another recipe"):
+        train(tiny_data, model, replace(tc, lr=0.5), tmp_path / "m", resume=True, progress=False)
+
+
+def test_recipes_and_config():
+    with pytest.raises(UnknownNameError):
+        recipe("nope")
+    m, _ = recipe("default", "hsv,contrast")
+    assert m.representations == ("hsv", "contrast")
+    with pytest.raises(UnknownNameError):
+        TrainConfig(loss="focal")
+    tc = TrainConfig(epochs=10)
+    lrs = [lr_at(s, 100, tc) for s in range(100)]
+    assert max(lrs) == pytest.approx(tc.lr) and lrs[-1] < 0.1 * tc.lr
+
+
+def test_tune_decision_picks_best_floor():
+    truth = np.zeros((20, 20), bool)
+    truth[5:10, 5:10] = True
+    prob = np.where(truth, 0.65, 0.0).astype(np.float32)
+    prob[15:, 15:] = 0.45  # a false alarm the floor should remove
+    d, table = tune_decision([prob], [truth])
+    assert d.p_min >= 0.5 and table[str(d.p_min)] == pytest.approx(1.0)
