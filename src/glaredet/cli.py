@@ -346,6 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--out", default=out, help="results folder")
         sp.add_argument("--work", default="runs/cv", help="checkpoints of folds in progress")
         sp.add_argument("--log", default=None, help="append progress lines to this file")
+        sp.add_argument("--threads", type=int, default=None, help="torch CPU threads")
 
     cv = sub.add_parser("cv", help="8-fold cross-validation of one combination")
     _cv_common(cv, "results/cv")

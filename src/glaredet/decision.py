@@ -3,8 +3,11 @@
 The paper thresholds the network output with Otsu's method. Otsu always splits an image
 in two, so on a glare-free frame it still "finds" glare. glaredet keeps Otsu and adds what
 a sensor-check unit needs: a pixel is glare only if its probability is also at least
-``p_min``, and the frame has glare only if the glare area is at least ``min_area`` (a
-fraction of the image); otherwise the mask is emptied.
+``p_min``; a connected region is kept only if at least ``min_saturated`` of its pixels are
+washed out (V = max(R, G, B) >= ``saturation_level``), since glare is light that saturates
+the sensor while a bright sky, a white wall or snow does not; and the frame has glare
+only if the glare area is at least ``min_area`` (a fraction of the image), otherwise the
+mask is emptied.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ __all__ = [
     "feature_mask",
     "otsu_threshold",
     "regions",
+    "saturated_regions",
 ]
 
 
@@ -36,11 +40,16 @@ class DecisionConfig:
         p_min: probability floor in [0, 1].
         min_area: minimum glare fraction of the image for ``has_glare``; below it the mask
             is emptied.
+        saturation_level: V (0..255) from which a pixel counts as washed out.
+        min_saturated: share of a region's pixels that must be washed out for the region to
+            be kept (``otsu+floor`` only, and only when the image is given; 0 disables).
     """
 
     method: str = "otsu+floor"
     p_min: float = 0.5
     min_area: float = 0.002
+    saturation_level: int = 250
+    min_saturated: float = 0.005
 
     def __post_init__(self) -> None:
         if self.method not in ("otsu+floor", "otsu", "fixed"):
@@ -51,6 +60,8 @@ class DecisionConfig:
             raise ValueError(f"p_min must be in [0, 1], got {self.p_min}")
         if not 0.0 <= self.min_area <= 1.0:
             raise ValueError(f"min_area must be in [0, 1], got {self.min_area}")
+        if not 0.0 <= self.min_saturated <= 1.0:
+            raise ValueError(f"min_saturated must be in [0, 1], got {self.min_saturated}")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -171,11 +182,25 @@ def threshold_for(prob: np.ndarray, config: DecisionConfig) -> tuple[float, floa
     return max(t_otsu, config.p_min), t_otsu
 
 
+def saturated_regions(mask: np.ndarray, value: np.ndarray, level: int, share: float) -> np.ndarray:
+    """Keep the connected regions of ``mask`` in which at least ``share`` of the pixels have
+    ``value >= level``: ``(h, w) bool, (h, w) uint8 -> (h, w) bool``."""
+    n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return mask
+    area = np.bincount(labels.ravel(), minlength=n)
+    sat = np.bincount(labels[value >= level], minlength=n)
+    keep = sat >= share * area
+    keep[0] = False
+    return np.asarray(keep[labels])
+
+
 def decide(
     prob: np.ndarray,
     config: DecisionConfig | None = None,
     out_size: tuple[int, int] | None = None,
     with_regions: bool = True,
+    value: np.ndarray | None = None,
 ) -> GlareResult:
     """Turn a probability map into a :class:`GlareResult`.
 
@@ -185,16 +210,29 @@ def decide(
         out_size: ``(width, height)`` to upsample the probabilities to (bilinear) before
             thresholding; the threshold is computed at network resolution.
         with_regions: compute connected regions (skip for speed in evaluation loops).
+        value: ``(h, w) uint8`` V = max(R, G, B) of the image at network resolution, for the
+            washed-out check of ``otsu+floor`` (skipped when None).
     """
     config = config or DecisionConfig()
     p = np.asarray(prob, np.float32)
     t, t_otsu = threshold_for(p, config)
+    keep = None
+    if config.method == "otsu+floor" and value is not None and config.min_saturated > 0:
+        small = (p >= t) & (p > t_otsu)
+        kept = saturated_regions(small, value, config.saturation_level, config.min_saturated)
+        if not np.array_equal(kept, small):
+            # grow by 2 px so that upsampled edges of kept regions are not cut
+            keep = cv2.dilate(kept.astype(np.uint8), np.ones((5, 5), np.uint8))
     if out_size is not None and (p.shape[1], p.shape[0]) != tuple(out_size):
         p = np.asarray(cv2.resize(p, tuple(out_size), interpolation=cv2.INTER_LINEAR), np.float32)
         np.clip(p, 0.0, 1.0, out=p)
+        if keep is not None:
+            keep = cv2.resize(keep, tuple(out_size), interpolation=cv2.INTER_NEAREST)
     mask = p > t if config.method == "otsu" else p >= t
     if config.method == "otsu+floor":
         mask &= p > t_otsu
+    if keep is not None:
+        mask &= keep > 0
     fraction = float(mask.mean()) if mask.size else 0.0
     has = fraction > 0 if config.method == "otsu" else fraction >= max(config.min_area, 1e-12)
     if not has and config.method != "otsu":

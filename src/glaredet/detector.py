@@ -13,7 +13,7 @@ from glaredet.decision import DecisionConfig, GlareResult, decide
 from glaredet.errors import UnknownNameError
 from glaredet.model import ModelConfig
 from glaredet.modelio import ModelFiles, load_network, read_model_files
-from glaredet.preprocess import network_input
+from glaredet.preprocess import network_input, resize_long_side, value_channel
 
 __all__ = ["PRETRAINED", "GlareDetector", "pretrained_dir"]
 
@@ -78,9 +78,12 @@ class GlareDetector:
 
         ``max(h, w)`` is the model's ``input_size`` (see :mod:`glaredet.preprocess`).
         """
+        return self._probability(resize_long_side(image, self.config.input_size))
+
+    def _probability(self, small: np.ndarray) -> np.ndarray:
         import torch
 
-        x = torch.from_numpy(network_input(image, self.config))[None]
+        x = torch.from_numpy(network_input(small, self.config, resize=False))[None]
         with torch.inference_mode():
             logits = self.network(x)
         return torch.sigmoid(logits)[0, 0].numpy().astype(np.float32)
@@ -104,6 +107,13 @@ class GlareDetector:
             ``threshold``, ``regions`` and ``feature_mask(margin)``.
         """
         image = check_rgb_image(image)
-        prob = self.probability(image)
+        small = resize_long_side(image, self.config.input_size)
+        prob = self._probability(small)
         h, w = image.shape[:2]
-        return decide(prob, decision or self.decision, out_size=(w, h), with_regions=with_regions)
+        return decide(
+            prob,
+            decision or self.decision,
+            out_size=(w, h),
+            with_regions=with_regions,
+            value=value_channel(small),
+        )

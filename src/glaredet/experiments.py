@@ -16,6 +16,7 @@ import json
 import os
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +30,7 @@ from glaredet.io import atomic_open
 from glaredet.metrics import counts, scores, summarize
 from glaredet.model import ModelConfig
 from glaredet.modelio import load_network, read_model_files
+from glaredet.preprocess import value_channel
 from glaredet.training import (
     Prepared,
     TrainConfig,
@@ -130,12 +132,15 @@ def run_cv(
     prepared: list[Prepared] | None = None,
     model_override: ModelConfig | None = None,
     train_override: TrainConfig | None = None,
+    threads: int | None = None,
 ) -> dict[str, Any] | None:
     """Cross-validate one representation combination; returns the assembled document
     when every fold is done (else None, after finishing the folds asked for)."""
     model, tcfg = recipe(recipe_name, representations)
     model = model_override or model
     tcfg = train_override or tcfg
+    if threads is not None:
+        tcfg = replace(tcfg, threads=threads)
     combo = combo_name(model.representations)
     out = Path(out_dir)
     parts_dir = out / "parts" / combo
@@ -181,8 +186,10 @@ def run_cv(
         for i, p in zip(test_ids, probs, strict=True):
             t = truths[i]
             size = (t.shape[1], t.shape[0])
+            v = value_channel(by_id[i].image)
             preds = {
-                r: decide(p, d, out_size=size, with_regions=False).mask for r, d in rules.items()
+                r: decide(p, d, out_size=size, with_regions=False, value=v).mask
+                for r, d in rules.items()
             }
             images.append(_image_record(i, k, preds, t))
         part = {

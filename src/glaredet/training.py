@@ -29,7 +29,7 @@ from glaredet.io import atomic_open
 from glaredet.metrics import counts, scores
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import save_model
-from glaredet.preprocess import network_input, resize_long_side
+from glaredet.preprocess import network_input, resize_long_side, value_channel
 
 __all__ = [
     "RECIPES",
@@ -75,7 +75,7 @@ class TrainConfig:
     loss: str = "wce+dice"
     pos_weight: float = 3.0
     dice_weight: float = 1.0
-    negative_crops: float = 0.15
+    negative_crops: float = 0.3
     val_fraction: float = 0.1
     seed: int = 0
     threads: int | None = None
@@ -178,17 +178,23 @@ def _augmenter(crop: int) -> Any:
 def _negative_crop(
     s: Prepared, crop: int, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray] | None:
-    """A crop of ``s`` with no glare pixel (with a margin), or None if none is found quickly."""
+    """A glare-free window of ``s`` (no glare pixel within 4 px), zoomed to ``crop x crop``.
+
+    The window side is 35-100% of ``crop`` (so bright sky, clouds or walls are also seen
+    enlarged, as in a close-up frame); None if no such window is found in a few tries.
+    """
     h, w = s.mask.shape
-    if h < crop // 2 or w < crop // 2:
+    side = int(min(h, w, crop) * rng.uniform(0.35, 1.0))
+    if side < 16:
         return None
     grown = cv2.dilate(s.mask.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
-    ch, cw = min(crop, h), min(crop, w)
-    for _ in range(8):
-        y = int(rng.integers(0, h - ch + 1))
-        x = int(rng.integers(0, w - cw + 1))
-        if not grown[y : y + ch, x : x + cw].any():
-            return s.image[y : y + ch, x : x + cw], s.mask[y : y + ch, x : x + cw]
+    for _ in range(10):
+        y = int(rng.integers(0, h - side + 1))
+        x = int(rng.integers(0, w - side + 1))
+        if not grown[y : y + side, x : x + side].any():
+            win = s.image[y : y + side, x : x + side]
+            zoomed = cv2.resize(win, (crop, crop), interpolation=cv2.INTER_LINEAR)
+            return zoomed, np.zeros((crop, crop), bool)
     return None
 
 
@@ -254,11 +260,14 @@ def predict_probabilities(
 
 
 def _mean_f1(
-    probs: Sequence[np.ndarray], masks: Sequence[np.ndarray], decision: DecisionConfig
+    probs: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    decision: DecisionConfig,
+    values: Sequence[np.ndarray | None],
 ) -> float:
     f1 = [
-        scores(counts(decide(p, decision, with_regions=False).mask, m))["f1"]
-        for p, m in zip(probs, masks, strict=True)
+        scores(counts(decide(p, decision, with_regions=False, value=v).mask, m))["f1"]
+        for p, m, v in zip(probs, masks, values, strict=True)
     ]
     return float(np.mean(f1)) if f1 else 0.0
 
@@ -267,11 +276,18 @@ P_MIN_GRID = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
 
 
 def tune_decision(
-    probs: Sequence[np.ndarray], masks: Sequence[np.ndarray], base: DecisionConfig | None = None
+    probs: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    base: DecisionConfig | None = None,
+    values: Sequence[np.ndarray] | None = None,
 ) -> tuple[DecisionConfig, dict[str, float]]:
-    """Pick ``p_min`` from :data:`P_MIN_GRID` by mean per-image F1 on validation images."""
+    """Pick ``p_min`` from :data:`P_MIN_GRID` by mean per-image F1 on validation images.
+
+    ``values`` are the images' V channels (for the washed-out check), at network scale.
+    """
     base = base or DecisionConfig()
-    table = {str(p): _mean_f1(probs, masks, replace(base, p_min=p)) for p in P_MIN_GRID}
+    vals: Sequence[np.ndarray | None] = values if values is not None else [None] * len(probs)
+    table = {str(p): _mean_f1(probs, masks, replace(base, p_min=p), vals) for p in P_MIN_GRID}
     best = max(P_MIN_GRID, key=lambda p: (table[str(p)], -abs(p - 0.5)))
     return replace(base, p_min=best), table
 
@@ -430,7 +446,16 @@ def train_prepared(
     }
     if resume and ckpt.exists():
         state = _load_checkpoint(ckpt, network, optimizer)
-        if state["train_config"] != train.to_dict() or state["model_config"] != model.to_dict():
+
+        def same(a: dict[str, Any], b: dict[str, Any]) -> bool:  # threads do not change results
+            return {k: v for k, v in a.items() if k != "threads"} == {
+                k: v for k, v in b.items() if k != "threads"
+            }
+
+        if (
+            not same(state["train_config"], train.to_dict())
+            or state["model_config"] != model.to_dict()
+        ):
             raise GlareDetError(f"{ckpt} was made with another recipe; use another --out")
     aug = _augmenter(train.crop)
     say = log or (lambda s: None)
@@ -448,7 +473,9 @@ def train_prepared(
         table: dict[str, float] = {}
         if va:
             probs = predict_probabilities(network, [s.image for s in va], model)
-            decision, table = tune_decision(probs, [s.mask for s in va])
+            decision, table = tune_decision(
+                probs, [s.mask for s in va], values=[value_channel(s.image) for s in va]
+            )
             val_f1 = table[str(decision.p_min)]
         rec = {
             "epoch": epoch + 1,
