@@ -14,3 +14,11 @@ def dataset_dir() -> Path:
     if not (DATASET / "RGB").is_dir():
         pytest.skip(f"real dataset not found at {DATASET} (clone maesfahani/glaredetection there)")
     return DATASET
+
+
+@pytest.fixture(scope="session")
+def real_report(dataset_dir):
+    """The dataset report, computed once per test session (it reads every mask)."""
+    from glaredet.dataset import check_dataset
+
+    return check_dataset(dataset_dir)

@@ -84,8 +84,8 @@ def test_folds_are_a_seeded_partition():
 
 
 # ------------------------------------------------------------- the real dataset
-def test_real_dataset_report(dataset_dir):
-    rep = check_dataset(dataset_dir)
+def test_real_dataset_report(real_report):
+    rep = real_report
     assert len(rep.usable) == 199 and rep.folders == 200
     by_id = {p.id: p for p in rep.problems}
     assert by_id["try_102"].kind == "missing image" and not by_id["try_102"].usable
@@ -113,10 +113,10 @@ def test_real_try_017_mask_resized(dataset_dir):
     assert any(issubclass(w.category, MaskSizeWarning) for w in caught)
 
 
-def test_committed_folds_cover_every_pair_once(dataset_dir):
+def test_committed_folds_cover_every_pair_once(real_report):
     folds = load_folds(FOLDS)
     assert len(folds) == 8
     flat = [x for f in folds for x in f]
     assert len(flat) == len(set(flat)) == 199
-    assert set(flat) == set(check_dataset(dataset_dir).usable)
+    assert set(flat) == set(real_report.usable)
     assert folds == make_folds(flat, k=8, seed=json.loads(FOLDS.read_text())["seed"])

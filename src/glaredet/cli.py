@@ -393,6 +393,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         _err("interrupted")
         return 130
+    except Exception as exc:  # a bug: still one line, with what to report
+        _err(f"unexpected {type(exc).__name__}: {exc} (please report this with the command)")
+        return 1
 
 
 if __name__ == "__main__":

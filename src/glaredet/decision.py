@@ -47,7 +47,7 @@ class DecisionConfig:
 
     method: str = "otsu+floor"
     p_min: float = 0.5
-    min_area: float = 0.002
+    min_area: float = 0.01
     saturation_level: int = 250
     min_saturated: float = 0.005
 

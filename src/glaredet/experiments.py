@@ -23,18 +23,17 @@ from typing import Any
 import numpy as np
 
 from glaredet import representations as reps
+from glaredet import selection
 from glaredet.dataset import find_samples, load_folds, load_sample
-from glaredet.decision import DecisionConfig, decide, otsu_threshold
+from glaredet.decision import DecisionConfig, otsu_threshold
 from glaredet.errors import DatasetError
 from glaredet.io import atomic_open
 from glaredet.metrics import counts, scores, summarize
 from glaredet.model import ModelConfig
-from glaredet.modelio import load_network, read_model_files
-from glaredet.preprocess import value_channel
+from glaredet.modelio import read_model_files
 from glaredet.training import (
     Prepared,
     TrainConfig,
-    predict_probabilities,
     prepare,
     recipe,
     train_prepared,
@@ -108,17 +107,6 @@ def _assemble(
     return doc
 
 
-def _test_masks(samples_by_id: dict[str, Any], ids: Sequence[str]) -> dict[str, np.ndarray]:
-    import warnings
-
-    out = {}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        for i in ids:
-            out[i] = load_sample(samples_by_id[i])[1]
-    return out
-
-
 def run_cv(
     data_dir: str | os.PathLike[str],
     representations: Sequence[str] | str,
@@ -174,24 +162,8 @@ def run_cv(
         files = read_model_files(res.out_dir)
         val_ids = set(files.training.get("val_ids", []))
         assert not val_ids & set(test_ids), "a test image was used for validation"
-        net = load_network(files)
-        probs = predict_probabilities(net, [by_id[i].image for i in test_ids], model)
-        truths = _test_masks(samples, test_ids)
-        rules = {
-            "default": files.decision,
-            "otsu": DecisionConfig("otsu"),
-            "fixed_0.5": DecisionConfig("fixed", p_min=0.5, min_area=0.0),
-        }
-        images = []
-        for i, p in zip(test_ids, probs, strict=True):
-            t = truths[i]
-            size = (t.shape[1], t.shape[0])
-            v = value_channel(by_id[i].image)
-            preds = {
-                r: decide(p, d, out_size=size, with_regions=False, value=v).mask
-                for r, d in rules.items()
-            }
-            images.append(_image_record(i, k, preds, t))
+        items = selection.collect(samples, [test_ids], [res.out_dir], progress=progress)
+        images, fa, n = selection.evaluate(items, None)
         part = {
             "fold": k,
             "test_ids": test_ids,
@@ -203,23 +175,72 @@ def run_cv(
         }
         _write_json(parts_dir / f"fold_{k}.json", part)
         f1 = float(np.mean([r["f1"] for r in images]))
-        say(f"{combo} fold {k} done: mean F1 {f1:.4f} ({part['seconds']} s)")
+        say(f"{combo} fold {k} done: mean F1 {f1:.4f}, false alarms {fa}/{n} ({part['seconds']} s)")
     done = sorted(parts_dir.glob("fold_*.json")) if parts_dir.exists() else []
     if len(done) < len(folds):
         return None
     parts = [json.loads(p.read_text()) for p in done]
+    fold_dirs = [Path(work_dir) / recipe_name / combo / f"fold_{k}" for k in range(len(folds))]
+    say(f"{combo}: all folds trained; scoring out of fold and choosing the decision's gate")
+    items = selection.collect(samples, folds, fold_dirs, progress=progress)
     meta = {
         "recipe_name": recipe_name,
         "model": model.to_dict(),
         "train": tcfg.to_dict(),
         "protocol": PROTOCOL,
-        "decisions": {
-            "default": "otsu+floor; p_min tuned on validation images of the training folds",
-            "otsu": "plain Otsu (the paper's)",
-            "fixed_0.5": "probability >= 0.5",
-        },
+        "decisions": DECISIONS,
     }
-    return _assemble(out, combo, parts, meta)
+    return _assemble_cv(out, combo, parts, items, meta)
+
+
+DECISIONS = {
+    "default": "otsu+floor + washed-out check; p_min tuned on validation images of the "
+    "training folds, min_area and min_saturated chosen by nested CV (<= 5% false alarms)",
+    "floor_only": "otsu+floor, p_min as default, min_area 0.002, no washed-out check",
+    "otsu": "plain Otsu (the paper's)",
+    "fixed_0.5": "probability >= 0.5",
+}
+
+
+def _assemble_cv(
+    out: Path, combo: str, parts: list[dict[str, Any]], items: list[Any], meta: dict[str, Any]
+) -> dict[str, Any]:
+    cache: selection.Cache = {}
+    default, gates, fa, n = selection.nested(items, cache)
+    others = {
+        "floor_only": selection.evaluate(items, (0.002, 0.0)),
+        "otsu": selection.evaluate(items, DecisionConfig("otsu")),
+        "fixed_0.5": selection.evaluate(items, DecisionConfig("fixed", p_min=0.5, min_area=0.0)),
+    }
+    by_rule = {r: {x["id"]: x for x in recs} for r, (recs, _, _) in others.items()}
+    keep = ("precision", "recall", "f1", "accuracy", "iou", "tp", "fp", "fn", "tn", "false_alarms")
+    images = []
+    for rec in default:
+        images.append({**rec, **{r: {k: by_rule[r][rec["id"]][k] for k in keep} for r in others}})
+    gate_all, table = selection.choose_gate(items, cache)
+    false_alarms = {
+        "default": fa / n if n else 0.0,
+        **{r: (a / m if m else 0.0) for r, (_, a, m) in others.items()},
+    }
+    doc = {
+        **meta,
+        "combo": combo,
+        "folds": [
+            {k: v for k, v in p.items() if k != "images"}
+            for p in sorted(parts, key=lambda p: p["fold"])
+        ],
+        "gate": {
+            "nested_per_fold": {str(k): list(v) for k, v in gates.items()},
+            "chosen_on_all_folds": list(gate_all),
+            "table_all_folds": table,
+        },
+        "glare_free_crops": n,
+        "false_alarm_rate": false_alarms,
+        "summary": {"default": summarize(images), **{r: summarize(images, key=r) for r in others}},
+        "images": images,
+    }
+    _write_json(out / f"{combo}.json", doc)
+    return doc
 
 
 def baseline_mask(image: np.ndarray, name: str) -> np.ndarray:

@@ -23,6 +23,7 @@ __all__ = [
 
 PAPER_NAMES = {"RGB": "rgb", "HSV": "hsv", "C": "contrast", "G": "photometric"}
 METRICS = ("precision", "recall", "f1", "accuracy")
+RULES = ("default", "floor_only", "otsu", "fixed_0.5")
 
 
 def paper_combo(label: str) -> str:
@@ -57,7 +58,7 @@ def load_results(results_dir: str | os.PathLike[str]) -> dict[str, dict[str, Any
         if "images" not in doc:
             continue
         doc["summary"] = {"default": summarize(doc["images"])}
-        for rule in ("otsu", "fixed_0.5"):
+        for rule in RULES[1:]:
             if doc["images"] and rule in doc["images"][0]:
                 doc["summary"][rule] = summarize(doc["images"], key=rule)
         out[doc.get("combo", f.stem)] = doc
@@ -105,20 +106,26 @@ def markdown_table(
 
 
 def decision_table(results: dict[str, dict[str, Any]]) -> str:
-    """Per-image mean F1 / precision / recall under each decision rule, per combination."""
-    rules = ("default", "otsu", "fixed_0.5")
+    """Per-image mean F1 (precision / recall) and the false-alarm rate on glare-free crops
+    under each decision rule, per combination."""
     lines = [
-        "| combination | " + " | ".join(f"{r} F1 (P / R)" for r in rules) + " |",
-        "|" + "---|" * (1 + len(rules)),
+        "| combination | " + " | ".join(f"{r}: F1 (P / R), false alarms" for r in RULES) + " |",
+        "|" + "---|" * (1 + len(RULES)),
     ]
     for combo in sorted(results, key=_order):
-        s = results[combo]["summary"]
+        doc = results[combo]
+        s = doc["summary"]
         if "otsu" not in s:
             continue
+        fa = doc.get("false_alarm_rate", {})
         cells = [f"`{combo}`"]
-        for r in rules:
+        for r in RULES:
             x = s.get(r)
-            cells.append(f"{x['f1']:.4f} ({x['precision']:.3f} / {x['recall']:.3f})" if x else "—")
+            if x is None:
+                cells.append("—")
+                continue
+            rate = f", {fa[r]:.1%}" if r in fa else ""
+            cells.append(f"{x['f1']:.4f} ({x['precision']:.3f} / {x['recall']:.3f}){rate}")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -199,7 +206,9 @@ def write_report(
             f"## `{d}`\n",
             markdown_table(res, paper),
             "",
-            "Decision rules (the project's Otsu + floor, plain Otsu, fixed 0.5):\n",
+            "Decision rules (default: Otsu + floor + washed-out check; floor_only: without the "
+            "washed-out check; otsu: the paper's plain Otsu; fixed_0.5), with the false-alarm "
+            "rate on glare-free crops of the test images:\n",
             decision_table(res),
             "",
         ]

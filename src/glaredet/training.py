@@ -425,6 +425,7 @@ def train_prepared(
         raise DatasetError(f"need at least 2 training images, got {len(data)}")
     if train.threads:
         torch.set_num_threads(train.threads)
+        cv2.setNumThreads(train.threads)
     by_id = {d.id: d for d in data}
     train_ids, val_ids = _split(list(by_id), train.val_fraction, train.seed)
     tr = [by_id[i] for i in train_ids]
@@ -546,5 +547,5 @@ def train(
         resume=resume,
         progress=progress,
         log=log,
-        extra_info={"dataset": str(data_dir), "images": len(data)},
+        extra_info={"images": len(data), **(extra or {})},
     )
