@@ -33,5 +33,5 @@ def test_washed_out_gate_removes_bright_non_glare():
 def test_nested_uses_other_folds_only():
     items = [_item(i, i % 2, False) for i in range(6)]
     recs, gates, fa, n = nested(items)
-    assert sorted(gates) == [0, 1] and len(recs) == 6 and fa == 0
+    assert sorted(gates) == [0, 1] and len(recs) == 6 and fa == 0 and n == 6
     assert {r["id"] for r in recs} == {f"s{i}" for i in range(6)}

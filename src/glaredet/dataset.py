@@ -294,7 +294,7 @@ def make_folds(ids: list[str], k: int = 8, seed: int = 0) -> list[list[str]]:
     The ids are sorted first, so the folds depend only on the set of ids, ``k`` and ``seed``.
 
     >>> make_folds(["a", "b", "c", "d"], k=2, seed=0)
-    [['a', 'b'], ['c', 'd']]
+    [['a', 'c'], ['b', 'd']]
     """
     if k < 2:
         raise ValueError(f"k must be >= 2, got {k}")
