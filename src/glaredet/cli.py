@@ -193,6 +193,7 @@ def _cmd_cv(args: argparse.Namespace) -> int:
         args.work,
         only_folds=folds,
         log=log,
+        threads=args.threads,
     )
     _print_cv(doc, args.representations)
     return 0
@@ -237,6 +238,7 @@ def _cmd_ablation(args: argparse.Namespace) -> int:
             args.work,
             log=log,
             prepared=prepared,
+            threads=args.threads,
         )
         _print_cv(doc, combo_name(c))
     return 0

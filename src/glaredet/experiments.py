@@ -82,6 +82,14 @@ def _image_record(
     return rec
 
 
+def _fold_summaries(parts: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Each fold's record without its per-image list, in fold order."""
+    return [
+        {k: v for k, v in p.items() if k != "images"}
+        for p in sorted(parts, key=lambda p: p["fold"])
+    ]
+
+
 def _assemble(
     out: Path, combo: str, parts: list[dict[str, Any]], meta: dict[str, Any]
 ) -> dict[str, Any]:
@@ -89,10 +97,7 @@ def _assemble(
     doc = {
         **meta,
         "combo": combo,
-        "folds": [
-            {k: v for k, v in p.items() if k != "images"}
-            for p in sorted(parts, key=lambda p: p["fold"])
-        ],
+        "folds": _fold_summaries(parts),
         "summary": {
             "default": summarize(images),
             **{
@@ -225,10 +230,7 @@ def _assemble_cv(
     doc = {
         **meta,
         "combo": combo,
-        "folds": [
-            {k: v for k, v in p.items() if k != "images"}
-            for p in sorted(parts, key=lambda p: p["fold"])
-        ],
+        "folds": _fold_summaries(parts),
         "gate": {
             "nested_per_fold": {str(k): list(v) for k, v in gates.items()},
             "chosen_on_all_folds": list(gate_all),
