@@ -253,7 +253,7 @@ def baseline_mask(image: np.ndarray, name: str) -> np.ndarray:
     - ``baseline-v240``: V = max(R, G, B) >= 240.
     """
     if name == "baseline-v240":
-        return np.asarray(image.max(axis=2) >= 240)
+        return np.asarray(reps.value_channel(image) >= 240)
     if name == "baseline-photometric-otsu":
         g = reps.photometric(image).mean(axis=2)
         return np.asarray(g > otsu_threshold(g))

@@ -17,6 +17,7 @@ import numpy as np
 from glaredet import representations as reps
 from glaredet.checks import check_rgb_image
 from glaredet.model import ModelConfig
+from glaredet.representations import value_channel
 
 __all__ = ["network_input", "resize_long_side", "scaled_size", "value_channel"]
 
@@ -47,9 +48,3 @@ def network_input(image: np.ndarray, config: ModelConfig, resize: bool = True) -
     small = resize_long_side(image, config.input_size) if resize else check_rgb_image(image)
     maps = reps.compute(small, config.representations, window=config.window)
     return np.ascontiguousarray(maps.transpose(2, 0, 1))
-
-
-def value_channel(image: np.ndarray) -> np.ndarray:
-    """V = max(R, G, B): ``(H, W, 3) uint8 -> (H, W) uint8``."""
-    image = check_rgb_image(image)
-    return np.asarray(cv2.max(cv2.max(image[..., 0], image[..., 1]), image[..., 2]))

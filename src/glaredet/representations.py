@@ -32,6 +32,7 @@ __all__ = [
     "luminance",
     "photometric",
     "rgb",
+    "value_channel",
 ]
 
 NAMES: tuple[str, ...] = ("rgb", "hsv", "contrast", "photometric")
@@ -82,15 +83,19 @@ def hsv(image: np.ndarray) -> np.ndarray:
     return out
 
 
+def value_channel(image: np.ndarray) -> np.ndarray:
+    """V = max(R, G, B): ``(H, W, 3) uint8 -> (H, W) uint8``."""
+    image = check_rgb_image(image)
+    # cv2.max is ~20x faster than image.max(axis=2)
+    return np.asarray(cv2.max(cv2.max(image[..., 0], image[..., 1]), image[..., 2]))
+
+
 def luminance(image: np.ndarray) -> np.ndarray:
     """Paper eq. 2: ``L = (0.02874 * V) ** 2.2``, V = max(R, G, B) in 0..255.
 
     ``(H, W, 3) uint8 -> (H, W) float64`` in [0, ~80.2].
     """
-    image = check_rgb_image(image)
-    # cv2.max and cv2.LUT are ~20x faster than image.max(axis=2) and fancy indexing
-    v = cv2.max(cv2.max(image[..., 0], image[..., 1]), image[..., 2])
-    return cv2.LUT(v, _LUMINANCE_LUT)
+    return np.asarray(cv2.LUT(value_channel(image), _LUMINANCE_LUT))
 
 
 def contrast_raw(image: np.ndarray, window: int = DEFAULT_WINDOW, stride: int = 1) -> np.ndarray:
