@@ -8,7 +8,6 @@ from __future__ import annotations
 import glob
 import hashlib
 import json
-import os
 import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -126,7 +125,3 @@ def run_jobs(
             jsonl.flush()
         bar.set_postfix(failed=failed)
     return ok, failed
-
-
-def default_threads() -> int:
-    return max(1, os.cpu_count() or 1)
