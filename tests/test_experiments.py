@@ -151,3 +151,29 @@ def test_baselines(setup, tmp_path):
     assert ex.baseline_mask(img, "baseline-photometric-otsu").shape == (4, 4)
     with pytest.raises(ValueError):
         ex.baseline_mask(img, "nope")
+
+
+def test_results_of_another_recipe_are_not_reused(setup):
+    root, data = setup
+    ex.run_cv(
+        data,
+        "rgb",
+        "tiny",
+        root / "folds.json",
+        root / "results",
+        root / "work",
+        progress=False,
+        train_override=_tiny_train(),
+    )
+    other = replace(_tiny_train(), lr=0.123)
+    with pytest.raises(ex.GlareDetError, match="another recipe"):
+        ex.run_cv(
+            data,
+            "rgb",
+            "tiny",
+            root / "folds.json",
+            root / "results",
+            root / "work",
+            progress=False,
+            train_override=other,
+        )

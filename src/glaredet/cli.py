@@ -212,7 +212,7 @@ def _print_cv(doc: dict[str, Any] | None, combo: object) -> None:
 
 def _cmd_ablation(args: argparse.Namespace) -> int:
     from glaredet.dataset import find_samples
-    from glaredet.experiments import ALL_COMBOS, combo_name, run_cv
+    from glaredet.experiments import ALL_COMBOS, check_same_recipe, combo_name, recipe_doc, run_cv
     from glaredet.training import prepare, recipe
 
     log = _logger(args.log, echo=True)
@@ -223,7 +223,9 @@ def _cmd_ablation(args: argparse.Namespace) -> int:
     model, _ = recipe(args.recipe)
     prepared = None
     for c in combos:
-        if (Path(args.out) / f"{combo_name(c)}.json").exists():
+        done = Path(args.out) / f"{combo_name(c)}.json"
+        if done.exists():
+            check_same_recipe(done, recipe_doc(args.recipe, c))  # another recipe's: an error
             log(f"{combo_name(c)}: done, skipped")
             continue
         if prepared is None:

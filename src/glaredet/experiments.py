@@ -26,7 +26,7 @@ from glaredet import representations as reps
 from glaredet import selection
 from glaredet.dataset import find_samples, load_folds, load_sample
 from glaredet.decision import DecisionConfig, otsu_threshold
-from glaredet.errors import DatasetError
+from glaredet.errors import DatasetError, GlareDetError
 from glaredet.io import atomic_open
 from glaredet.metrics import counts, scores, summarize
 from glaredet.model import ModelConfig
@@ -42,7 +42,9 @@ from glaredet.training import (
 __all__ = [
     "ALL_COMBOS",
     "BASELINES",
+    "check_same_recipe",
     "combo_name",
+    "recipe_doc",
     "run_baseline",
     "run_cv",
 ]
@@ -144,6 +146,10 @@ def run_cv(
     if missing:
         raise DatasetError(f"{data_dir}: fold ids without a complete pair: {missing[:5]}")
     todo = [k for k in range(len(folds)) if only_folds is None or k in only_folds]
+    identity = {"model": model.to_dict(), "train": _recipe_key(tcfg)}
+    check_same_recipe(out / f"{combo}.json", identity)
+    for stored in sorted(parts_dir.glob("fold_*.json")) if parts_dir.exists() else []:
+        check_same_recipe(stored, identity)
     pending = [k for k in todo if not (parts_dir / f"fold_{k}.json").exists()]
     if pending and prepared is None:
         ids = sorted(set().union(*folds))
@@ -171,6 +177,7 @@ def run_cv(
         images, fa, n = selection.evaluate(items, None)
         part = {
             "fold": k,
+            "recipe": identity,
             "test_ids": test_ids,
             "best_epoch": res.best_epoch,
             "val_f1": res.best_val_f1,
@@ -196,6 +203,34 @@ def run_cv(
         "decisions": DECISIONS,
     }
     return _assemble_cv(out, combo, parts, items, meta)
+
+
+def _recipe_key(tcfg: TrainConfig) -> dict[str, Any]:
+    """The training config without what does not change results (threads)."""
+    return {k: v for k, v in tcfg.to_dict().items() if k != "threads"}
+
+
+def recipe_doc(recipe_name: str, representations: Sequence[str] | str) -> dict[str, Any]:
+    """What identifies a recipe's results: the model config and the training config."""
+    model, tcfg = recipe(recipe_name, representations)
+    return {"model": model.to_dict(), "train": _recipe_key(tcfg)}
+
+
+def check_same_recipe(path: Path, recipe_doc: dict[str, Any]) -> None:
+    """Refuse to reuse stored results made with another recipe (older parts without a
+    recorded recipe are taken as they are)."""
+    if not path.exists():
+        return
+    doc = json.loads(path.read_text())
+    stored = doc.get("recipe") or (
+        {"model": doc["model"], "train": {k: v for k, v in doc["train"].items() if k != "threads"}}
+        if "model" in doc and "train" in doc
+        else None
+    )
+    if stored is not None and stored != recipe_doc:
+        raise GlareDetError(
+            f"{path} was made with another recipe; use another --out or remove it to redo it"
+        )
 
 
 DECISIONS = {
