@@ -38,9 +38,24 @@ def _tiny_train():
     return replace(RECIPES["tiny"][1], threads=1)
 
 
+def _run_tiny_cv(root, data, train, **kw):
+    """The tiny CV of these tests: results in root/results, checkpoints in root/work."""
+    return ex.run_cv(
+        data,
+        "rgb",
+        "tiny",
+        root / "folds.json",
+        root / "results",
+        root / "work",
+        progress=False,
+        train_override=train,
+        **kw,
+    )
+
+
 def test_cv_end_to_end_resume_and_no_leak(setup, monkeypatch):
     root, data = setup
-    out, work = root / "results", root / "work"
+    out = root / "results"
     seen_train: list[set[str]] = []
     real_train = ex.train_prepared
 
@@ -50,31 +65,9 @@ def test_cv_end_to_end_resume_and_no_leak(setup, monkeypatch):
 
     monkeypatch.setattr(ex, "train_prepared", spy)
     # only fold 0 first: nothing assembled yet
-    assert (
-        ex.run_cv(
-            data,
-            "rgb",
-            "tiny",
-            root / "folds.json",
-            out,
-            work,
-            only_folds=[0],
-            progress=False,
-            train_override=_tiny_train(),
-        )
-        is None
-    )
+    assert _run_tiny_cv(root, data, only_folds=[0], train=_tiny_train()) is None
     assert (out / "parts" / "rgb" / "fold_0.json").exists()
-    doc = ex.run_cv(
-        data,
-        "rgb",
-        "tiny",
-        root / "folds.json",
-        out,
-        work,
-        progress=False,
-        train_override=_tiny_train(),
-    )
+    doc = _run_tiny_cv(root, data, train=_tiny_train())
     assert len(seen_train) == 2  # fold 0 was not redone
     folds = json.loads((root / "folds.json").read_text())["folds"]
     for k, ids in enumerate(seen_train):
@@ -94,32 +87,14 @@ def test_cv_end_to_end_resume_and_no_leak(setup, monkeypatch):
         "fixed_0.5",
     } <= set(rec)
     # a third run does nothing new
-    ex.run_cv(
-        data,
-        "rgb",
-        "tiny",
-        root / "folds.json",
-        out,
-        work,
-        progress=False,
-        train_override=_tiny_train(),
-    )
+    _run_tiny_cv(root, data, train=_tiny_train())
     assert len(seen_train) == 2
 
 
 def test_report_reproduces_summary(setup, tmp_path):
     root, data = setup
     # runs the CV if the test above has not (finished folds are reused, not redone)
-    ex.run_cv(
-        data,
-        "rgb",
-        "tiny",
-        root / "folds.json",
-        root / "results",
-        root / "work",
-        progress=False,
-        train_override=_tiny_train(),
-    )
+    _run_tiny_cv(root, data, train=_tiny_train())
     res = load_results(root / "results")
     doc = json.loads((root / "results" / "rgb.json").read_text())
     s = summarize(doc["images"])
@@ -155,25 +130,7 @@ def test_baselines(setup, tmp_path):
 
 def test_results_of_another_recipe_are_not_reused(setup):
     root, data = setup
-    ex.run_cv(
-        data,
-        "rgb",
-        "tiny",
-        root / "folds.json",
-        root / "results",
-        root / "work",
-        progress=False,
-        train_override=_tiny_train(),
-    )
+    _run_tiny_cv(root, data, train=_tiny_train())
     other = replace(_tiny_train(), lr=0.123)
     with pytest.raises(ex.GlareDetError, match="another recipe"):
-        ex.run_cv(
-            data,
-            "rgb",
-            "tiny",
-            root / "folds.json",
-            root / "results",
-            root / "work",
-            progress=False,
-            train_override=other,
-        )
+        _run_tiny_cv(root, data, train=other)
