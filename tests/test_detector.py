@@ -74,7 +74,7 @@ def test_shipped_config_records_the_recipe():
     assert t["images"] == 199 and t["recipe_name"] == "default"
     assert {"method", "p_min", "min_area"} <= set(cfg["decision"])
     size = sum(p.stat().st_size for p in pretrained_dir().iterdir())
-    assert size < 5_000_000
+    assert size < 8_000_000  # weights twice: safetensors (torch) and ONNX
 
 
 def test_shipped_golden(shipped):

@@ -1,6 +1,7 @@
 """Detection over many files: expand inputs, name outputs, write them, report failures.
 
-Used by ``glaredet detect``; a bad input never stops the others.
+Used by ``glaredet detect``; a bad input never stops the others. Decoding and writing
+overlap with inference in a small thread pool.
 """
 
 from __future__ import annotations
@@ -9,17 +10,24 @@ import glob
 import hashlib
 import json
 import sys
-from collections.abc import Iterator
+from collections import deque
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, TypeVar
 
+import numpy as np
+
+from glaredet.decision import GlareResult
 from glaredet.detector import GlareDetector
 from glaredet.errors import GlareDetError, ImageReadError
 from glaredet.io import IMAGE_EXTENSIONS, read_image, write_image
 from glaredet.visualize import overlay
 
 __all__ = ["Job", "expand_inputs", "plan_jobs", "run_jobs"]
+
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -84,14 +92,28 @@ def plan_jobs(inputs: list[str], out_dir: Path, with_overlay: bool) -> list[Job]
     return jobs
 
 
-def _record(job: Job, detector: GlareDetector) -> dict[str, Any]:
-    image = read_image(job.path)
-    result = detector.detect(image)
-    mask = result.mask.astype("uint8") * 255
-    write_image(job.mask_out, mask)
+def _read(job: Job) -> np.ndarray:
+    if job.error is not None:
+        raise _Skip(job.error)
+    return read_image(job.path)
+
+
+def _write(job: Job, image: np.ndarray, result: GlareResult) -> dict[str, Any]:
+    write_image(job.mask_out, result.mask.astype("uint8") * 255)
     if job.overlay_out is not None:
         write_image(job.overlay_out, overlay(image, result.mask))
     return {"path": str(job.path), **result.to_dict()}
+
+
+class _Skip(Exception):
+    """An input that was known bad before reading (missing file, empty folder)."""
+
+
+def _error_message(exc: BaseException) -> str:
+    return exc.reason if isinstance(exc, ImageReadError) else str(exc)
+
+
+_EXPECTED = (_Skip, ImageReadError, GlareDetError, ValueError, OSError)
 
 
 def run_jobs(
@@ -99,21 +121,21 @@ def run_jobs(
     detector: GlareDetector,
     jsonl: IO[str] | None = None,
     progress: bool = False,
+    workers: int = 2,
 ) -> tuple[int, int]:
-    """Run every job; write one JSON line per input; returns ``(ok, failed)``."""
+    """Run every job; write one JSON line per input, in input order; returns ``(ok, failed)``.
+
+    Decoding runs ``workers`` images ahead and writing runs behind, in a pool of threads,
+    while the detector works on the current image (OpenCV and Pillow release the GIL), so
+    a folder goes at the detector's pace. ``workers=0`` does everything in this thread.
+    """
     from tqdm import tqdm
 
     ok = failed = 0
-    bar = tqdm(jobs, desc="detecting", unit="img", disable=not progress, file=sys.stderr)
-    for job in bar:
-        if job.error is not None:
-            rec: dict[str, Any] = {"path": str(job.path), "error": job.error}
-        else:
-            try:
-                rec = _record(job, detector)
-            except (ImageReadError, GlareDetError, ValueError, OSError) as exc:
-                msg = exc.reason if isinstance(exc, ImageReadError) else str(exc)
-                rec = {"path": str(job.path), "error": msg}
+    bar = tqdm(total=len(jobs), desc="detecting", unit="img", disable=not progress, file=sys.stderr)
+
+    def emit(rec: dict[str, Any]) -> None:
+        nonlocal ok, failed
         if "error" in rec:
             failed += 1
             bar.clear()
@@ -123,5 +145,49 @@ def run_jobs(
         if jsonl is not None:
             jsonl.write(json.dumps(rec) + "\n")
             jsonl.flush()
+        bar.update(1)
         bar.set_postfix(failed=failed)
+
+    def outcome(job: Job, fut: Future[dict[str, Any]]) -> dict[str, Any]:
+        try:
+            return fut.result()
+        except _EXPECTED as exc:
+            return {"path": str(job.path), "error": _error_message(exc)}
+
+    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        run = pool.submit if workers > 0 else _now
+        reads: deque[Future[np.ndarray]] = deque()
+        writes: deque[tuple[Job, Future[dict[str, Any]]]] = deque()
+        ahead = max(1, workers)
+        for i, job in enumerate(jobs):
+            while len(reads) <= ahead and i + len(reads) < len(jobs):
+                reads.append(run(_read, jobs[i + len(reads)]))
+            fut = reads.popleft()
+            try:
+                image = fut.result()
+                result = detector.detect(image)
+                writes.append((job, run(_write, job, image, result)))
+            except _EXPECTED as exc:
+                writes.append((job, _failed(exc)))
+            while writes and writes[0][1].done():
+                emit(outcome(*writes.popleft()))
+        while writes:
+            emit(outcome(*writes.popleft()))
+    bar.close()
     return ok, failed
+
+
+def _now(fn: Callable[..., T], *args: Any) -> Future[T]:
+    """Run ``fn`` at once and wrap its outcome in a finished future (no worker threads)."""
+    fut: Future[T] = Future()
+    try:
+        fut.set_result(fn(*args))
+    except BaseException as exc:
+        fut.set_exception(exc)
+    return fut
+
+
+def _failed(exc: BaseException) -> Future[Any]:
+    fut: Future[Any] = Future()
+    fut.set_exception(exc)
+    return fut

@@ -82,8 +82,19 @@ def _cmd_represent(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------- demo
+def _detector(args: argparse.Namespace) -> Any:
+    """The detector of ``--model`` (a shipped name or a directory/.onnx), ``--backend``,
+    ``--threads``."""
+    from glaredet.detector import PRETRAINED, GlareDetector
+
+    model = args.model or "default"
+    kw = {"backend": args.backend, "threads": args.threads}
+    if model in PRETRAINED and not Path(model).exists():
+        return GlareDetector.from_pretrained(model, **kw)
+    return GlareDetector.load(model, **kw)
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from glaredet.detector import GlareDetector
     from glaredet.io import read_image, write_image
     from glaredet.synthetic import example_scene
     from glaredet.visualize import overlay, representation_panel
@@ -95,7 +106,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     else:
         image, _ = example_scene()
         stem = "example"
-    detector = GlareDetector.load(args.model) if args.model else GlareDetector.from_pretrained()
+    detector = _detector(args)
     result = detector.detect(image)
     if not args.image:
         write_image(out / f"{stem}.png", image)
@@ -114,9 +125,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------- detect
 def _cmd_detect(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
     from glaredet.batch import plan_jobs, run_jobs
-    from glaredet.decision import DecisionConfig
-    from glaredet.detector import GlareDetector
     from glaredet.io import atomic_open
 
     out = Path(args.out)
@@ -125,24 +136,37 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     if args.jsonl and args.jsonl != "-":
         outputs.append(Path(args.jsonl))
     _refuse_existing(outputs, args.force)
-    detector = GlareDetector.load(args.model) if args.model else GlareDetector.from_pretrained()
-    if args.p_min is not None or args.min_area is not None:
-        d = detector.decision
-        detector.decision = DecisionConfig(
-            d.method,
-            d.p_min if args.p_min is None else args.p_min,
-            d.min_area if args.min_area is None else args.min_area,
-        )
+    detector = _detector(args)
+    if args.p_min is not None:
+        detector.decision = replace(detector.decision, p_min=args.p_min)
+    if args.min_area is not None:
+        detector.decision = replace(detector.decision, min_area=args.min_area)
     progress = sys.stderr.isatty() and len(jobs) > 1
     if args.jsonl == "-":
-        ok, failed = run_jobs(jobs, detector, sys.stdout, progress)
+        ok, failed = run_jobs(jobs, detector, sys.stdout, progress, args.workers)
     elif args.jsonl:
         with atomic_open(args.jsonl, "w") as fh:
-            ok, failed = run_jobs(jobs, detector, fh, progress)
+            ok, failed = run_jobs(jobs, detector, fh, progress, args.workers)
     else:
-        ok, failed = run_jobs(jobs, detector, None, progress)
+        ok, failed = run_jobs(jobs, detector, None, progress, args.workers)
     print(f"{ok} image(s) done, {failed} failed; outputs in {out}/", file=sys.stderr)
     return 1 if failed else 0
+
+
+# ---------------------------------------------------------------- export
+def _cmd_export(args: argparse.Namespace) -> int:
+    from glaredet.io import read_image
+    from glaredet.onnxexport import export_onnx
+
+    out = Path(args.onnx) if args.onnx else Path(args.model) / "model.onnx"
+    _refuse_existing([out], args.force)
+    images = [read_image(p) for p in args.check_image]
+    rep = export_onnx(args.model, out, images=images)
+    print(
+        f"wrote {rep.path} ({rep.bytes / 1e6:.1f} MB); onnxruntime matches torch on "
+        f"{rep.checks} inputs, max abs difference {rep.max_abs_diff:.1e}"
+    )
+    return 0
 
 
 # ---------------------------------------------------------------- train
@@ -276,6 +300,21 @@ def _logger(path: str | None, echo: bool = False) -> Callable[[str], None]:
     return log
 
 
+def _model_args(sp: argparse.ArgumentParser) -> None:
+    sp.add_argument(
+        "--model",
+        default=None,
+        help="shipped model name (default, fast), model directory or .onnx file",
+    )
+    sp.add_argument(
+        "--backend",
+        default="auto",
+        choices=["auto", "torch", "onnxruntime"],
+        help="inference backend (auto: onnxruntime when installed)",
+    )
+    sp.add_argument("--threads", type=int, default=None, help="CPU threads for inference")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from glaredet import __version__
 
@@ -307,7 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     demo = sub.add_parser("demo", help="detect glare in the built-in example scene (or --image)")
     demo.add_argument("--image", default=None)
-    demo.add_argument("--model", default=None, help="model directory (default: shipped)")
+    _model_args(demo)
     demo.add_argument("--out", default="demo_out")
     demo.set_defaults(func=_cmd_demo)
 
@@ -316,7 +355,10 @@ def build_parser() -> argparse.ArgumentParser:
     det.add_argument("--out", required=True, help="output folder for <stem>_mask.png")
     det.add_argument("--overlay", action="store_true", help="also write <stem>_overlay.jpg")
     det.add_argument("--jsonl", default=None, help="one JSON object per input (- for stdout)")
-    det.add_argument("--model", default=None, help="model directory (default: shipped)")
+    _model_args(det)
+    det.add_argument(
+        "--workers", type=int, default=2, help="threads decoding and writing images (0: none)"
+    )
     det.add_argument("--p-min", type=float, default=None, help="override the probability floor")
     det.add_argument(
         "--min-area",
@@ -327,6 +369,18 @@ def build_parser() -> argparse.ArgumentParser:
     det.add_argument("--force", action="store_true", help="replace existing outputs")
     det.set_defaults(func=_cmd_detect)
 
+    ex = sub.add_parser("export", help="export a model to ONNX, checked against torch")
+    ex.add_argument("model", help="model directory (config.json + model.safetensors)")
+    ex.add_argument("--onnx", default=None, help="output file (default: MODEL/model.onnx)")
+    ex.add_argument(
+        "--check-image",
+        action="append",
+        default=[],
+        help="also compare torch and onnxruntime on this image (repeatable)",
+    )
+    ex.add_argument("--force", action="store_true", help="replace an existing file")
+    ex.set_defaults(func=_cmd_export)
+
     tr = sub.add_parser("train", help="train a model on the dataset")
     tr.add_argument("--data", required=True, help="dataset folder")
     tr.add_argument(
@@ -334,7 +388,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="comma-separated subset of rgb,hsv,contrast,photometric (default: the recipe's)",
     )
-    tr.add_argument("--recipe", default="default", help="default, ablation, paper-loss, tiny")
+    tr.add_argument("--recipe", default="default", help="default, fast, ablation, paper-loss, tiny")
     tr.add_argument("--out", required=True, help="model directory to write")
     tr.add_argument("--epochs", type=int, default=None)
     tr.add_argument("--seed", type=int, default=None)

@@ -2,23 +2,25 @@
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from glaredet.backends import Backend, OnnxBackend, resolve_backend
 from glaredet.checks import check_rgb_image
 from glaredet.decision import DecisionConfig, GlareResult, decide
-from glaredet.errors import UnknownNameError
-from glaredet.model import ModelConfig
+from glaredet.errors import ModelFileError, UnknownNameError
+from glaredet.modelconfig import ModelConfig
 from glaredet.modelio import ModelFiles, load_network, read_model_files
 from glaredet.preprocess import network_input, resize_long_side, value_channel
 
 __all__ = ["PRETRAINED", "GlareDetector", "pretrained_dir"]
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
-PRETRAINED = ("default",)
+PRETRAINED = ("default", "fast")
 
 
 def pretrained_dir(name: str = "default") -> Path:
@@ -29,7 +31,7 @@ def pretrained_dir(name: str = "default") -> Path:
 
 
 class GlareDetector:
-    """Detect glare with a trained multi-branch U-Net.
+    """Detect glare with a trained multi-branch U-Net, on onnxruntime or torch.
 
     Example:
         >>> from glaredet import GlareDetector
@@ -43,34 +45,92 @@ class GlareDetector:
 
     def __init__(
         self,
+        backend: Backend,
+        config: ModelConfig,
+        decision: DecisionConfig | None = None,
+        info: dict[str, Any] | None = None,
+    ) -> None:
+        self.backend = backend
+        self.config = config
+        self.decision = decision or DecisionConfig()
+        self.info = info or {}
+
+    @classmethod
+    def from_network(
+        cls,
         network: Any,
         decision: DecisionConfig | None = None,
         info: dict[str, Any] | None = None,
         threads: int | None = None,
-    ) -> None:
-        import torch
+    ) -> GlareDetector:
+        """A torch-backed detector for an in-memory network (as training returns it)."""
+        from glaredet.backends import TorchBackend
 
-        self.network = network.eval()
-        self.config: ModelConfig = network.config
-        self.decision = decision or DecisionConfig()
-        self.info = info or {}
-        if threads is not None:
-            torch.set_num_threads(max(1, int(threads)))
+        return cls(TorchBackend(network, threads), network.config, decision, info)
 
     # ------------------------------------------------------------ loading
     @classmethod
-    def from_files(cls, files: ModelFiles, threads: int | None = None) -> GlareDetector:
-        return cls(load_network(files), files.decision, files.training, threads=threads)
+    def from_files(
+        cls, files: ModelFiles, backend: str = "auto", threads: int | None = None
+    ) -> GlareDetector:
+        """A detector for a model directory read by :func:`glaredet.modelio.read_model_files`."""
+        name = resolve_backend(backend)
+        if name == "torch":
+            return cls.from_network(load_network(files), files.decision, files.training, threads)
+        from glaredet.onnxexport import onnx_for
+
+        b = OnnxBackend(onnx_for(files.path), 2**files.model.depth, threads)
+        return cls(b, files.model, files.decision, files.training)
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str], threads: int | None = None) -> GlareDetector:
-        """Load a model directory (``config.json`` + ``model.safetensors``)."""
-        return cls.from_files(read_model_files(path), threads=threads)
+    def load(
+        cls,
+        path: str | os.PathLike[str],
+        backend: str = "auto",
+        threads: int | None = None,
+    ) -> GlareDetector:
+        """Load a model directory (``config.json`` + ``model.safetensors``) or an ``.onnx``.
+
+        Args:
+            path: a model directory, or an ONNX file written by ``glaredet export``
+                (onnxruntime only; its config is read from the file's metadata).
+            backend: ``"auto"`` (onnxruntime if installed, else torch), ``"torch"`` or
+                ``"onnxruntime"``.
+            threads: CPU threads for inference (None: the backend's default).
+        """
+        p = Path(path)
+        if p.suffix.lower() == ".onnx":
+            return cls._from_onnx_file(p, backend, threads)
+        return cls.from_files(read_model_files(p), backend=backend, threads=threads)
 
     @classmethod
-    def from_pretrained(cls, name: str = "default", threads: int | None = None) -> GlareDetector:
-        """Load a model shipped with the package (``"default"``)."""
-        return cls.load(pretrained_dir(name), threads=threads)
+    def _from_onnx_file(cls, path: Path, backend: str, threads: int | None) -> GlareDetector:
+        from glaredet.modelio import parse_config
+        from glaredet.onnxexport import read_onnx_metadata
+
+        if backend == "torch":
+            raise ModelFileError(path, "an ONNX file runs on onnxruntime, not torch")
+        resolve_backend("onnxruntime")
+        meta = read_onnx_metadata(path)
+        try:
+            doc = json.loads(meta["glaredet_config"])
+        except json.JSONDecodeError as exc:
+            raise ModelFileError(path, f"its glaredet_config metadata is not JSON ({exc})") from exc
+        files = parse_config(doc, path, path.parent)
+        b = OnnxBackend(path, int(meta["pad_multiple"]), threads)
+        return cls(b, files.model, files.decision, files.training)
+
+    @classmethod
+    def from_pretrained(
+        cls, name: str = "default", backend: str = "auto", threads: int | None = None
+    ) -> GlareDetector:
+        """Load a model shipped with the package: ``"default"`` or ``"fast"``."""
+        return cls.load(pretrained_dir(name), backend=backend, threads=threads)
+
+    @property
+    def backend_name(self) -> str:
+        """``"torch"`` or ``"onnxruntime"``."""
+        return self.backend.name
 
     # ------------------------------------------------------------ inference
     def probability(self, image: np.ndarray) -> np.ndarray:
@@ -81,12 +141,7 @@ class GlareDetector:
         return self._probability(resize_long_side(image, self.config.input_size))
 
     def _probability(self, small: np.ndarray) -> np.ndarray:
-        import torch
-
-        x = torch.from_numpy(network_input(small, self.config, resize=False))[None]
-        with torch.inference_mode():
-            logits = self.network(x)
-        return torch.sigmoid(logits)[0, 0].numpy().astype(np.float32)
+        return self.backend.probability(network_input(small, self.config, resize=False))
 
     def detect(
         self,

@@ -29,7 +29,7 @@ from glaredet.decision import DecisionConfig, otsu_threshold
 from glaredet.errors import DatasetError, GlareDetError
 from glaredet.io import atomic_open
 from glaredet.metrics import counts, scores, summarize
-from glaredet.model import ModelConfig
+from glaredet.modelconfig import ModelConfig
 from glaredet.modelio import read_model_files
 from glaredet.training import (
     Prepared,

@@ -14,67 +14,13 @@ A model is its :class:`ModelConfig` (JSON) plus its weights (safetensors); see
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
-from typing import Any
-
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from glaredet import representations as reps
+from glaredet.modelconfig import ModelConfig
 
 __all__ = ["ModelConfig", "MultiBranchUNet", "build_model"]
-
-
-@dataclass(frozen=True)
-class ModelConfig:
-    """What defines a network. All fields are JSON-serialisable.
-
-    Attributes:
-        representations: non-empty subset of ``rgb, hsv, contrast, photometric``,
-            stored in canonical order.
-        width: channels of the first level of each branch (doubling per level).
-        depth: number of 2x2 poolings (the paper's U-Net uses 4).
-        input_size: long side, in pixels, the image is resized to before the network.
-        window: contrast window of the representations.
-        separable: depthwise-separable 3x3 convolutions (cheaper) instead of full ones.
-    """
-
-    representations: tuple[str, ...] = ("rgb", "photometric")
-    width: int = 16
-    depth: int = 4
-    input_size: int = 320
-    window: int = reps.DEFAULT_WINDOW
-    separable: bool = False
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "representations", reps.canonical(self.representations))
-        if self.width < 1:
-            raise ValueError(f"width must be >= 1, got {self.width}")
-        if not 1 <= self.depth <= 6:
-            raise ValueError(f"depth must be in 1..6, got {self.depth}")
-        if self.input_size < 2**self.depth:
-            raise ValueError(f"input_size must be >= {2**self.depth}, got {self.input_size}")
-
-    @property
-    def in_channels(self) -> tuple[int, ...]:
-        return tuple(reps.CHANNELS[n] for n in self.representations)
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["representations"] = list(self.representations)
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> ModelConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown model config keys {sorted(unknown)}; known: {sorted(known)}")
-        kw = dict(d)
-        if "representations" in kw:
-            kw["representations"] = tuple(kw["representations"])
-        return cls(**kw)
 
 
 def _conv(cin: int, cout: int, separable: bool) -> nn.Module:
@@ -155,6 +101,10 @@ class MultiBranchUNet(nn.Module):
         if ph or pw:
             mode = "reflect" if h > ph and w > pw else "replicate"
             x = F.pad(x, (0, pw, 0, ph), mode=mode)
+        return self.core(x)[..., :h, :w]
+
+    def core(self, x: torch.Tensor) -> torch.Tensor:
+        """The network without padding: H and W must be multiples of ``2 ** depth``."""
         parts = torch.split(x, self.splits, dim=1)
         feats = [enc(p) for enc, p in zip(self.encoders, parts, strict=True)]
         y = torch.cat([f[-1] for f in feats], dim=1)
@@ -162,7 +112,7 @@ class MultiBranchUNet(nn.Module):
             level = self.config.depth - 1 - k
             y = up(y)
             y = merge(torch.cat([y, *[f[level] for f in feats]], dim=1))
-        return self.head(y)[..., :h, :w]
+        return self.head(y)
 
 
 def build_model(config: ModelConfig) -> MultiBranchUNet:

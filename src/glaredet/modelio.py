@@ -18,13 +18,14 @@ from typing import Any
 from glaredet.decision import DecisionConfig
 from glaredet.errors import ModelFileError
 from glaredet.io import atomic_open
-from glaredet.model import ModelConfig
+from glaredet.modelconfig import ModelConfig
 
 __all__ = [
     "CONFIG_NAME",
     "WEIGHTS_NAME",
     "ModelFiles",
     "load_network",
+    "parse_config",
     "read_model_files",
     "save_model",
 ]
@@ -93,14 +94,19 @@ def read_model_files(path: str | os.PathLike[str]) -> ModelFiles:
         doc = json.loads(cfg_path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ModelFileError(cfg_path, f"not valid JSON ({exc})") from exc
+    return parse_config(doc, cfg_path, p)
+
+
+def parse_config(doc: Any, where: str | os.PathLike[str], model_dir: Path) -> ModelFiles:
+    """Validate a parsed ``config.json`` document (from a file or ONNX metadata)."""
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise ModelFileError(cfg_path, f'not a glaredet model config (no "format": "{FORMAT}")')
+        raise ModelFileError(where, f'not a glaredet model config (no "format": "{FORMAT}")')
     try:
         model = ModelConfig.from_dict(doc["model"])
         decision = DecisionConfig(**doc.get("decision", {}))
     except (KeyError, TypeError, ValueError) as exc:
-        raise ModelFileError(cfg_path, f"invalid model config: {exc}") from exc
-    return ModelFiles(p, model, decision, dict(doc.get("training", {})))
+        raise ModelFileError(where, f"invalid model config: {exc}") from exc
+    return ModelFiles(model_dir, model, decision, dict(doc.get("training", {})))
 
 
 def load_network(files: ModelFiles) -> Any:

@@ -16,7 +16,7 @@ import numpy as np
 
 from glaredet import representations as reps
 from glaredet.checks import check_rgb_image
-from glaredet.model import ModelConfig
+from glaredet.modelconfig import ModelConfig
 from glaredet.representations import value_channel
 
 __all__ = ["network_input", "resize_long_side", "scaled_size", "value_channel"]

@@ -107,6 +107,18 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256),
         TrainConfig(epochs=12, batch_size=8, crop=192),
     ),
+    # the fast model: a quarter of default's network cost (separable convolutions, a
+    # 192-pixel input); see benchmarks/bench_speed.py
+    "fast": (
+        ModelConfig(
+            representations=("rgb", "photometric"),
+            width=8,
+            depth=4,
+            input_size=192,
+            separable=True,
+        ),
+        TrainConfig(epochs=40, batch_size=8, crop=160),
+    ),
     "paper-loss": (
         ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256),
         TrainConfig(epochs=40, batch_size=8, crop=192, loss="wce", dice_weight=0.0),
