@@ -153,6 +153,36 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+# ---------------------------------------------------------------- video
+def _cmd_video(args: argparse.Namespace) -> int:
+    from glaredet.smoothing import HysteresisConfig
+    from glaredet.video import run_video
+
+    if not (args.out or args.jsonl or args.feature_mask):
+        raise _Usage("give at least one of --out, --jsonl, --feature-mask")
+    _refuse_existing([Path(p) for p in (args.out, args.jsonl) if p], args.force)
+    if args.feature_mask and Path(args.feature_mask).is_dir() and not args.force:
+        if any(Path(args.feature_mask).glob("frame_*.png")):
+            raise _Usage(f"{args.feature_mask} holds feature masks; pass --force to replace them")
+    smoothing = HysteresisConfig(
+        args.on_fraction, args.off_fraction, args.min_on_frames, args.min_off_frames
+    )
+    detector = _detector(args)
+    s = run_video(
+        detector,
+        args.input,
+        out=args.out,
+        jsonl=args.jsonl,
+        feature_dir=args.feature_mask,
+        margin=args.margin,
+        smoothing=smoothing,
+        max_frames=args.max_frames,
+        progress=sys.stderr.isatty(),
+    )
+    print(f"{args.input}: {s.to_text()}; wrote {', '.join(s.outputs)}", file=sys.stderr)
+    return 130 if s.interrupted else 0
+
+
 # ---------------------------------------------------------------- export
 def _cmd_export(args: argparse.Namespace) -> int:
     from glaredet.io import read_image
@@ -368,6 +398,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     det.add_argument("--force", action="store_true", help="replace existing outputs")
     det.set_defaults(func=_cmd_detect)
+
+    vid = sub.add_parser("video", help="glare status of a video file or camera, frame by frame")
+    vid.add_argument("input", help="video file, or a camera index (0, 1, ...)")
+    vid.add_argument("--out", default=None, help="annotated video (.mp4, .avi, .mov, .mkv)")
+    vid.add_argument("--jsonl", default=None, help="one JSON status line per frame")
+    vid.add_argument("--feature-mask", default=None, help="folder for per-frame feature masks")
+    vid.add_argument("--margin", type=int, default=8, help="feature-mask margin around glare (px)")
+    vid.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
+    vid.add_argument("--on-fraction", type=float, default=None, help="default: model's min_area")
+    vid.add_argument("--off-fraction", type=float, default=None, help="default: on-fraction/2")
+    vid.add_argument("--min-on-frames", type=int, default=3)
+    vid.add_argument("--min-off-frames", type=int, default=5)
+    _model_args(vid)
+    vid.add_argument("--force", action="store_true", help="replace existing outputs")
+    vid.set_defaults(func=_cmd_video)
 
     ex = sub.add_parser("export", help="export a model to ONNX, checked against torch")
     ex.add_argument("model", help="model directory (config.json + model.safetensors)")

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -16,6 +17,10 @@ from glaredet.errors import ModelFileError, UnknownNameError
 from glaredet.modelconfig import ModelConfig
 from glaredet.modelio import ModelFiles, load_network, read_model_files
 from glaredet.preprocess import network_input, resize_long_side, value_channel
+
+if TYPE_CHECKING:
+    from glaredet.smoothing import HysteresisConfig
+    from glaredet.stream import FrameResult
 
 __all__ = ["PRETRAINED", "GlareDetector", "pretrained_dir"]
 
@@ -172,3 +177,24 @@ class GlareDetector:
             with_regions=with_regions,
             value=value_channel(small),
         )
+
+    def stream(
+        self,
+        frames: Iterable[np.ndarray],
+        smoothing: HysteresisConfig | None = None,
+        fps: float | None = None,
+    ) -> Iterator[FrameResult]:
+        """Detect glare frame by frame with a stable, smoothed status.
+
+        ``for r in det.stream(frames): r.has_glare, r.raw_has_glare, r.feature_mask(8)``;
+        see :mod:`glaredet.stream` and :mod:`glaredet.smoothing`.
+
+        Args:
+            frames: any iterable of ``(H, W, 3) uint8`` RGB frames.
+            smoothing: hysteresis parameters (default: on at the model's ``min_area`` for
+                3 frames, off below half of it for 5 frames).
+            fps: the frame rate, for ``time_s`` (None: wall-clock time).
+        """
+        from glaredet.stream import stream
+
+        return stream(self, frames, smoothing, fps)

@@ -2,6 +2,7 @@
 
 - :func:`example_scene`: a road under a sky with the sun, bloom and flare streaks, and its
   approximate glare mask (the demo's built-in example).
+- :func:`sun_video`: frames of a road scene in which the sun moves into and out of view.
 - :func:`glare_free_scene`: bright scenes that contain no glare (overcast sky, blue sky
   with white clouds, white car and wall, snow), for false-alarm checks.
 
@@ -13,7 +14,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["GLARE_FREE_KINDS", "example_scene", "glare_free_scene"]
+__all__ = ["GLARE_FREE_KINDS", "example_scene", "glare_free_scene", "sun_video"]
 
 GLARE_FREE_KINDS: tuple[str, ...] = ("overcast", "clouds", "white_car", "snow")
 
@@ -43,21 +44,11 @@ def _road(img: np.ndarray, horizon: int, rng: np.random.Generator, tone: float =
         cv2.circle(img, (int(x), horizon - r // 2), r, (40, 70, 40), -1)
 
 
-def example_scene(
-    width: int = 640, height: int = 480, seed: int = 0
+def _add_sun(
+    img: np.ndarray, cx: int, cy: int, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:
-    """A road scene with the sun low in the sky, bloom and flare streaks.
-
-    Returns:
-        image ``(height, width, 3) uint8`` RGB and mask ``(height, width) bool``: where the
-        scene is washed out (the sun, its saturated halo and the streaks).
-    """
-    rng = np.random.default_rng(seed)
-    h, w = height, width
-    img = _vertical_gradient(h, w, (70, 120, 200), (170, 195, 225))
-    horizon = int(h * 0.55)
-    _road(img, horizon, rng)
-    cx, cy = int(w * rng.uniform(0.55, 0.75)), int(h * rng.uniform(0.2, 0.35))
+    """The sun at ``(cx, cy)`` with bloom, streaks and lens ghosts: ``(img, light (H, W, 1))``."""
+    h, w = img.shape[:2]
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
     d = np.hypot(xx - cx, yy - cy)
     r = 0.045 * max(h, w)
@@ -78,6 +69,25 @@ def example_scene(
         ghost = img.copy()
         cv2.circle(ghost, (gx, gy), int(rad * max(h, w)), (255, 235, 200), -1)
         img = 0.82 * img + 0.18 * ghost
+    return img, light
+
+
+def example_scene(
+    width: int = 640, height: int = 480, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """A road scene with the sun low in the sky, bloom and flare streaks.
+
+    Returns:
+        image ``(height, width, 3) uint8`` RGB and mask ``(height, width) bool``: where the
+        scene is washed out (the sun, its saturated halo and the streaks).
+    """
+    rng = np.random.default_rng(seed)
+    h, w = height, width
+    img = _vertical_gradient(h, w, (70, 120, 200), (170, 195, 225))
+    horizon = int(h * 0.55)
+    _road(img, horizon, rng)
+    cx, cy = int(w * rng.uniform(0.55, 0.75)), int(h * rng.uniform(0.2, 0.35))
+    img, light = _add_sun(img, cx, cy, rng)
     image = np.clip(img + rng.normal(0, 2.0, img.shape), 0, 255).astype(np.uint8)
     mask = (image.min(axis=2) >= 235) & (light[..., 0] > 0.6)
     return image, mask
@@ -141,3 +151,30 @@ def glare_free_scene(kind: str, width: int = 640, height: int = 480, seed: int =
     else:
         raise ValueError(f"unknown glare-free kind {kind!r}; valid: {', '.join(GLARE_FREE_KINDS)}")
     return np.clip(img + rng.normal(0, 2.0, img.shape), 0, 255).astype(np.uint8)
+
+
+def sun_video(
+    n_frames: int,
+    sun_frames: set[int] | range,
+    width: int = 320,
+    height: int = 240,
+    seed: int = 0,
+) -> list[np.ndarray]:
+    """Frames of one road scene; the sun is in view exactly in ``sun_frames``.
+
+    The sun drifts left to right while in view; every frame has its own sensor noise.
+    Returns a list of ``(height, width, 3) uint8`` RGB frames.
+    """
+    rng = np.random.default_rng(seed)
+    h, w = height, width
+    base = _vertical_gradient(h, w, (70, 120, 200), (170, 195, 225))
+    _road(base, int(h * 0.55), rng)
+    frames = []
+    for i in range(n_frames):
+        img = base
+        if i in sun_frames:
+            cx = int(w * (0.35 + 0.4 * (i % 50) / 50))
+            img, _ = _add_sun(base.copy(), cx, int(h * 0.25), np.random.default_rng(seed + 1))
+        noise = np.random.default_rng(seed * 100_003 + i).normal(0, 2.0, img.shape)
+        frames.append(np.clip(img + noise, 0, 255).astype(np.uint8))
+    return frames

@@ -86,3 +86,35 @@ def overlay(
         thick = max(1, round(max(image.shape[:2]) / 400))
         cv2.drawContours(out, contours, -1, color, thick)
     return out
+
+
+def annotate_frame(
+    frame: np.ndarray,
+    mask: np.ndarray,
+    has_glare: bool,
+    text: str = "",
+) -> np.ndarray:
+    """A video frame with glare tinted and outlined and a status banner on top.
+
+    ``(H, W, 3) uint8 RGB, (H, W) bool -> (H, W, 3) uint8 RGB``. The banner says ``GLARE``
+    on red or ``clear`` on green, followed by ``text``.
+    """
+    out = overlay(frame, mask)
+    h, _w = out.shape[:2]
+    bh = max(1, min(h, round(h / 16) + 6))
+    scale = max(0.3, bh / 40)
+    color = (200, 30, 30) if has_glare else (30, 140, 60)
+    out[:bh] = (0.35 * out[:bh] + 0.65 * np.asarray(color, np.float32)).astype(np.uint8)
+    label = ("GLARE" if has_glare else "clear") + (f"  {text}" if text else "")
+    if bh >= 10:
+        cv2.putText(
+            out,
+            label,
+            (4, bh - max(2, bh // 4)),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            scale,
+            (255, 255, 255),
+            max(1, round(scale * 1.5)),
+            cv2.LINE_AA,
+        )
+    return out
