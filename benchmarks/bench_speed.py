@@ -7,7 +7,7 @@ branch, 31 M parameters, random weights, default's input size) on both backends,
 the learning-free V >= 240 threshold. Also the default model's latency split into stages,
 and the peak memory (max RSS of a fresh process) of detecting a 5184x3456 image.
 
-Writes ``results/bench.json`` and prints a Markdown table (pasted into the README).
+Writes ``results/bench.json`` and ``results/bench.md``, the Markdown table the README shows.
 """
 
 from __future__ import annotations
@@ -223,5 +223,7 @@ if __name__ == "__main__":
     a = ap.parse_args()
     result = main(a.repeats, a.threads)
     Path(a.out).write_text(json.dumps(result, indent=1) + "\n")
-    print(markdown(result))
+    table = markdown(result)
+    Path(a.out).with_suffix(".md").write_text(table + "\n")
+    print(table)
     print(f"wrote {a.out}", file=sys.stderr)

@@ -124,3 +124,21 @@ def test_summarize_pooled_and_folds():
     assert s["pooled_precision"] == pytest.approx(4 / 5)
     assert s["pooled_recall"] == pytest.approx(4 / 5)
     assert "f1_fold_std" in s
+
+
+@settings(max_examples=150, deadline=None)
+@given(arrays(np.bool_, st.tuples(st.integers(1, 40), st.integers(1, 40))))
+def test_regions_match_an_independent_labelling(mask):
+    ndimage = pytest.importorskip("scipy.ndimage")
+    labels, n = ndimage.label(mask, structure=np.ones((3, 3), int))
+    want = []
+    for k in range(1, n + 1):
+        ys, xs = np.nonzero(labels == k)
+        bbox = (xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1)
+        want.append((bbox, len(xs), (xs.mean(), ys.mean())))
+    got = regions(mask)
+    assert sorted((r.bbox, r.area) for r in got) == sorted((w[0], w[1]) for w in want)
+    assert [r.area for r in got] == sorted((r.area for r in got), reverse=True)
+    cents = sorted(r.centroid for r in got)
+    for c, w in zip(cents, sorted(w[2] for w in want), strict=True):
+        assert c == pytest.approx(w, abs=0.01)

@@ -208,3 +208,10 @@ def test_corrupt_frames_in_the_middle_are_skipped(monkeypatch, tmp_path):
     got = list(r)
     assert len(got) == 9 and r.skipped == 3 and not r.ended_early
     np.testing.assert_array_equal(got[3], frames[5])
+
+
+def test_cli_video_unsupported_output_extension(tmp_path, capsys):
+    src = write_video(tmp_path / "in.avi", sun_video(3, set(), width=32, height=24))
+    assert main(["video", str(src), "--out", str(tmp_path / "o.gif")]) == 1
+    assert "unsupported video extension" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.avi"]

@@ -25,7 +25,7 @@ __version__ = "0.1.0"
 
 
 def __getattr__(name: str) -> object:
-    # GlareDetector and GlareResult import torch: load them only when asked for
+    # loaded on first use, so that `import glaredet` stays light
     if name == "GlareDetector":
         from glaredet.detector import GlareDetector
 

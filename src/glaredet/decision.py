@@ -102,16 +102,22 @@ class Region:
 
 
 def regions(mask: np.ndarray) -> list[Region]:
-    """Connected regions (8-connectivity) of a ``(H, W) bool`` mask, largest first."""
+    """Connected regions (8-connectivity) of a ``(H, W) bool`` mask, largest first.
+
+    Labelling runs on the mask's bounding box only (glare is usually a small part of a
+    frame), then boxes and centroids are shifted back to image coordinates.
+    """
     m = np.asarray(mask, np.uint8)
     if not m.any():
         return []
-    n, _, stats, cents = cv2.connectedComponentsWithStats(m, connectivity=8)
+    x0, y0, bw, bh = cv2.boundingRect(m)
+    crop = np.ascontiguousarray(m[y0 : y0 + bh, x0 : x0 + bw])
+    n, _, stats, cents = cv2.connectedComponentsWithStats(crop, connectivity=8)
     out = [
         Region(
-            bbox=(int(s[0]), int(s[1]), int(s[2]), int(s[3])),
+            bbox=(int(s[0]) + x0, int(s[1]) + y0, int(s[2]), int(s[3])),
             area=int(s[4]),
-            centroid=(round(float(c[0]), 2), round(float(c[1]), 2)),
+            centroid=(round(float(c[0]) + x0, 2), round(float(c[1]) + y0, 2)),
         )
         for s, c in zip(stats[1:n], cents[1:n], strict=True)
     ]

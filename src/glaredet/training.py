@@ -107,12 +107,13 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256),
         TrainConfig(epochs=12, batch_size=8, crop=192),
     ),
-    # the fast model: a quarter of default's network cost (separable convolutions, a
-    # 192-pixel input); see benchmarks/bench_speed.py
+    # the fast model: depthwise-separable convolutions and a 192-pixel input, at 40% of
+    # default's network time on onnxruntime (width 16 runs faster there than width 12 and
+    # holds 3x the parameters of width 8); see benchmarks/bench_speed.py
     "fast": (
         ModelConfig(
             representations=("rgb", "photometric"),
-            width=8,
+            width=16,
             depth=4,
             input_size=192,
             separable=True,

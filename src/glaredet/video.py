@@ -240,10 +240,23 @@ def run_video(
 
     from tqdm import tqdm
 
+    if out is not None and Path(out).suffix.lower() not in FOURCC:
+        raise VideoError(
+            f"{out}: unsupported video extension {Path(out).suffix!r}; use one of "
+            f"{', '.join(FOURCC)}"
+        )
     cap = open_source(source)
     reader = FrameReader(cap, max_failures=max_failures)
-    video = _AtomicVideo(Path(out), reader.fps) if out is not None else None
-    lines = _AtomicLines(Path(jsonl)) if jsonl is not None else None
+    video: _AtomicVideo | None = None
+    lines: _AtomicLines | None = None
+    try:
+        video = _AtomicVideo(Path(out), reader.fps) if out is not None else None
+        lines = _AtomicLines(Path(jsonl)) if jsonl is not None else None
+    except BaseException:
+        cap.release()
+        if video is not None:
+            video.close(keep=False)
+        raise
     fdir = Path(feature_dir) if feature_dir is not None else None
     summary = VideoSummary()
     total = reader.expected or None
