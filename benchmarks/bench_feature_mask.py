@@ -35,7 +35,7 @@ def count(keypoints: list[Any], zone: np.ndarray) -> int:
     h, w = zone.shape
     n = 0
     for k in keypoints:
-        x, y = int(round(k.pt[0])), int(round(k.pt[1]))
+        x, y = round(k.pt[0]), round(k.pt[1])
         n += bool(zone[min(max(y, 0), h - 1), min(max(x, 0), w - 1)])
     return n
 
