@@ -82,7 +82,6 @@ def stages(det: GlareDetector, frame: np.ndarray, repeats: int) -> dict[str, flo
     small = resize_long_side(frame, cfg.input_size)
     x = network_input(small, cfg, resize=False)
     prob = det.backend.probability(x)
-    v = value_channel(small)
     h, w = frame.shape[:2]
     return {
         "representations": median_ms(
@@ -90,7 +89,7 @@ def stages(det: GlareDetector, frame: np.ndarray, repeats: int) -> dict[str, flo
             repeats,
         ),
         "network": median_ms(lambda: det.backend.probability(x), repeats),
-        "decision": median_ms(lambda: decide(prob, det.decision, (w, h), value=v), repeats),
+        "decision": median_ms(lambda: decide(prob, det.decision, (w, h), image=small), repeats),
     }
 
 

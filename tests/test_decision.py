@@ -142,3 +142,30 @@ def test_regions_match_an_independent_labelling(mask):
     cents = sorted(r.centroid for r in got)
     for c, w in zip(cents, sorted(w[2] for w in want), strict=True):
         assert c == pytest.approx(w, abs=0.01)
+
+
+def test_white_clipping_check_keeps_white_glare_and_drops_an_orange_sky():
+    p = np.zeros((20, 40), np.float32)
+    p[5:15, 2:12] = 0.95  # white, clipped: glare
+    p[5:15, 25:35] = 0.95  # orange, red channel clipped only: a sunset sky
+    img = np.full((20, 40, 3), 90, np.uint8)
+    img[5:15, 2:12] = 255
+    img[5:15, 25:35] = (255, 160, 40)
+    white = decide(p, DecisionConfig(p_min=0.5, min_area=0.0), image=img)
+    assert white.mask[:, :20].sum() == 100 and not white.mask[:, 20:].any()
+    anyc = decide(
+        p,
+        DecisionConfig(p_min=0.5, min_area=0.0, saturation_channel="max", saturation_level=250),
+        image=img,
+    )
+    assert anyc.mask.sum() == 200
+    with pytest.raises(ValueError, match="saturation_channel"):
+        DecisionConfig(saturation_channel="mean")
+
+
+def test_decision_from_a_legacy_config_means_the_value_channel():
+    old = {"method": "otsu+floor", "p_min": 0.7, "min_area": 0.01, "min_saturated": 0.005}
+    d = DecisionConfig.from_dict(old)
+    assert (d.saturation_channel, d.saturation_level) == ("max", 250)
+    new = DecisionConfig(saturation_channel="min", saturation_level=225)
+    assert DecisionConfig.from_dict(new.to_dict()) == new

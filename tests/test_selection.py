@@ -1,37 +1,69 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from glaredet.decision import DecisionConfig
-from glaredet.selection import GATE_GRID, OutOfFold, choose_gate, evaluate, nested
+from glaredet.selection import GATE_GRID, OutOfFold, choose_gate, evaluate, nested, with_gate
 
 
-def _item(i: int, fold: int, washed_out_false_alarm: bool) -> OutOfFold:
+def _rgb(v: np.ndarray) -> np.ndarray:
+    return np.dstack([v, v, v]).astype(np.uint8)
+
+
+def _item(i: int, fold: int, crop_rgb: tuple[int, int, int] = (200, 200, 200)) -> OutOfFold:
     truth = np.zeros((40, 40), bool)
     truth[5:15, 5:15] = True
     prob = np.where(truth, 0.9, 0.02).astype(np.float32)
-    value = np.where(truth, 255, 120).astype(np.uint8)
-    # a glare-free crop with a confident but not washed-out blob (a white wall, say)
+    small = _rgb(np.where(truth, 255, 120))
+    # a glare-free crop with a confident blob of colour crop_rgb (a white wall, an orange sky)
     cp = np.full((40, 40), 0.02, np.float32)
     cp[10:30, 10:30] = 0.9
-    cv = np.full((40, 40), 200 if not washed_out_false_alarm else 255, np.uint8)
+    cs = np.zeros((40, 40, 3), np.uint8)
+    cs[:] = crop_rgb
     return OutOfFold(
-        f"s{i}", fold, DecisionConfig(p_min=0.5), prob, value, truth, crops=[(cp, cv, (40, 40))]
+        f"s{i}", fold, DecisionConfig(p_min=0.5), prob, small, truth, crops=[(cp, cs, (40, 40))]
     )
 
 
 def test_washed_out_gate_removes_bright_non_glare():
-    items = [_item(i, i % 2, False) for i in range(6)]
+    items = [_item(i, i % 2) for i in range(6)]
     recs, fa, n = evaluate(items, (0.002, 0.0))
     assert n == 6 and fa == 6  # without the check every crop is a false alarm
-    recs, fa, n = evaluate(items, (0.002, 0.02))
+    recs, fa, n = evaluate(items, (0.002, 0.02, "max", 250))
     assert fa == 0 and all(r["f1"] == 1.0 for r in recs)
     gate, table = choose_gate(items)
     assert gate[1] > 0 and len(table) == len(GATE_GRID)
 
 
+def test_white_clipping_tells_an_orange_sky_from_glare():
+    """An orange sky saturates red only: V >= 250 keeps it, min(R, G, B) >= level does not."""
+    items = [_item(i, i % 2, crop_rgb=(255, 170, 40)) for i in range(4)]
+    _, fa_max, _ = evaluate(items, (0.002, 0.02, "max", 250))
+    recs, fa_min, _ = evaluate(items, (0.002, 0.02, "min", 235))
+    assert fa_max == 4 and fa_min == 0 and all(r["f1"] == 1.0 for r in recs)
+    gate, _ = choose_gate(items)
+    assert gate[2] == "min"
+
+
 def test_nested_uses_other_folds_only():
-    items = [_item(i, i % 2, False) for i in range(6)]
+    items = [_item(i, i % 2) for i in range(6)]
     recs, gates, fa, n = nested(items)
     assert sorted(gates) == [0, 1] and len(recs) == 6 and fa == 0 and n == 6
     assert {r["id"] for r in recs} == {f"s{i}" for i in range(6)}
+    _, budget_gates, _, _ = nested(items, rule="budget")
+    assert sorted(budget_gates) == [0, 1]
+
+
+def test_with_gate_and_rules():
+    d = with_gate(DecisionConfig(p_min=0.6), (0.02, 0.05, "max", 240))
+    assert (d.p_min, d.min_area, d.min_saturated, d.saturation_channel, d.saturation_level) == (
+        0.6,
+        0.02,
+        0.05,
+        "max",
+        240,
+    )
+    assert with_gate(d, (0.01, 0.0)).saturation_channel == "max"  # a 2-tuple keeps it
+    with pytest.raises(ValueError, match="selection rule"):
+        choose_gate([_item(0, 0)], rule="best")

@@ -199,6 +199,25 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_set_decision(args: argparse.Namespace) -> int:
+    from glaredet.modelio import read_model_files, set_decision
+    from glaredet.selection import with_gate
+
+    doc = json.loads(Path(args.from_cv).read_text(encoding="utf-8"))
+    try:
+        gate = tuple(doc["gate"]["chosen_on_all_folds"])
+    except (KeyError, TypeError) as exc:
+        raise _Usage(f"{args.from_cv}: not an assembled cross-validation result") from exc
+    files = read_model_files(args.model)
+    d = with_gate(files.decision, gate)
+    path = set_decision(args.model, d)
+    print(
+        f"{path}: decision {d.to_dict()}; now re-export the ONNX file: "
+        f"glaredet export {args.model} --force"
+    )
+    return 0
+
+
 # ---------------------------------------------------------------- train
 def _cmd_train(args: argparse.Namespace) -> int:
     from dataclasses import replace
@@ -425,6 +444,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ex.add_argument("--force", action="store_true", help="replace an existing file")
     ex.set_defaults(func=_cmd_export)
+
+    sd = sub.add_parser(
+        "set-decision", help="give a model the decision checks chosen by cross-validation"
+    )
+    sd.add_argument("model", help="model directory")
+    sd.add_argument("--from-cv", required=True, help="an assembled results/<dir>/<combo>.json")
+    sd.set_defaults(func=_cmd_set_decision)
 
     tr = sub.add_parser("train", help="train a model on the dataset")
     tr.add_argument("--data", required=True, help="dataset folder")

@@ -4,10 +4,13 @@ The paper thresholds the network output with Otsu's method. Otsu always splits a
 in two, so on a glare-free frame it still "finds" glare. glaredet keeps Otsu and adds what
 a sensor-check unit needs: a pixel is glare only if its probability is also at least
 ``p_min``; a connected region is kept only if at least ``min_saturated`` of its pixels are
-washed out (V = max(R, G, B) >= ``saturation_level``), since glare is light that saturates
-the sensor while a bright sky, a white wall or snow does not; and the frame has glare
-only if the glare area is at least ``min_area`` (a fraction of the image), otherwise the
-mask is emptied.
+washed out, since glare is light that saturates the sensor while a bright sky, a white
+wall or snow mostly does not; and the frame has glare only if the glare area is at least
+``min_area`` (a fraction of the image), otherwise the mask is emptied. "Washed out" is
+``min(R, G, B) >= saturation_level`` by default (``saturation_channel="min"``: every
+channel clipped, white, as a light source drives a sensor; an orange sunset sky or a
+blue sky saturates one channel only) or ``max(R, G, B) >= saturation_level``
+(``"max"``, the value channel V).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ __all__ = [
     "otsu_threshold",
     "regions",
     "saturated_regions",
+    "washed_out_map",
 ]
 
 
@@ -40,16 +44,19 @@ class DecisionConfig:
         p_min: probability floor in [0, 1].
         min_area: minimum glare fraction of the image for ``has_glare``; below it the mask
             is emptied.
-        saturation_level: V (0..255) from which a pixel counts as washed out.
+        saturation_level: level (0..255) from which a pixel counts as washed out.
         min_saturated: share of a region's pixels that must be washed out for the region to
             be kept (``otsu+floor`` only, and only when the image is given; 0 disables).
+        saturation_channel: ``"min"`` (all of R, G, B at or above the level: white) or
+            ``"max"`` (any of them: V = max(R, G, B)).
     """
 
     method: str = "otsu+floor"
     p_min: float = 0.5
     min_area: float = 0.01
-    saturation_level: int = 250
+    saturation_level: int = 225
     min_saturated: float = 0.005
+    saturation_channel: str = "min"
 
     def __post_init__(self) -> None:
         if self.method not in ("otsu+floor", "otsu", "fixed"):
@@ -62,9 +69,21 @@ class DecisionConfig:
             raise ValueError(f"min_area must be in [0, 1], got {self.min_area}")
         if not 0.0 <= self.min_saturated <= 1.0:
             raise ValueError(f"min_saturated must be in [0, 1], got {self.min_saturated}")
+        if self.saturation_channel not in ("min", "max"):
+            raise ValueError(
+                f"saturation_channel must be 'min' or 'max', got {self.saturation_channel!r}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> DecisionConfig:
+        """From a stored config; one written before ``saturation_channel`` existed meant V."""
+        kw = dict(d)
+        if "saturation_channel" not in kw:
+            kw.update(saturation_channel="max", saturation_level=kw.get("saturation_level", 250))
+        return cls(**kw)
 
 
 def otsu_threshold(prob: np.ndarray, bins: int = 256) -> float:
@@ -188,6 +207,11 @@ def threshold_for(prob: np.ndarray, config: DecisionConfig) -> tuple[float, floa
     return max(t_otsu, config.p_min), t_otsu
 
 
+def washed_out_map(image: np.ndarray, channel: str = "min") -> np.ndarray:
+    """``(h, w, 3) uint8 -> (h, w) uint8``: min or max over R, G, B (see DecisionConfig)."""
+    return np.asarray(image.min(axis=2) if channel == "min" else image.max(axis=2))
+
+
 def saturated_regions(mask: np.ndarray, value: np.ndarray, level: int, share: float) -> np.ndarray:
     """Keep the connected regions of ``mask`` in which at least ``share`` of the pixels have
     ``value >= level``: ``(h, w) bool, (h, w) uint8 -> (h, w) bool``."""
@@ -206,7 +230,7 @@ def decide(
     config: DecisionConfig | None = None,
     out_size: tuple[int, int] | None = None,
     with_regions: bool = True,
-    value: np.ndarray | None = None,
+    image: np.ndarray | None = None,
 ) -> GlareResult:
     """Turn a probability map into a :class:`GlareResult`.
 
@@ -216,15 +240,16 @@ def decide(
         out_size: ``(width, height)`` to upsample the probabilities to (bilinear) before
             thresholding; the threshold is computed at network resolution.
         with_regions: compute connected regions (skip for speed in evaluation loops).
-        value: ``(h, w) uint8`` V = max(R, G, B) of the image at network resolution, for the
-            washed-out check of ``otsu+floor`` (skipped when None).
+        image: ``(h, w, 3) uint8`` RGB image at network resolution, for the washed-out
+            check of ``otsu+floor`` (skipped when None).
     """
     config = config or DecisionConfig()
     p = np.asarray(prob, np.float32)
     t, t_otsu = threshold_for(p, config)
     keep = None
-    if config.method == "otsu+floor" and value is not None and config.min_saturated > 0:
+    if config.method == "otsu+floor" and image is not None and config.min_saturated > 0:
         small = (p >= t) & (p > t_otsu)
+        value = washed_out_map(image, config.saturation_channel)
         kept = saturated_regions(small, value, config.saturation_level, config.min_saturated)
         if not np.array_equal(kept, small):
             # grow by 2 px so that upsampled edges of kept regions are not cut

@@ -16,7 +16,7 @@ from glaredet.decision import DecisionConfig, GlareResult, decide
 from glaredet.errors import ModelFileError, UnknownNameError
 from glaredet.modelconfig import ModelConfig
 from glaredet.modelio import ModelFiles, load_network, read_model_files
-from glaredet.preprocess import network_input, resize_long_side, value_channel
+from glaredet.preprocess import network_input, resize_long_side
 
 if TYPE_CHECKING:
     from glaredet.smoothing import HysteresisConfig
@@ -175,7 +175,7 @@ class GlareDetector:
             decision or self.decision,
             out_size=(w, h),
             with_regions=with_regions,
-            value=value_channel(small),
+            image=small,
         )
 
     def stream(

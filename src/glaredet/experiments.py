@@ -235,7 +235,10 @@ def check_same_recipe(path: Path, recipe_doc: dict[str, Any]) -> None:
 
 DECISIONS = {
     "default": "otsu+floor + washed-out check; p_min tuned on validation images of the "
-    "training folds, min_area and min_saturated chosen by nested CV (<= 5% false alarms)",
+    "training folds; min_area, min_saturated and the washed-out definition chosen by nested "
+    "CV maximising mean F1 minus the false-alarm rate on glare-free crops",
+    "budget_5pct": "as default, but the nested choice takes the best F1 among gates with "
+    "<= 5% false alarms on glare-free crops",
     "floor_only": "otsu+floor, p_min as default, min_area 0.002, no washed-out check",
     "otsu": "plain Otsu (the paper's)",
     "fixed_0.5": "probability >= 0.5",
@@ -247,7 +250,9 @@ def _assemble_cv(
 ) -> dict[str, Any]:
     cache: selection.Cache = {}
     default, gates, fa, n = selection.nested(items, cache)
+    budget, budget_gates, bfa, bn = selection.nested(items, cache, rule="budget")
     others = {
+        "budget_5pct": (budget, bfa, bn),
         "floor_only": selection.evaluate(items, (0.002, 0.0)),
         "otsu": selection.evaluate(items, DecisionConfig("otsu")),
         "fixed_0.5": selection.evaluate(items, DecisionConfig("fixed", p_min=0.5, min_area=0.0)),
@@ -258,6 +263,7 @@ def _assemble_cv(
     for rec in default:
         images.append({**rec, **{r: {k: by_rule[r][rec["id"]][k] for k in keep} for r in others}})
     gate_all, table = selection.choose_gate(items, cache)
+    budget_all, _ = selection.choose_gate(items, cache, rule="budget")
     false_alarms = {
         "default": fa / n if n else 0.0,
         **{r: (a / m if m else 0.0) for r, (_, a, m) in others.items()},
@@ -267,8 +273,11 @@ def _assemble_cv(
         "combo": combo,
         "folds": _fold_summaries(parts),
         "gate": {
+            "fields": ["min_area", "min_saturated", "saturation_channel", "saturation_level"],
             "nested_per_fold": {str(k): list(v) for k, v in gates.items()},
             "chosen_on_all_folds": list(gate_all),
+            "budget_5pct_nested_per_fold": {str(k): list(v) for k, v in budget_gates.items()},
+            "budget_5pct_chosen_on_all_folds": list(budget_all),
             "table_all_folds": table,
         },
         "glare_free_crops": n,

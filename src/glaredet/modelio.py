@@ -28,6 +28,7 @@ __all__ = [
     "parse_config",
     "read_model_files",
     "save_model",
+    "set_decision",
 ]
 
 CONFIG_NAME = "config.json"
@@ -73,6 +74,22 @@ def save_model(
     return out
 
 
+def set_decision(model_dir: str | os.PathLike[str], decision: DecisionConfig) -> Path:
+    """Rewrite the ``decision`` of a model directory's ``config.json`` (atomically).
+
+    The weights are untouched; re-export the ONNX file afterwards (``glaredet export``) so
+    that its embedded config matches.
+    """
+    files = read_model_files(model_dir)
+    cfg_path = files.path / CONFIG_NAME
+    doc = json.loads(cfg_path.read_text(encoding="utf-8"))
+    doc["decision"] = decision.to_dict()
+    with atomic_open(cfg_path, "w") as fh:
+        json.dump(doc, fh, indent=1)
+        fh.write("\n")
+    return cfg_path
+
+
 def read_model_files(path: str | os.PathLike[str]) -> ModelFiles:
     """Read and validate a model directory's ``config.json`` (weights are checked on load)."""
     p = Path(path)
@@ -103,7 +120,7 @@ def parse_config(doc: Any, where: str | os.PathLike[str], model_dir: Path) -> Mo
         raise ModelFileError(where, f'not a glaredet model config (no "format": "{FORMAT}")')
     try:
         model = ModelConfig.from_dict(doc["model"])
-        decision = DecisionConfig(**doc.get("decision", {}))
+        decision = DecisionConfig.from_dict(doc.get("decision", {}))
     except (KeyError, TypeError, ValueError) as exc:
         raise ModelFileError(where, f"invalid model config: {exc}") from exc
     return ModelFiles(model_dir, model, decision, dict(doc.get("training", {})))

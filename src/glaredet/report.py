@@ -23,7 +23,7 @@ __all__ = [
 
 PAPER_NAMES = {"RGB": "rgb", "HSV": "hsv", "C": "contrast", "G": "photometric"}
 METRICS = ("precision", "recall", "f1", "accuracy")
-RULES = ("default", "floor_only", "otsu", "fixed_0.5")
+RULES = ("default", "budget_5pct", "floor_only", "otsu", "fixed_0.5")
 
 
 def paper_combo(label: str) -> str:
@@ -206,9 +206,11 @@ def write_report(
             f"## `{d}`\n",
             markdown_table(res, paper),
             "",
-            "Decision rules (default: Otsu + floor + washed-out check; floor_only: without the "
-            "washed-out check; otsu: the paper's plain Otsu; fixed_0.5), with the false-alarm "
-            "rate on glare-free crops of the test images:\n",
+            "Decision rules (default: Otsu + floor + washed-out check, chosen for the best F1 "
+            "minus false-alarm rate; budget_5pct: the same checks chosen for the best F1 within "
+            "5% false alarms; floor_only: without the washed-out check; otsu: the paper's plain "
+            "Otsu; fixed_0.5), with the false-alarm rate on glare-free crops of the test "
+            "images:\n",
             decision_table(res),
             "",
         ]

@@ -29,7 +29,7 @@ from glaredet.io import atomic_open
 from glaredet.metrics import counts, scores
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import save_model
-from glaredet.preprocess import network_input, resize_long_side, value_channel
+from glaredet.preprocess import network_input, resize_long_side
 
 __all__ = [
     "RECIPES",
@@ -276,30 +276,38 @@ def _mean_f1(
     probs: Sequence[np.ndarray],
     masks: Sequence[np.ndarray],
     decision: DecisionConfig,
-    values: Sequence[np.ndarray | None],
+    images: Sequence[np.ndarray | None],
 ) -> float:
     f1 = [
-        scores(counts(decide(p, decision, with_regions=False, value=v).mask, m))["f1"]
-        for p, m, v in zip(probs, masks, values, strict=True)
+        scores(counts(decide(p, decision, with_regions=False, image=v).mask, m))["f1"]
+        for p, m, v in zip(probs, masks, images, strict=True)
     ]
     return float(np.mean(f1)) if f1 else 0.0
 
 
 P_MIN_GRID = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
 
+# The decision p_min is tuned under during training (and that a trained model's config
+# starts with): V >= 250 on 0.5% of a region, 1% minimum area. Kept fixed so that training
+# results do not depend on later changes of the decision's defaults; the shipped models'
+# checks are then chosen by nested cross-validation (glaredet.selection).
+TRAIN_DECISION = DecisionConfig(
+    p_min=0.5, min_area=0.01, saturation_level=250, min_saturated=0.005, saturation_channel="max"
+)
+
 
 def tune_decision(
     probs: Sequence[np.ndarray],
     masks: Sequence[np.ndarray],
     base: DecisionConfig | None = None,
-    values: Sequence[np.ndarray] | None = None,
+    images: Sequence[np.ndarray] | None = None,
 ) -> tuple[DecisionConfig, dict[str, float]]:
     """Pick ``p_min`` from :data:`P_MIN_GRID` by mean per-image F1 on validation images.
 
-    ``values`` are the images' V channels (for the washed-out check), at network scale.
+    ``images`` are the validation images at network scale (for the washed-out check).
     """
-    base = base or DecisionConfig()
-    vals: Sequence[np.ndarray | None] = values if values is not None else [None] * len(probs)
+    base = base or TRAIN_DECISION
+    vals: Sequence[np.ndarray | None] = images if images is not None else [None] * len(probs)
     table = {str(p): _mean_f1(probs, masks, replace(base, p_min=p), vals) for p in P_MIN_GRID}
     best = max(P_MIN_GRID, key=lambda p: (table[str(p)], -abs(p - 0.5)))
     return replace(base, p_min=best), table
@@ -453,7 +461,7 @@ def train_prepared(
         "history": [],
         "best_val_f1": -1.0,
         "best_epoch": -1,
-        "decision": DecisionConfig().to_dict(),
+        "decision": TRAIN_DECISION.to_dict(),
         "train_config": train.to_dict(),
         "model_config": model.to_dict(),
         "val_ids": val_ids,
@@ -483,12 +491,12 @@ def train_prepared(
     for epoch in range(state["epoch"], train.epochs):
         t0 = time.perf_counter()
         loss = _one_epoch(network, optimizer, tr, model, train, epoch, aug, progress)
-        val_f1, decision = float("nan"), DecisionConfig()
+        val_f1, decision = float("nan"), TRAIN_DECISION
         table: dict[str, float] = {}
         if va:
             probs = predict_probabilities(network, [s.image for s in va], model)
             decision, table = tune_decision(
-                probs, [s.mask for s in va], values=[value_channel(s.image) for s in va]
+                probs, [s.mask for s in va], images=[s.image for s in va]
             )
             val_f1 = table[str(decision.p_min)]
         rec = {
@@ -528,7 +536,7 @@ def train_prepared(
         out,
         int(state["best_epoch"]),
         float(state["best_val_f1"]),
-        DecisionConfig(**state["decision"]),
+        DecisionConfig.from_dict(state["decision"]),
         list(state["history"]),
     )
 
