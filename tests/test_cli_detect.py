@@ -174,3 +174,26 @@ def test_usage_error_exit_2(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["detect"])
     assert exc.value.code == 2
+
+
+def test_set_decision_from_cv(tmp_path):
+    import json as _json
+
+    from glaredet.cli import main
+    from glaredet.decision import DecisionConfig
+    from glaredet.modelio import read_model_files, save_model
+
+    torch.manual_seed(0)
+    d = save_model(
+        tmp_path / "m",
+        build_model(ModelConfig(("rgb",), width=2, depth=2, input_size=32)),
+        DecisionConfig(p_min=0.6),
+    )
+    cv = tmp_path / "cv.json"
+    cv.write_text(_json.dumps({"gate": {"chosen_on_all_folds": [0.02, 0.05, "min", 235]}}))
+    assert main(["set-decision", str(d), "--from-cv", str(cv)]) == 0
+    got = read_model_files(d).decision
+    assert (got.p_min, got.min_area, got.min_saturated) == (0.6, 0.02, 0.05)
+    assert (got.saturation_channel, got.saturation_level) == ("min", 235)
+    cv.write_text("{}")
+    assert main(["set-decision", str(d), "--from-cv", str(cv)]) == 2

@@ -54,7 +54,7 @@ class DecisionConfig:
     method: str = "otsu+floor"
     p_min: float = 0.5
     min_area: float = 0.01
-    saturation_level: int = 225
+    saturation_level: int = 245
     min_saturated: float = 0.005
     saturation_channel: str = "min"
 

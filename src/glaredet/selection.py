@@ -48,7 +48,10 @@ __all__ = [
 
 # (min_area, min_saturated, saturation_channel, saturation_level)
 Gate = tuple[float, float, str, int]
-WASHED_OUT = (("max", 250), ("min", 215), ("min", 225), ("min", 235), ("min", 245))
+# What counts as washed out: a clipped value channel, or every channel clipped (white).
+# Only clipping levels are offered: lower "white" levels fire on white cars, snow and
+# overcast skies (measured on glare_free_scene), which are not glare.
+WASHED_OUT = (("max", 250), ("min", 245), ("min", 250))
 GATE_GRID: tuple[Gate, ...] = tuple(
     (a, s, c, lv) for a in (0.005, 0.01, 0.02) for s in (0.005, 0.02) for c, lv in WASHED_OUT
 )
