@@ -16,15 +16,15 @@ from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene
 
 # Synthetic bright scenes (overcast, clouds, a white car and wall, snow): the 5% target.
 MAX_FALSE_ALARMS = 0.05
-# Real glare-free crops cut from glare photos: the 8-fold CV measured 13.3% (173 crops,
-# results/cv_default); the 5% target is not met there yet, this bound guards against
-# regressions (see the README's results).
-MAX_FALSE_ALARMS_REAL_CROPS = 0.15
+# Real glare-free crops cut from glare photos: the 8-fold CV measured 8.1% for the default
+# model (173 crops, results/cv_default); the 5% target is not met there, this bound guards
+# against regressions (see the README's results).
+MAX_FALSE_ALARMS_REAL_CROPS = 0.10
 
 
-@pytest.fixture(scope="module")
-def detector():
-    return GlareDetector.from_pretrained()
+@pytest.fixture(scope="module", params=["default", "fast"])
+def detector(request):
+    return GlareDetector.from_pretrained(request.param)
 
 
 def test_glare_free_crops_hold_no_glare():
@@ -45,7 +45,8 @@ def test_synthetic_glare_free_scenes(detector):
 
 def test_real_glare_free_crops_of_held_out_images(detector, dataset_dir):
     """Crops with no glare (and a margin) from the images the shipped model held out."""
-    val_ids = set(json.loads((pretrained_dir() / "config.json").read_text())["training"]["val_ids"])
+    cfg = pretrained_dir(detector.info["recipe_name"]) / "config.json"
+    val_ids = set(json.loads(cfg.read_text())["training"]["val_ids"])
     assert val_ids, "the shipped model records its held-out validation images"
     crops = []
     with warnings.catch_warnings():
