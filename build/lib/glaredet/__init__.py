@@ -1,0 +1,50 @@
+"""glaredet: find glare in camera images.
+
+Quick start::
+
+    from glaredet import GlareDetector
+    from glaredet.io import read_image
+
+    det = GlareDetector.from_pretrained()
+    result = det.detect(read_image("frame.jpg"))   # (H, W, 3) uint8 RGB in
+    result.has_glare, result.mask                 # bool, (H, W) bool
+"""
+
+from __future__ import annotations
+
+from glaredet.errors import (
+    DatasetError,
+    GlareDetError,
+    ImageReadError,
+    InvalidImageError,
+    ModelFileError,
+    UnknownNameError,
+)
+
+__version__ = "0.1.0"
+
+
+def __getattr__(name: str) -> object:
+    # loaded on first use, so that `import glaredet` stays light
+    if name == "GlareDetector":
+        from glaredet.detector import GlareDetector
+
+        return GlareDetector
+    if name == "GlareResult":
+        from glaredet.decision import GlareResult
+
+        return GlareResult
+    raise AttributeError(f"module 'glaredet' has no attribute {name!r}")
+
+
+__all__ = [
+    "DatasetError",
+    "GlareDetError",
+    "GlareDetector",
+    "GlareResult",
+    "ImageReadError",
+    "InvalidImageError",
+    "ModelFileError",
+    "UnknownNameError",
+    "__version__",
+]

@@ -1,0 +1,531 @@
+"""The ``glaredet`` command: parse arguments, call the library, print.
+
+Exit codes: 0 success, 1 a failure (bad input, bad model, no usable data), 2 usage error.
+Every failure prints one line ``glaredet: error: ...`` on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from glaredet.errors import GlareDetError
+
+__all__ = ["main"]
+
+
+class _Usage(Exception):
+    """A usage error found after parsing (exit 2)."""
+
+
+def _err(msg: str) -> None:
+    print(f"glaredet: error: {msg}", file=sys.stderr)
+
+
+def _refuse_existing(paths: Sequence[Path], force: bool) -> None:
+    if force:
+        return
+    existing = [p for p in paths if p.exists()]
+    if existing:
+        raise _Usage(f"{existing[0]} exists; pass --force to replace it")
+
+
+# ---------------------------------------------------------------- data check
+def _cmd_data_check(args: argparse.Namespace) -> int:
+    from glaredet.dataset import check_dataset
+
+    report = check_dataset(args.dir, progress=not args.json and sys.stderr.isatty())
+    if args.json:
+        print(json.dumps(report.to_json(), indent=1))
+    else:
+        print(report.to_text())
+    if not report.usable:
+        _err(f"{args.dir}: no usable image/mask pair; see the problems above")
+        return 1
+    return 0
+
+
+def _cmd_data_folds(args: argparse.Namespace) -> int:
+    from glaredet.dataset import check_dataset, make_folds, save_folds
+
+    report = check_dataset(args.dir)
+    if not report.usable:
+        _err(f"{args.dir}: no usable image/mask pair")
+        return 1
+    folds = make_folds(report.usable, k=args.k, seed=args.seed)
+    save_folds(args.out, folds, seed=args.seed, dataset=args.dataset_name, pairs=len(report.usable))
+    print(f"wrote {args.out}: {args.k} folds over {len(report.usable)} pairs (seed {args.seed})")
+    return 0
+
+
+# ---------------------------------------------------------------- represent
+def _cmd_represent(args: argparse.Namespace) -> int:
+    from glaredet.io import read_image, write_image
+    from glaredet.visualize import representation_images, representation_panel
+
+    image = read_image(args.image)
+    out = Path(args.out)
+    stem = Path(args.image).stem
+    names = ["rgb", "hsv", "contrast", "photometric", "panel"]
+    targets = {n: out / f"{stem}_{n}.png" for n in names}
+    _refuse_existing(list(targets.values()), args.force)
+    ims = representation_images(image, window=args.window, stride=args.stride)
+    ims["panel"] = representation_panel(image, window=args.window)
+    for n in names:
+        write_image(targets[n], ims[n])
+    print(f"wrote {len(names)} images to {out}/ ({stem}_panel.png shows all four side by side)")
+    return 0
+
+
+# ---------------------------------------------------------------- demo
+def _detector(args: argparse.Namespace) -> Any:
+    """The detector of ``--model`` (a shipped name or a directory/.onnx), ``--backend``,
+    ``--threads``."""
+    from glaredet.detector import PRETRAINED, GlareDetector
+
+    model = args.model or "default"
+    kw = {"backend": args.backend, "threads": args.threads}
+    if model in PRETRAINED and not Path(model).exists():
+        return GlareDetector.from_pretrained(model, **kw)
+    return GlareDetector.load(model, **kw)
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from glaredet.io import read_image, write_image
+    from glaredet.synthetic import example_scene
+    from glaredet.visualize import overlay, representation_panel
+
+    out = Path(args.out)
+    if args.image:
+        image = read_image(args.image)
+        stem = Path(args.image).stem
+    else:
+        image, _ = example_scene()
+        stem = "example"
+    detector = _detector(args)
+    result = detector.detect(image)
+    if not args.image:
+        write_image(out / f"{stem}.png", image)
+    write_image(out / f"{stem}_mask.png", result.mask.astype("uint8") * 255)
+    write_image(out / f"{stem}_overlay.jpg", overlay(image, result.mask))
+    write_image(out / f"{stem}_panel.png", representation_panel(image))
+    verdict = "GLARE" if result.has_glare else "no glare"
+    print(
+        f"{stem}: {image.shape[1]}x{image.shape[0]}: {verdict}, "
+        f"{result.glare_fraction:.1%} of the image in {len(result.regions)} region(s), "
+        f"threshold {result.threshold:.2f}; wrote {out}/{stem}_mask.png, "
+        f"{stem}_overlay.jpg, {stem}_panel.png"
+    )
+    return 0
+
+
+# ---------------------------------------------------------------- detect
+def _cmd_detect(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from glaredet.batch import plan_jobs, run_jobs
+    from glaredet.io import atomic_open
+
+    out = Path(args.out)
+    jobs = plan_jobs(args.inputs, out, args.overlay)
+    outputs = [p for j in jobs if j.error is None for p in (j.mask_out, j.overlay_out) if p]
+    if args.jsonl and args.jsonl != "-":
+        outputs.append(Path(args.jsonl))
+    _refuse_existing(outputs, args.force)
+    detector = _detector(args)
+    if args.p_min is not None:
+        detector.decision = replace(detector.decision, p_min=args.p_min)
+    if args.min_area is not None:
+        detector.decision = replace(detector.decision, min_area=args.min_area)
+    progress = sys.stderr.isatty() and len(jobs) > 1
+    if args.jsonl == "-":
+        ok, failed = run_jobs(jobs, detector, sys.stdout, progress, args.workers)
+    elif args.jsonl:
+        with atomic_open(args.jsonl, "w") as fh:
+            ok, failed = run_jobs(jobs, detector, fh, progress, args.workers)
+    else:
+        ok, failed = run_jobs(jobs, detector, None, progress, args.workers)
+    print(f"{ok} image(s) done, {failed} failed; outputs in {out}/", file=sys.stderr)
+    return 1 if failed else 0
+
+
+# ---------------------------------------------------------------- video
+def _cmd_video(args: argparse.Namespace) -> int:
+    from glaredet.smoothing import HysteresisConfig
+    from glaredet.video import run_video
+
+    if not (args.out or args.jsonl or args.feature_mask):
+        raise _Usage("give at least one of --out, --jsonl, --feature-mask")
+    _refuse_existing([Path(p) for p in (args.out, args.jsonl) if p], args.force)
+    if args.feature_mask and Path(args.feature_mask).is_dir() and not args.force:
+        if any(Path(args.feature_mask).glob("frame_*.png")):
+            raise _Usage(f"{args.feature_mask} holds feature masks; pass --force to replace them")
+    smoothing = HysteresisConfig(
+        args.on_fraction, args.off_fraction, args.min_on_frames, args.min_off_frames
+    )
+    detector = _detector(args)
+    s = run_video(
+        detector,
+        args.input,
+        out=args.out,
+        jsonl=args.jsonl,
+        feature_dir=args.feature_mask,
+        margin=args.margin,
+        smoothing=smoothing,
+        max_frames=args.max_frames,
+        progress=sys.stderr.isatty(),
+    )
+    print(f"{args.input}: {s.to_text()}; wrote {', '.join(s.outputs)}", file=sys.stderr)
+    return 130 if s.interrupted else 0
+
+
+# ---------------------------------------------------------------- export
+def _cmd_export(args: argparse.Namespace) -> int:
+    from glaredet.io import read_image
+    from glaredet.onnxexport import export_onnx
+
+    out = Path(args.onnx) if args.onnx else Path(args.model) / "model.onnx"
+    _refuse_existing([out], args.force)
+    images = [read_image(p) for p in args.check_image]
+    rep = export_onnx(args.model, out, images=images)
+    print(
+        f"wrote {rep.path} ({rep.bytes / 1e6:.1f} MB); onnxruntime matches torch on "
+        f"{rep.checks} inputs, max abs difference {rep.max_abs_diff:.1e}"
+    )
+    return 0
+
+
+def _cmd_set_decision(args: argparse.Namespace) -> int:
+    from glaredet.modelio import read_model_files, set_decision
+    from glaredet.selection import with_gate
+
+    doc = json.loads(Path(args.from_cv).read_text(encoding="utf-8"))
+    try:
+        gate = tuple(doc["gate"]["chosen_on_all_folds"])
+    except (KeyError, TypeError) as exc:
+        raise _Usage(f"{args.from_cv}: not an assembled cross-validation result") from exc
+    files = read_model_files(args.model)
+    d = with_gate(files.decision, gate)
+    path = set_decision(args.model, d)
+    print(
+        f"{path}: decision {d.to_dict()}; now re-export the ONNX file: "
+        f"glaredet export {args.model} --force"
+    )
+    return 0
+
+
+# ---------------------------------------------------------------- train
+def _cmd_train(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from glaredet.dataset import dataset_version
+    from glaredet.training import recipe, train
+
+    model, tcfg = recipe(args.recipe, args.representations)
+    if args.epochs is not None:
+        tcfg = replace(tcfg, epochs=args.epochs)
+    if args.threads is not None:
+        tcfg = replace(tcfg, threads=args.threads)
+    if args.seed is not None:
+        tcfg = replace(tcfg, seed=args.seed)
+    log = _logger(args.log)
+    log(f"train recipe={args.recipe} model={model.to_dict()} train={tcfg.to_dict()}")
+    res = train(
+        args.data,
+        model,
+        tcfg,
+        args.out,
+        resume=args.resume,
+        progress=True,
+        log=log,
+        extra={"recipe_name": args.recipe, "dataset_version": dataset_version(args.data)},
+    )
+    print(
+        f"model written to {res.out_dir}/ (best epoch {res.best_epoch}, "
+        f"validation F1 {res.best_val_f1:.4f}, p_min {res.decision.p_min})"
+    )
+    return 0
+
+
+# ---------------------------------------------------------------- experiments
+def _cmd_cv(args: argparse.Namespace) -> int:
+    from glaredet.experiments import run_cv
+
+    log = _logger(args.log, echo=True)
+    folds = [int(k) for k in args.folds.split(",")] if args.folds else None
+    doc = run_cv(
+        args.data,
+        args.representations,
+        args.recipe,
+        args.folds_file,
+        args.out,
+        args.work,
+        only_folds=folds,
+        log=log,
+        threads=args.threads,
+    )
+    _print_cv(doc, args.representations)
+    return 0
+
+
+def _print_cv(doc: dict[str, Any] | None, combo: object) -> None:
+    if doc is None:
+        print(f"{combo}: some folds still to do; rerun to continue")
+        return
+    s = doc["summary"]["default"]
+    print(
+        f"{doc['combo']}: per-image F1 {s['f1']:.4f} ± {s['f1_std']:.4f}, precision "
+        f"{s['precision']:.4f}, recall {s['recall']:.4f}, pooled F1 {s['pooled_f1']:.4f}"
+    )
+
+
+def _cmd_ablation(args: argparse.Namespace) -> int:
+    from glaredet.dataset import find_samples
+    from glaredet.experiments import ALL_COMBOS, check_same_recipe, combo_name, recipe_doc, run_cv
+    from glaredet.training import prepare, recipe
+
+    log = _logger(args.log, echo=True)
+    combos = ALL_COMBOS
+    if args.only:
+        wanted = {combo_name(c) for c in args.only.split(";")}
+        combos = tuple(c for c in ALL_COMBOS if combo_name(c) in wanted)
+    model, _ = recipe(args.recipe)
+    prepared = None
+    for c in combos:
+        done = Path(args.out) / f"{combo_name(c)}.json"
+        if done.exists():
+            check_same_recipe(done, recipe_doc(args.recipe, c))  # another recipe's: an error
+            log(f"{combo_name(c)}: done, skipped")
+            continue
+        if prepared is None:
+            samples = [s for s in find_samples(args.data) if s.complete]
+            prepared = prepare(samples, model.input_size)
+        doc = run_cv(
+            args.data,
+            c,
+            args.recipe,
+            args.folds_file,
+            args.out,
+            args.work,
+            log=log,
+            prepared=prepared,
+            threads=args.threads,
+        )
+        _print_cv(doc, combo_name(c))
+    return 0
+
+
+def _cmd_baseline(args: argparse.Namespace) -> int:
+    from glaredet.experiments import BASELINES, run_baseline
+
+    for name in args.names.split(",") if args.names else list(BASELINES):
+        doc = run_baseline(args.data, name, args.folds_file, args.out)
+        _print_cv(doc, name)
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from glaredet.report import write_report
+
+    text = write_report(args.results, args.paper, args.out, args.figures)
+    print(text)
+    return 0
+
+
+def _logger(path: str | None, echo: bool = False) -> Callable[[str], None]:
+    import time
+
+    def log(msg: str) -> None:
+        if path:
+            with open(path, "a", encoding="utf-8") as fh:
+                fh.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {msg}\n")
+        if echo and not msg.startswith("{"):
+            print(msg, file=sys.stderr)
+
+    return log
+
+
+def _model_args(sp: argparse.ArgumentParser) -> None:
+    sp.add_argument(
+        "--model",
+        default=None,
+        help="shipped model name (default, fast), model directory or .onnx file",
+    )
+    sp.add_argument(
+        "--backend",
+        default="auto",
+        choices=["auto", "torch", "onnxruntime"],
+        help="inference backend (auto: onnxruntime when installed)",
+    )
+    sp.add_argument("--threads", type=int, default=None, help="CPU threads for inference")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from glaredet import __version__
+
+    p = argparse.ArgumentParser(prog="glaredet", description="Find glare in camera images.")
+    p.add_argument("--version", action="version", version=f"glaredet {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    data = sub.add_parser("data", help="inspect the released dataset")
+    dsub = data.add_subparsers(dest="data_command", required=True)
+    chk = dsub.add_parser("check", help="report pairs, problems, sizes, glare fractions")
+    chk.add_argument("dir", help="dataset folder (the clone of maesfahani/glaredetection)")
+    chk.add_argument("--json", action="store_true", help="print the report as JSON")
+    chk.set_defaults(func=_cmd_data_check)
+    fo = dsub.add_parser("folds", help="write k seeded folds over the usable pairs")
+    fo.add_argument("dir")
+    fo.add_argument("--k", type=int, default=8)
+    fo.add_argument("--seed", type=int, default=0)
+    fo.add_argument("--dataset-name", default="maesfahani/glaredetection@27d26f9")
+    fo.add_argument("--out", default="results/folds.json")
+    fo.set_defaults(func=_cmd_data_folds)
+
+    rep = sub.add_parser("represent", help="write the four representations and a panel")
+    rep.add_argument("image")
+    rep.add_argument("--out", required=True, help="output folder")
+    rep.add_argument("--window", type=int, default=17, help="contrast window (odd)")
+    rep.add_argument("--stride", type=int, default=1, help="contrast stride (1 = exact)")
+    rep.add_argument("--force", action="store_true", help="replace existing outputs")
+    rep.set_defaults(func=_cmd_represent)
+
+    demo = sub.add_parser("demo", help="detect glare in the built-in example scene (or --image)")
+    demo.add_argument("--image", default=None)
+    _model_args(demo)
+    demo.add_argument("--out", default="demo_out")
+    demo.set_defaults(func=_cmd_demo)
+
+    det = sub.add_parser("detect", help="detect glare in images, folders or globs")
+    det.add_argument("inputs", nargs="+", help="image files, folders (recursive) or globs")
+    det.add_argument("--out", required=True, help="output folder for <stem>_mask.png")
+    det.add_argument("--overlay", action="store_true", help="also write <stem>_overlay.jpg")
+    det.add_argument("--jsonl", default=None, help="one JSON object per input (- for stdout)")
+    _model_args(det)
+    det.add_argument(
+        "--workers", type=int, default=2, help="threads decoding and writing images (0: none)"
+    )
+    det.add_argument("--p-min", type=float, default=None, help="override the probability floor")
+    det.add_argument(
+        "--min-area",
+        type=float,
+        default=None,
+        help="override the minimum glare fraction for has_glare",
+    )
+    det.add_argument("--force", action="store_true", help="replace existing outputs")
+    det.set_defaults(func=_cmd_detect)
+
+    vid = sub.add_parser("video", help="glare status of a video file or camera, frame by frame")
+    vid.add_argument("input", help="video file, or a camera index (0, 1, ...)")
+    vid.add_argument("--out", default=None, help="annotated video (.mp4, .avi, .mov, .mkv)")
+    vid.add_argument("--jsonl", default=None, help="one JSON status line per frame")
+    vid.add_argument("--feature-mask", default=None, help="folder for per-frame feature masks")
+    vid.add_argument("--margin", type=int, default=8, help="feature-mask margin around glare (px)")
+    vid.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
+    vid.add_argument("--on-fraction", type=float, default=None, help="default: model's min_area")
+    vid.add_argument("--off-fraction", type=float, default=None, help="default: on-fraction/2")
+    vid.add_argument("--min-on-frames", type=int, default=3)
+    vid.add_argument("--min-off-frames", type=int, default=5)
+    _model_args(vid)
+    vid.add_argument("--force", action="store_true", help="replace existing outputs")
+    vid.set_defaults(func=_cmd_video)
+
+    ex = sub.add_parser("export", help="export a model to ONNX, checked against torch")
+    ex.add_argument("model", help="model directory (config.json + model.safetensors)")
+    ex.add_argument("--onnx", default=None, help="output file (default: MODEL/model.onnx)")
+    ex.add_argument(
+        "--check-image",
+        action="append",
+        default=[],
+        help="also compare torch and onnxruntime on this image (repeatable)",
+    )
+    ex.add_argument("--force", action="store_true", help="replace an existing file")
+    ex.set_defaults(func=_cmd_export)
+
+    sd = sub.add_parser(
+        "set-decision", help="give a model the decision checks chosen by cross-validation"
+    )
+    sd.add_argument("model", help="model directory")
+    sd.add_argument("--from-cv", required=True, help="an assembled results/<dir>/<combo>.json")
+    sd.set_defaults(func=_cmd_set_decision)
+
+    tr = sub.add_parser("train", help="train a model on the dataset")
+    tr.add_argument("--data", required=True, help="dataset folder")
+    tr.add_argument(
+        "--representations",
+        default=None,
+        help="comma-separated subset of rgb,hsv,contrast,photometric (default: the recipe's)",
+    )
+    tr.add_argument("--recipe", default="default", help="default, fast, ablation, paper-loss, tiny")
+    tr.add_argument("--out", required=True, help="model directory to write")
+    tr.add_argument("--epochs", type=int, default=None)
+    tr.add_argument("--seed", type=int, default=None)
+    tr.add_argument("--threads", type=int, default=None)
+    tr.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    tr.add_argument("--log", default=None, help="append progress lines to this file")
+    tr.set_defaults(func=_cmd_train)
+
+    def _cv_common(sp: argparse.ArgumentParser, out: str) -> None:
+        sp.add_argument("--data", required=True, help="dataset folder")
+        sp.add_argument("--recipe", default="ablation")
+        sp.add_argument("--folds-file", default="results/folds.json")
+        sp.add_argument("--out", default=out, help="results folder")
+        sp.add_argument("--work", default="runs/cv", help="checkpoints of folds in progress")
+        sp.add_argument("--log", default=None, help="append progress lines to this file")
+        sp.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+
+    cv = sub.add_parser("cv", help="8-fold cross-validation of one combination")
+    _cv_common(cv, "results/cv")
+    cv.add_argument("--representations", default="rgb,photometric")
+    cv.add_argument("--folds", default=None, help="only these folds, e.g. 0,1 (default all)")
+    cv.set_defaults(func=_cmd_cv)
+
+    ab = sub.add_parser("ablation", help="cross-validate all 15 combinations (resumable)")
+    _cv_common(ab, "results/cv")
+    ab.add_argument("--only", default=None, help="only these combos, ';'-separated")
+    ab.set_defaults(func=_cmd_ablation)
+
+    bl = sub.add_parser("baseline", help="learning-free baselines under the CV protocol")
+    bl.add_argument("--data", required=True)
+    bl.add_argument("--names", default=None, help="baseline-photometric-otsu,baseline-v240")
+    bl.add_argument("--folds-file", default="results/folds.json")
+    bl.add_argument("--out", default="results/cv")
+    bl.set_defaults(func=_cmd_baseline)
+
+    rp = sub.add_parser("report", help="tables and figures from stored results")
+    rp.add_argument("results", nargs="*", default=["results/cv_default", "results/cv"])
+    rp.add_argument("--paper", default="../shared/paper/table1.csv")
+    rp.add_argument("--out", default="results/REPORT.md")
+    rp.add_argument("--figures", default="results/figures")
+    rp.set_defaults(func=_cmd_report)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit code (also used as the console script)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except _Usage as exc:
+        _err(str(exc))
+        return 2
+    except (GlareDetError, ValueError) as exc:
+        _err(str(exc))
+        return 1
+    except OSError as exc:
+        _err(f"{exc.filename or ''}: {exc.strerror or exc}".lstrip(": "))
+        return 1
+    except KeyboardInterrupt:
+        _err("interrupted")
+        return 130
+    except Exception as exc:  # a bug: still one line, with what to report
+        _err(f"unexpected {type(exc).__name__}: {exc} (please report this with the command)")
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

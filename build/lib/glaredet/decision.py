@@ -1,0 +1,280 @@
+"""From glare probabilities to a decision (SPEC section 4 and 6).
+
+The paper thresholds the network output with Otsu's method. Otsu always splits an image
+in two, so on a glare-free frame it still "finds" glare. glaredet keeps Otsu and adds what
+a sensor-check unit needs: a pixel is glare only if its probability is also at least
+``p_min``; a connected region is kept only if at least ``min_saturated`` of its pixels are
+washed out, since glare is light that saturates the sensor while a bright sky, a white
+wall or snow mostly does not; and the frame has glare only if the glare area is at least
+``min_area`` (a fraction of the image), otherwise the mask is emptied. "Washed out" is
+``min(R, G, B) >= saturation_level`` by default (``saturation_channel="min"``: every
+channel clipped, white, as a light source drives a sensor; an orange sunset sky or a
+blue sky saturates one channel only) or ``max(R, G, B) >= saturation_level``
+(``"max"``, the value channel V).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+__all__ = [
+    "DecisionConfig",
+    "GlareResult",
+    "Region",
+    "decide",
+    "feature_mask",
+    "otsu_threshold",
+    "regions",
+    "saturated_regions",
+    "washed_out_map",
+]
+
+
+@dataclass(frozen=True)
+class DecisionConfig:
+    """Decision parameters.
+
+    Attributes:
+        method: ``"otsu+floor"`` (the project's rule), ``"otsu"`` (the paper's: plain Otsu,
+            no floor, no minimum area) or ``"fixed"`` (``probability >= p_min``).
+        p_min: probability floor in [0, 1].
+        min_area: minimum glare fraction of the image for ``has_glare``; below it the mask
+            is emptied.
+        saturation_level: level (0..255) from which a pixel counts as washed out.
+        min_saturated: share of a region's pixels that must be washed out for the region to
+            be kept (``otsu+floor`` only, and only when the image is given; 0 disables).
+        saturation_channel: ``"min"`` (all of R, G, B at or above the level: white) or
+            ``"max"`` (any of them: V = max(R, G, B)).
+    """
+
+    method: str = "otsu+floor"
+    p_min: float = 0.5
+    min_area: float = 0.01
+    saturation_level: int = 245
+    min_saturated: float = 0.005
+    saturation_channel: str = "min"
+
+    def __post_init__(self) -> None:
+        if self.method not in ("otsu+floor", "otsu", "fixed"):
+            raise ValueError(
+                f"unknown decision method {self.method!r}; valid: otsu+floor, otsu, fixed"
+            )
+        if not 0.0 <= self.p_min <= 1.0:
+            raise ValueError(f"p_min must be in [0, 1], got {self.p_min}")
+        if not 0.0 <= self.min_area <= 1.0:
+            raise ValueError(f"min_area must be in [0, 1], got {self.min_area}")
+        if not 0.0 <= self.min_saturated <= 1.0:
+            raise ValueError(f"min_saturated must be in [0, 1], got {self.min_saturated}")
+        if self.saturation_channel not in ("min", "max"):
+            raise ValueError(
+                f"saturation_channel must be 'min' or 'max', got {self.saturation_channel!r}"
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> DecisionConfig:
+        """From a stored config; one written before ``saturation_channel`` existed meant V."""
+        kw = dict(d)
+        if "saturation_channel" not in kw:
+            kw.update(saturation_channel="max", saturation_level=kw.get("saturation_level", 250))
+        return cls(**kw)
+
+
+def otsu_threshold(prob: np.ndarray, bins: int = 256) -> float:
+    """Otsu's threshold of values in [0, 1]: ``(H, W) float -> float`` in [0, 1].
+
+    Maximises the between-class variance over a ``bins``-bin histogram; pixels strictly
+    above the returned value form the upper class. A constant map returns its value.
+    """
+    p = np.asarray(prob, dtype=np.float64).ravel()
+    if p.size == 0:
+        return 0.5
+    hist, edges = np.histogram(np.clip(p, 0, 1), bins=bins, range=(0.0, 1.0))
+    w0 = np.cumsum(hist).astype(np.float64)
+    w1 = w0[-1] - w0
+    centers = (edges[:-1] + edges[1:]) / 2
+    s0 = np.cumsum(hist * centers)
+    m0 = np.divide(s0, w0, out=np.zeros_like(s0), where=w0 > 0)
+    m1 = np.divide(s0[-1] - s0, w1, out=np.zeros_like(s0), where=w1 > 0)
+    between = w0 * w1 * (m0 - m1) ** 2
+    if not np.any(between > 0):
+        return float(p.max())
+    return float(edges[int(np.argmax(between)) + 1])
+
+
+@dataclass(frozen=True)
+class Region:
+    """One connected glare region. ``bbox`` is ``(x, y, width, height)`` in pixels."""
+
+    bbox: tuple[int, int, int, int]
+    area: int
+    centroid: tuple[float, float]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"bbox": list(self.bbox), "area": self.area, "centroid": list(self.centroid)}
+
+
+def regions(mask: np.ndarray) -> list[Region]:
+    """Connected regions (8-connectivity) of a ``(H, W) bool`` mask, largest first.
+
+    Labelling runs on the mask's bounding box only (glare is usually a small part of a
+    frame), then boxes and centroids are shifted back to image coordinates.
+    """
+    m = np.asarray(mask, np.uint8)
+    if not m.any():
+        return []
+    x0, y0, bw, bh = cv2.boundingRect(m)
+    crop = np.ascontiguousarray(m[y0 : y0 + bh, x0 : x0 + bw])
+    n, _, stats, cents = cv2.connectedComponentsWithStats(crop, connectivity=8)
+    out = [
+        Region(
+            bbox=(int(s[0]) + x0, int(s[1]) + y0, int(s[2]), int(s[3])),
+            area=int(s[4]),
+            centroid=(round(float(c[0]) + x0, 2), round(float(c[1]) + y0, 2)),
+        )
+        for s, c in zip(stats[1:n], cents[1:n], strict=True)
+    ]
+    return sorted(out, key=lambda r: -r.area)
+
+
+def feature_mask(mask: np.ndarray, margin: int = 8) -> np.ndarray:
+    """SPEC section 6: 255 where a feature detector may look, 0 on glare plus ``margin`` px.
+
+    ``(H, W) bool -> (H, W) uint8``, usable as the ``mask`` argument of OpenCV detectors
+    (``cv2.ORB_create().detect(gray, feature_mask(m))``).
+    """
+    m = np.asarray(mask, np.uint8)
+    if margin < 0:
+        raise ValueError(f"margin must be >= 0, got {margin}")
+    if margin > 0 and m.any():
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1, 2 * margin + 1))
+        m = np.asarray(cv2.dilate(m, k), np.uint8)
+    return np.where(m > 0, 0, 255).astype(np.uint8)
+
+
+@dataclass
+class GlareResult:
+    """What :meth:`glaredet.GlareDetector.detect` returns for one image.
+
+    Attributes:
+        mask: ``(H, W) bool``, glare pixels at the input's size.
+        probability: ``(H, W) float32`` in [0, 1], glare probability per pixel.
+        has_glare: whether the frame has glare (area >= the decision's ``min_area``).
+        glare_fraction: fraction of pixels in ``mask``.
+        threshold: the probability threshold applied (Otsu, floored by ``p_min``).
+        otsu_threshold: Otsu's threshold on this image's probabilities alone.
+        regions: connected glare regions, largest first.
+    """
+
+    mask: np.ndarray
+    probability: np.ndarray
+    has_glare: bool
+    glare_fraction: float
+    threshold: float
+    otsu_threshold: float
+    regions: list[Region] = field(default_factory=list)
+
+    def feature_mask(self, margin: int = 8) -> np.ndarray:
+        """255 where features may be extracted, 0 on glare and ``margin`` px around it."""
+        return feature_mask(self.mask, margin)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (no arrays): SPEC section 6 stats."""
+        h, w = self.mask.shape
+        return {
+            "width": int(w),
+            "height": int(h),
+            "has_glare": bool(self.has_glare),
+            "glare_fraction": round(float(self.glare_fraction), 6),
+            "threshold": round(float(self.threshold), 6),
+            "regions": [r.to_dict() for r in self.regions],
+        }
+
+
+def threshold_for(prob: np.ndarray, config: DecisionConfig) -> tuple[float, float]:
+    """(threshold applied, Otsu threshold) for a probability map under ``config``."""
+    t_otsu = otsu_threshold(prob)
+    if config.method == "otsu":
+        return t_otsu, t_otsu
+    if config.method == "fixed":
+        return config.p_min, t_otsu
+    return max(t_otsu, config.p_min), t_otsu
+
+
+def washed_out_map(image: np.ndarray, channel: str = "min") -> np.ndarray:
+    """``(h, w, 3) uint8 -> (h, w) uint8``: min or max over R, G, B (see DecisionConfig)."""
+    return np.asarray(image.min(axis=2) if channel == "min" else image.max(axis=2))
+
+
+def saturated_regions(mask: np.ndarray, value: np.ndarray, level: int, share: float) -> np.ndarray:
+    """Keep the connected regions of ``mask`` in which at least ``share`` of the pixels have
+    ``value >= level``: ``(h, w) bool, (h, w) uint8 -> (h, w) bool``."""
+    n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return mask
+    area = np.bincount(labels.ravel(), minlength=n)
+    sat = np.bincount(labels[value >= level], minlength=n)
+    keep = sat >= share * area
+    keep[0] = False
+    return np.asarray(keep[labels])
+
+
+def decide(
+    prob: np.ndarray,
+    config: DecisionConfig | None = None,
+    out_size: tuple[int, int] | None = None,
+    with_regions: bool = True,
+    image: np.ndarray | None = None,
+) -> GlareResult:
+    """Turn a probability map into a :class:`GlareResult`.
+
+    Args:
+        prob: ``(h, w) float32`` in [0, 1] (at network resolution).
+        config: the decision rule; default :class:`DecisionConfig`.
+        out_size: ``(width, height)`` to upsample the probabilities to (bilinear) before
+            thresholding; the threshold is computed at network resolution.
+        with_regions: compute connected regions (skip for speed in evaluation loops).
+        image: ``(h, w, 3) uint8`` RGB image at network resolution, for the washed-out
+            check of ``otsu+floor`` (skipped when None).
+    """
+    config = config or DecisionConfig()
+    p = np.asarray(prob, np.float32)
+    t, t_otsu = threshold_for(p, config)
+    keep = None
+    if config.method == "otsu+floor" and image is not None and config.min_saturated > 0:
+        small = (p >= t) & (p > t_otsu)
+        value = washed_out_map(image, config.saturation_channel)
+        kept = saturated_regions(small, value, config.saturation_level, config.min_saturated)
+        if not np.array_equal(kept, small):
+            # grow by 2 px so that upsampled edges of kept regions are not cut
+            keep = cv2.dilate(kept.astype(np.uint8), np.ones((5, 5), np.uint8))
+    if out_size is not None and (p.shape[1], p.shape[0]) != tuple(out_size):
+        p = np.asarray(cv2.resize(p, tuple(out_size), interpolation=cv2.INTER_LINEAR), np.float32)
+        np.clip(p, 0.0, 1.0, out=p)
+        if keep is not None:
+            keep = cv2.resize(keep, tuple(out_size), interpolation=cv2.INTER_NEAREST)
+    mask = p > t if config.method == "otsu" else p >= t
+    if config.method == "otsu+floor":
+        mask &= p > t_otsu
+    if keep is not None:
+        mask &= keep > 0
+    fraction = float(mask.mean()) if mask.size else 0.0
+    has = fraction > 0 if config.method == "otsu" else fraction >= max(config.min_area, 1e-12)
+    if not has and config.method != "otsu":
+        mask[:] = False
+        fraction = 0.0
+    return GlareResult(
+        mask=mask,
+        probability=p,
+        has_glare=bool(has),
+        glare_fraction=fraction,
+        threshold=float(t),
+        otsu_threshold=float(t_otsu),
+        regions=regions(mask) if with_regions else [],
+    )

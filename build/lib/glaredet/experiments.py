@@ -1,0 +1,335 @@
+"""Cross-validation and the representation ablation (SPEC section 5), resumable.
+
+For each fold of ``results/folds.json`` the model is trained on the other folds (its
+validation images, used for checkpoint selection and the decision floor, are taken from
+those training folds only), then tested on the fold at each mask's native resolution.
+Each finished fold is stored at once (``<out>/parts/<combo>/fold_<k>.json``), so a rerun
+skips it; an interrupted fold resumes from its last epoch checkpoint under ``work_dir``.
+When all folds are done, ``<out>/<combo>.json`` holds the recipe, the decision parameters
+and one record per test image.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from glaredet import representations as reps
+from glaredet import selection
+from glaredet.dataset import find_samples, load_folds, load_sample
+from glaredet.decision import DecisionConfig, otsu_threshold
+from glaredet.errors import DatasetError, GlareDetError
+from glaredet.io import atomic_open
+from glaredet.metrics import counts, scores, summarize
+from glaredet.modelconfig import ModelConfig
+from glaredet.modelio import read_model_files
+from glaredet.training import (
+    Prepared,
+    TrainConfig,
+    prepare,
+    recipe,
+    train_prepared,
+)
+
+__all__ = [
+    "ALL_COMBOS",
+    "BASELINES",
+    "check_same_recipe",
+    "combo_name",
+    "recipe_doc",
+    "run_baseline",
+    "run_cv",
+]
+
+ALL_COMBOS: tuple[tuple[str, ...], ...] = tuple(
+    c for r in range(1, 5) for c in itertools.combinations(reps.NAMES, r)
+)
+BASELINES: dict[str, str] = {
+    "baseline-photometric-otsu": "Otsu on the photometric map I_G (mean of its channels)",
+    "baseline-v240": "V = max(R, G, B) >= 240",
+}
+PROTOCOL = "8-fold CV over results/folds.json; per-image metrics at native mask resolution"
+
+
+def combo_name(names: Sequence[str] | str) -> str:
+    """``("photometric", "rgb") -> "rgb+photometric"`` (canonical order)."""
+    return "+".join(reps.canonical(names))
+
+
+def _write_json(path: Path, doc: Any) -> None:
+    with atomic_open(path, "w") as fh:
+        json.dump(doc, fh, indent=1)
+        fh.write("\n")
+
+
+def _image_record(
+    sample_id: str, fold: int, pred_by_rule: dict[str, np.ndarray], truth: np.ndarray
+) -> dict[str, Any]:
+    rec: dict[str, Any] = {"id": sample_id, "fold": fold}
+    for rule, pred in pred_by_rule.items():
+        c = counts(pred, truth)
+        entry = {**{k: round(v, 6) for k, v in scores(c).items()}, **c.to_dict()}
+        if rule == "default":
+            rec.update(entry)
+        else:
+            rec[rule] = entry
+    return rec
+
+
+def _fold_summaries(parts: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Each fold's record without its per-image list, in fold order."""
+    return [
+        {k: v for k, v in p.items() if k != "images"}
+        for p in sorted(parts, key=lambda p: p["fold"])
+    ]
+
+
+def _assemble(
+    out: Path, combo: str, parts: list[dict[str, Any]], meta: dict[str, Any]
+) -> dict[str, Any]:
+    images = sorted((r for p in parts for r in p["images"]), key=lambda r: r["id"])
+    doc = {
+        **meta,
+        "combo": combo,
+        "folds": _fold_summaries(parts),
+        "summary": {
+            "default": summarize(images),
+            **{
+                rule: summarize(images, key=rule)
+                for rule in ("otsu", "fixed_0.5")
+                if images and rule in images[0]
+            },
+        },
+        "images": images,
+    }
+    _write_json(out / f"{combo}.json", doc)
+    return doc
+
+
+def run_cv(
+    data_dir: str | os.PathLike[str],
+    representations: Sequence[str] | str,
+    recipe_name: str = "ablation",
+    folds_path: str | os.PathLike[str] = "results/folds.json",
+    out_dir: str | os.PathLike[str] = "results/cv",
+    work_dir: str | os.PathLike[str] = "runs/cv",
+    only_folds: Sequence[int] | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] | None = None,
+    prepared: list[Prepared] | None = None,
+    model_override: ModelConfig | None = None,
+    train_override: TrainConfig | None = None,
+    threads: int | None = None,
+) -> dict[str, Any] | None:
+    """Cross-validate one representation combination; returns the assembled document
+    when every fold is done (else None, after finishing the folds asked for)."""
+    model, tcfg = recipe(recipe_name, representations)
+    model = model_override or model
+    tcfg = train_override or tcfg
+    if threads is not None:
+        tcfg = replace(tcfg, threads=threads)
+    combo = combo_name(model.representations)
+    out = Path(out_dir)
+    parts_dir = out / "parts" / combo
+    say = log or (lambda s: None)
+    folds = load_folds(folds_path)
+    samples = {s.id: s for s in find_samples(data_dir) if s.complete}
+    missing = sorted(set().union(*folds) - set(samples))
+    if missing:
+        raise DatasetError(f"{data_dir}: fold ids without a complete pair: {missing[:5]}")
+    todo = [k for k in range(len(folds)) if only_folds is None or k in only_folds]
+    identity = {"model": model.to_dict(), "train": _recipe_key(tcfg)}
+    check_same_recipe(out / f"{combo}.json", identity)
+    for stored in sorted(parts_dir.glob("fold_*.json")) if parts_dir.exists() else []:
+        check_same_recipe(stored, identity)
+    pending = [k for k in todo if not (parts_dir / f"fold_{k}.json").exists()]
+    if pending and prepared is None:
+        ids = sorted(set().union(*folds))
+        prepared = prepare([samples[i] for i in ids], model.input_size, progress=progress)
+    by_id = {p.id: p for p in prepared or []}
+    for k in pending:
+        t0 = time.perf_counter()
+        test_ids = sorted(folds[k])
+        train_ids = sorted(i for j, f in enumerate(folds) if j != k for i in f)
+        assert not set(test_ids) & set(train_ids), "a test image is in the training set"
+        say(f"{combo} fold {k}: train {len(train_ids)}, test {len(test_ids)}")
+        res = train_prepared(
+            [by_id[i] for i in train_ids],
+            model,
+            tcfg,
+            Path(work_dir) / recipe_name / combo / f"fold_{k}",
+            resume=True,
+            progress=progress,
+            log=say,
+        )
+        files = read_model_files(res.out_dir)
+        val_ids = set(files.training.get("val_ids", []))
+        assert not val_ids & set(test_ids), "a test image was used for validation"
+        items = selection.collect(samples, [test_ids], [res.out_dir], progress=progress)
+        images, fa, n = selection.evaluate(items, None)
+        part = {
+            "fold": k,
+            "recipe": identity,
+            "test_ids": test_ids,
+            "best_epoch": res.best_epoch,
+            "val_f1": res.best_val_f1,
+            "decision": files.decision.to_dict(),
+            "seconds": round(time.perf_counter() - t0, 1),
+            "images": images,
+        }
+        _write_json(parts_dir / f"fold_{k}.json", part)
+        f1 = float(np.mean([r["f1"] for r in images]))
+        say(f"{combo} fold {k} done: mean F1 {f1:.4f}, false alarms {fa}/{n} ({part['seconds']} s)")
+    done = sorted(parts_dir.glob("fold_*.json")) if parts_dir.exists() else []
+    if len(done) < len(folds):
+        return None
+    parts = [json.loads(p.read_text()) for p in done]
+    fold_dirs = [Path(work_dir) / recipe_name / combo / f"fold_{k}" for k in range(len(folds))]
+    say(f"{combo}: all folds trained; scoring out of fold and choosing the decision's gate")
+    items = selection.collect(samples, folds, fold_dirs, progress=progress)
+    meta = {
+        "recipe_name": recipe_name,
+        "model": model.to_dict(),
+        "train": tcfg.to_dict(),
+        "protocol": PROTOCOL,
+        "decisions": DECISIONS,
+    }
+    return _assemble_cv(out, combo, parts, items, meta)
+
+
+def _recipe_key(tcfg: TrainConfig) -> dict[str, Any]:
+    """The training config without what does not change results (threads)."""
+    return {k: v for k, v in tcfg.to_dict().items() if k != "threads"}
+
+
+def recipe_doc(recipe_name: str, representations: Sequence[str] | str) -> dict[str, Any]:
+    """What identifies a recipe's results: the model config and the training config."""
+    model, tcfg = recipe(recipe_name, representations)
+    return {"model": model.to_dict(), "train": _recipe_key(tcfg)}
+
+
+def check_same_recipe(path: Path, recipe_doc: dict[str, Any]) -> None:
+    """Refuse to reuse stored results made with another recipe (older parts without a
+    recorded recipe are taken as they are)."""
+    if not path.exists():
+        return
+    doc = json.loads(path.read_text())
+    stored = doc.get("recipe") or (
+        {"model": doc["model"], "train": {k: v for k, v in doc["train"].items() if k != "threads"}}
+        if "model" in doc and "train" in doc
+        else None
+    )
+    if stored is not None and stored != recipe_doc:
+        raise GlareDetError(
+            f"{path} was made with another recipe; use another --out or remove it to redo it"
+        )
+
+
+DECISIONS = {
+    "default": "otsu+floor + washed-out check; p_min tuned on validation images of the "
+    "training folds; min_area, min_saturated and the washed-out definition chosen by nested "
+    "CV maximising mean F1 minus the false-alarm rate on glare-free crops",
+    "budget_5pct": "as default, but the nested choice takes the best F1 among gates with "
+    "<= 5% false alarms on glare-free crops",
+    "floor_only": "otsu+floor, p_min as default, min_area 0.002, no washed-out check",
+    "otsu": "plain Otsu (the paper's)",
+    "fixed_0.5": "probability >= 0.5",
+}
+
+
+def _assemble_cv(
+    out: Path, combo: str, parts: list[dict[str, Any]], items: list[Any], meta: dict[str, Any]
+) -> dict[str, Any]:
+    cache: selection.Cache = {}
+    default, gates, fa, n = selection.nested(items, cache)
+    budget, budget_gates, bfa, bn = selection.nested(items, cache, rule="budget")
+    others = {
+        "budget_5pct": (budget, bfa, bn),
+        "floor_only": selection.evaluate(items, (0.002, 0.0)),
+        "otsu": selection.evaluate(items, DecisionConfig("otsu")),
+        "fixed_0.5": selection.evaluate(items, DecisionConfig("fixed", p_min=0.5, min_area=0.0)),
+    }
+    by_rule = {r: {x["id"]: x for x in recs} for r, (recs, _, _) in others.items()}
+    keep = ("precision", "recall", "f1", "accuracy", "iou", "tp", "fp", "fn", "tn", "false_alarms")
+    images = []
+    for rec in default:
+        images.append({**rec, **{r: {k: by_rule[r][rec["id"]][k] for k in keep} for r in others}})
+    gate_all, table = selection.choose_gate(items, cache)
+    budget_all, _ = selection.choose_gate(items, cache, rule="budget")
+    false_alarms = {
+        "default": fa / n if n else 0.0,
+        **{r: (a / m if m else 0.0) for r, (_, a, m) in others.items()},
+    }
+    doc = {
+        **meta,
+        "combo": combo,
+        "folds": _fold_summaries(parts),
+        "gate": {
+            "fields": ["min_area", "min_saturated", "saturation_channel", "saturation_level"],
+            "nested_per_fold": {str(k): list(v) for k, v in gates.items()},
+            "chosen_on_all_folds": list(gate_all),
+            "budget_5pct_nested_per_fold": {str(k): list(v) for k, v in budget_gates.items()},
+            "budget_5pct_chosen_on_all_folds": list(budget_all),
+            "table_all_folds": table,
+        },
+        "glare_free_crops": n,
+        "false_alarm_rate": false_alarms,
+        "summary": {"default": summarize(images), **{r: summarize(images, key=r) for r in others}},
+        "images": images,
+    }
+    _write_json(out / f"{combo}.json", doc)
+    return doc
+
+
+def baseline_mask(image: np.ndarray, name: str) -> np.ndarray:
+    """Learning-free baselines: ``(H, W, 3) uint8 -> (H, W) bool``.
+
+    - ``baseline-photometric-otsu``: Otsu on the photometric map I_G (mean of its three
+      channels), the Andalibi-Chandler idea the paper reviews;
+    - ``baseline-v240``: V = max(R, G, B) >= 240.
+    """
+    if name == "baseline-v240":
+        return np.asarray(reps.value_channel(image) >= 240)
+    if name == "baseline-photometric-otsu":
+        g = reps.photometric(image).mean(axis=2)
+        return np.asarray(g > otsu_threshold(g))
+    raise ValueError(f"unknown baseline {name!r}; valid: {', '.join(BASELINES)}")
+
+
+def run_baseline(
+    data_dir: str | os.PathLike[str],
+    name: str,
+    folds_path: str | os.PathLike[str] = "results/folds.json",
+    out_dir: str | os.PathLike[str] = "results/cv",
+    progress: bool = True,
+) -> dict[str, Any]:
+    """A learning-free baseline under the same protocol (every image tested once, native size)."""
+    import warnings
+
+    from tqdm import tqdm
+
+    folds = load_folds(folds_path)
+    samples = {s.id: s for s in find_samples(data_dir) if s.complete}
+    parts = []
+    for k, f in enumerate(folds):
+        images = []
+        for i in tqdm(sorted(f), desc=f"{name} fold {k}", disable=not progress, leave=False):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                image, truth = load_sample(samples[i])
+            images.append(_image_record(i, k, {"default": baseline_mask(image, name)}, truth))
+        parts.append({"fold": k, "images": images})
+    meta = {
+        "recipe_name": name,
+        "protocol": PROTOCOL + "; no training",
+        "decisions": {"default": BASELINES[name]},
+    }
+    return _assemble(Path(out_dir), name, parts, meta)

@@ -1,0 +1,228 @@
+"""Image input and atomic output.
+
+:func:`read_image` turns any file Pillow (or, as a fallback, OpenCV) can read into an
+``(H, W, 3) uint8`` RGB array:
+
+- EXIF orientation is applied, so the array is upright as a viewer shows it;
+- grayscale is replicated to three channels; palette images are expanded;
+- 16-bit and 32-bit integer images are scaled to 8 bits (``v / 257`` for 16-bit);
+  float images are taken as [0, 1] when their maximum is <= 1, else as 0..255;
+- an alpha channel is composited **over black**: transparent pixels become dark, so they
+  are never mistaken for glare;
+- paths may contain any Unicode characters.
+
+Every failure raises :class:`~glaredet.errors.ImageReadError` naming the file.
+Outputs are written atomically: to a temporary file in the target folder, then renamed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any
+
+import cv2
+import numpy as np
+from PIL import Image, ImageOps, UnidentifiedImageError
+
+from glaredet.errors import ImageReadError, InvalidImageError
+
+__all__ = [
+    "IMAGE_EXTENSIONS",
+    "atomic_open",
+    "read_image",
+    "to_rgb8",
+    "write_image",
+]
+
+IMAGE_EXTENSIONS = frozenset(
+    {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".gif", ".ppm", ".pgm", ".pnm"}
+)
+
+# Camera images can be large (5184x3456 is in the dataset); allow up to ~200 MP.
+Image.MAX_IMAGE_PIXELS = 200_000_000
+
+
+def to_rgb8(array: np.ndarray) -> np.ndarray:
+    """Convert a grayscale, RGB or RGBA array of any common dtype to ``(H, W, 3) uint8`` RGB.
+
+    Accepts ``(H, W)``, ``(H, W, 1)``, ``(H, W, 3)`` or ``(H, W, 4)`` (alpha composited over
+    black) of dtype bool, uint8, uint16, other integers (scaled by their maximum bit depth
+    used: > 255 means 16-bit) or float (``[0, 1]`` if max <= 1, else 0..255).
+
+    >>> to_rgb8(np.full((2, 2), 65535, np.uint16))[0, 0].tolist()
+    [255, 255, 255]
+    """
+    a = np.asarray(array)
+    if a.ndim == 2:
+        a = a[..., None]
+    if a.ndim != 3 or a.shape[2] not in (1, 3, 4):
+        raise InvalidImageError(
+            f"expected an image array (H, W), (H, W, 1), (H, W, 3) or (H, W, 4), got {a.shape}"
+        )
+    if a.shape[0] < 1 or a.shape[1] < 1:
+        raise InvalidImageError(f"image is empty: shape {a.shape}")
+    f = _to_unit_float(a)
+    if f.shape[2] == 4:
+        f = f[..., :3] * f[..., 3:4]
+    elif f.shape[2] == 1:
+        f = np.repeat(f, 3, axis=2)
+    return np.ascontiguousarray(np.clip(np.rint(f * 255.0), 0, 255).astype(np.uint8))
+
+
+def _to_unit_float(a: np.ndarray) -> np.ndarray:
+    """Any dtype -> float32 in [0, 1] (see :func:`to_rgb8` for the rules)."""
+    if a.dtype == np.uint8:
+        return a.astype(np.float32) / 255.0
+    if a.dtype == np.bool_:
+        return a.astype(np.float32)
+    if a.dtype == np.uint16:
+        return a.astype(np.float32) / 65535.0
+    if np.issubdtype(a.dtype, np.integer):
+        top = float(a.max()) if a.size else 0.0
+        scale = 65535.0 if top > 255 else 255.0
+        return np.clip(a.astype(np.float32) / scale, 0.0, 1.0)
+    if np.issubdtype(a.dtype, np.floating):
+        f = np.nan_to_num(a.astype(np.float32), nan=0.0, posinf=1.0, neginf=0.0)
+        top = float(f.max()) if f.size else 0.0
+        return np.clip(f if top <= 1.0 else f / 255.0, 0.0, 1.0)
+    raise InvalidImageError(f"unsupported image dtype {a.dtype}")
+
+
+def read_image(path: str | os.PathLike[str]) -> np.ndarray:
+    """Read an image file into ``(H, W, 3) uint8`` RGB (see the module docs for the rules).
+
+    Raises:
+        ImageReadError: missing file, a directory, an empty file, a corrupt or truncated
+            image, or a file that is not an image; the message names the file.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise ImageReadError(p, "no such file; check the path")
+    if p.is_dir():
+        raise ImageReadError(p, "is a directory, not an image file")
+    try:
+        size = p.stat().st_size
+    except OSError as exc:
+        raise ImageReadError(p, f"cannot read: {exc.strerror or exc}") from exc
+    if size == 0:
+        raise ImageReadError(p, "empty file (0 bytes); not an image")
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise ImageReadError(p, f"cannot read: {exc.strerror or exc}") from exc
+    try:
+        return _decode_pillow(p, data)
+    except ImageReadError:
+        raise
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
+        pillow_error = exc
+    fallback = _decode_opencv(data)
+    if fallback is not None:
+        return fallback
+    if isinstance(pillow_error, UnidentifiedImageError):
+        raise ImageReadError(p, "not an image file (unknown or unsupported format)")
+    raise ImageReadError(p, f"corrupt or truncated image ({pillow_error})")
+
+
+def _decode_pillow(p: Path, data: bytes) -> np.ndarray:
+    import io as _io
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", Image.DecompressionBombWarning)
+        try:
+            with Image.open(_io.BytesIO(data)) as opened:
+                opened.load()
+                upright: Image.Image = ImageOps.exif_transpose(opened) or opened
+                arr = _pil_to_array(upright)
+        except (Image.DecompressionBombError, Image.DecompressionBombWarning) as exc:
+            raise ImageReadError(p, f"image too large to decode safely ({exc})") from exc
+    if arr.shape[0] < 1 or arr.shape[1] < 1:
+        raise ImageReadError(p, f"image has zero size {arr.shape[1]}x{arr.shape[0]}")
+    return to_rgb8(arr)
+
+
+def _pil_to_array(im: Image.Image) -> np.ndarray:
+    mode = im.mode
+    if mode in ("I;16", "I;16B", "I;16L", "I;16N"):
+        return np.asarray(im, dtype=np.uint16)
+    if mode in ("I", "F"):
+        return np.asarray(im)
+    if mode == "1":
+        return np.asarray(im.convert("L"))
+    if mode == "P":
+        im = im.convert("RGBA") if "transparency" in im.info else im.convert("RGB")
+        mode = im.mode
+    if mode in ("LA", "La", "PA"):
+        return np.asarray(im.convert("RGBA"))
+    if mode == "RGBa":
+        return np.asarray(im.convert("RGBA"))
+    if mode in ("RGBA", "RGB", "L"):
+        return np.asarray(im)
+    return np.asarray(im.convert("RGB"))
+
+
+def _decode_opencv(data: bytes) -> np.ndarray | None:
+    buf = np.frombuffer(data, np.uint8)
+    try:
+        arr = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    except cv2.error:
+        return None
+    if arr is None or arr.size == 0:
+        return None
+    if arr.ndim == 3 and arr.shape[2] == 3:
+        arr = arr[..., ::-1]
+    elif arr.ndim == 3 and arr.shape[2] == 4:
+        arr = arr[..., [2, 1, 0, 3]]
+    try:
+        return to_rgb8(arr)
+    except InvalidImageError:
+        return None
+
+
+@contextlib.contextmanager
+def atomic_open(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO[Any]]:
+    """Open a temporary file beside ``path``; on success rename it to ``path``.
+
+    On any exception the temporary file is removed and ``path`` is untouched, so a reader
+    never sees a partial output.
+    """
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
+    try:
+        with os.fdopen(fd, mode) as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def write_image(path: str | os.PathLike[str], image: np.ndarray, quality: int = 92) -> None:
+    """Write an ``(H, W)`` or ``(H, W, 3)`` uint8 RGB array atomically (format from suffix)."""
+    target = Path(path)
+    arr = np.asarray(image)
+    if arr.dtype != np.uint8:
+        raise InvalidImageError(f"write_image expects uint8, got {arr.dtype}")
+    if arr.ndim == 3:
+        arr = arr[..., ::-1]  # RGB -> BGR for OpenCV
+    ext = target.suffix.lower() or ".png"
+    params: list[int] = []
+    if ext in (".jpg", ".jpeg"):
+        params = [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
+    ok, enc = cv2.imencode(ext, np.ascontiguousarray(arr), params)
+    if not ok:
+        raise OSError(f"{target}: could not encode image as {ext}")
+    with atomic_open(target, "wb") as fh:
+        fh.write(enc.tobytes())

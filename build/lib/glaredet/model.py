@@ -1,0 +1,120 @@
+"""The multi-branch U-Net of the paper (SPEC section 3) and its config.
+
+One encoder branch per selected representation; each branch is a stack of conv blocks
+(3x3 conv, batch norm, ReLU, twice) with 2x2 max-pooling in between, ``depth`` poolings.
+The branches' deepest features are concatenated; the decoder upsamples with 2x2
+transposed convolutions, concatenates the skip features of **all** branches at the same
+scale, and merges them with a conv block; a 1x1 conv gives one glare logit per pixel.
+With one representation it is the plain U-Net. Any H, W is accepted: the input is padded
+to a multiple of ``2 ** depth`` inside and the output cropped back.
+
+A model is its :class:`ModelConfig` (JSON) plus its weights (safetensors); see
+:mod:`glaredet.modelio`.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from glaredet.modelconfig import ModelConfig
+
+__all__ = ["ModelConfig", "MultiBranchUNet", "build_model"]
+
+
+def _conv(cin: int, cout: int, separable: bool) -> nn.Module:
+    if separable and cin > 4:
+        return nn.Sequential(
+            nn.Conv2d(cin, cin, 3, padding=1, groups=cin, bias=False),
+            nn.Conv2d(cin, cout, 1, bias=False),
+        )
+    return nn.Conv2d(cin, cout, 3, padding=1, bias=False)
+
+
+class ConvBlock(nn.Sequential):
+    """(3x3 conv, batch norm, ReLU) twice: ``(N, cin, H, W) -> (N, cout, H, W)``."""
+
+    def __init__(self, cin: int, cout: int, separable: bool = False) -> None:
+        super().__init__(
+            _conv(cin, cout, separable),
+            nn.BatchNorm2d(cout),
+            nn.ReLU(inplace=True),
+            _conv(cout, cout, separable),
+            nn.BatchNorm2d(cout),
+            nn.ReLU(inplace=True),
+        )
+
+
+class Encoder(nn.Module):
+    """One branch: ``(N, C, H, W) ->`` features at ``depth + 1`` scales."""
+
+    def __init__(self, cin: int, width: int, depth: int, separable: bool) -> None:
+        super().__init__()
+        chans = [width * 2**i for i in range(depth + 1)]
+        self.blocks = nn.ModuleList(
+            [
+                ConvBlock(cin if i == 0 else chans[i - 1], chans[i], separable)
+                for i in range(depth + 1)
+            ]
+        )
+
+    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
+        feats = []
+        for i, block in enumerate(self.blocks):
+            if i > 0:
+                x = F.max_pool2d(x, 2)
+            x = block(x)
+            feats.append(x)
+        return feats
+
+
+class MultiBranchUNet(nn.Module):
+    """``(N, sum(C_i), H, W) float32 -> (N, 1, H, W)`` glare logits, any H, W >= 1.
+
+    The input channels are the representations of ``config`` stacked in canonical order
+    (as :func:`glaredet.representations.compute` returns them, moved to channels-first).
+    """
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        w, d, b = config.width, config.depth, len(config.representations)
+        self.splits = list(config.in_channels)
+        self.encoders = nn.ModuleList(
+            [Encoder(c, w, d, config.separable) for c in config.in_channels]
+        )
+        self.ups = nn.ModuleList()
+        self.merges = nn.ModuleList()
+        cur = b * w * 2**d
+        for i in range(d - 1, -1, -1):
+            ch = w * 2**i
+            self.ups.append(nn.ConvTranspose2d(cur, ch, 2, stride=2))
+            self.merges.append(ConvBlock(ch + b * ch, ch, config.separable))
+            cur = ch
+        self.head = nn.Conv2d(cur, 1, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h, w = x.shape[-2:]
+        m = 2**self.config.depth
+        ph, pw = (-h) % m, (-w) % m
+        if ph or pw:
+            mode = "reflect" if h > ph and w > pw else "replicate"
+            x = F.pad(x, (0, pw, 0, ph), mode=mode)
+        return self.core(x)[..., :h, :w]
+
+    def core(self, x: torch.Tensor) -> torch.Tensor:
+        """The network without padding: H and W must be multiples of ``2 ** depth``."""
+        parts = torch.split(x, self.splits, dim=1)
+        feats = [enc(p) for enc, p in zip(self.encoders, parts, strict=True)]
+        y = torch.cat([f[-1] for f in feats], dim=1)
+        for k, (up, merge) in enumerate(zip(self.ups, self.merges, strict=True)):
+            level = self.config.depth - 1 - k
+            y = up(y)
+            y = merge(torch.cat([y, *[f[level] for f in feats]], dim=1))
+        return self.head(y)
+
+
+def build_model(config: ModelConfig) -> MultiBranchUNet:
+    """A freshly initialised network for ``config``."""
+    return MultiBranchUNet(config)

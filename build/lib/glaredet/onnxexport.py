@@ -1,0 +1,259 @@
+"""ONNX files of a model: export, verification against torch, metadata and the cache.
+
+``export_onnx(MODEL_DIR, OUT)`` writes the network (with its sigmoid) as ONNX with a
+dynamic batch size, height and width, the graph taking ``(N, C, H, W) float32`` with H and
+W multiples of ``2 ** depth`` (``glaredet`` pads; see :mod:`glaredet.backends`) and
+returning ``(N, 1, H, W)`` probabilities. Its metadata holds the whole ``config.json``
+(``glaredet_config``), the SHA-256 of the weights it came from (``weights_sha256``) and the
+padding multiple (``pad_multiple``). After writing, it runs the torch model and the ONNX
+file side by side on random inputs of several sizes (1x1 and odd sizes included) and on
+real images, and refuses the file (no output left) if any probability differs by more
+than ``tolerance`` (1e-4).
+
+:func:`onnx_for` gives a detector a current ONNX file for a model directory: its
+``model.onnx`` when that matches the weights, else one exported once (with torch) into the
+model directory, or into ``~/.cache/glaredet`` when that is read-only.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import warnings
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from glaredet.errors import GlareDetError, ModelFileError
+from glaredet.io import atomic_open
+from glaredet.modelconfig import ModelConfig
+
+__all__ = [
+    "ONNX_NAME",
+    "ExportCheckError",
+    "ExportReport",
+    "export_onnx",
+    "onnx_for",
+    "read_onnx_metadata",
+    "verify_onnx",
+    "weights_sha256",
+]
+
+ONNX_NAME = "model.onnx"
+TOLERANCE = 1e-4
+
+
+class ExportCheckError(GlareDetError):
+    """The exported ONNX model does not reproduce the torch model's probabilities."""
+
+
+@dataclass(frozen=True)
+class ExportReport:
+    """What :func:`export_onnx` wrote and how closely it matches torch."""
+
+    path: Path
+    max_abs_diff: float
+    checks: int
+    bytes: int
+
+
+def weights_sha256(path: str | os.PathLike[str]) -> str:
+    """Hex SHA-256 of a file (the model's ``model.safetensors``)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _onnx_bytes(network: Any, metadata: dict[str, str]) -> bytes:
+    """Export ``sigmoid(network.core(x))`` to ONNX bytes with dynamic N, H, W."""
+    import torch
+    from torch.export import Dim
+
+    cfg: ModelConfig = network.config
+    m = 2**cfg.depth
+
+    class Probability(torch.nn.Module):
+        def __init__(self, net: Any) -> None:
+            super().__init__()
+            self.net = net
+
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return torch.sigmoid(self.net.core(x))
+
+    wrapper = Probability(network).eval()
+    example = torch.zeros(2, sum(cfg.in_channels), 4 * m, 6 * m)
+    hb, wb = Dim("h_blocks", min=1, max=4096), Dim("w_blocks", min=1, max=4096)
+    shapes = {"x": {0: Dim("batch", min=1, max=1024), 2: m * hb, 3: m * wb}}
+    quiet = [logging.getLogger(n) for n in ("torch.onnx", "torch.export", "torch._dynamo")]
+    levels = [lg.level for lg in quiet]
+    try:
+        for lg in quiet:
+            lg.setLevel(logging.ERROR)
+        with warnings.catch_warnings(), torch.inference_mode(False):
+            warnings.simplefilter("ignore")
+            program = torch.onnx.export(
+                wrapper,
+                (example,),
+                input_names=["input"],
+                output_names=["probability"],
+                dynamic_shapes=shapes,
+                dynamo=True,
+                verbose=False,
+            )
+    finally:
+        for lg, lvl in zip(quiet, levels, strict=True):
+            lg.setLevel(lvl)
+    if program is None:  # pragma: no cover - torch returns None only for the legacy exporter
+        raise ExportCheckError("torch.onnx.export returned no program")
+    proto = program.model_proto
+    for k, v in metadata.items():
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = k, v
+    proto.doc_string = (
+        "glaredet glare probabilities: input (N, C, H, W) float32 in [0, 1], H and W "
+        f"multiples of {m}; output (N, 1, H, W) float32 in [0, 1]"
+    )
+    return bytes(proto.SerializeToString())
+
+
+def read_onnx_metadata(path: str | os.PathLike[str] | bytes) -> dict[str, str]:
+    """The ``glaredet`` metadata of an ONNX file (read with onnxruntime, no torch needed).
+
+    Raises:
+        ModelFileError: the file is missing, not ONNX, or has no glaredet metadata.
+    """
+    from glaredet.backends import OnnxBackend
+
+    where: Any = "<in memory>" if isinstance(path, bytes) else path
+    if not isinstance(path, bytes) and not Path(path).is_file():
+        raise ModelFileError(path, "no such ONNX file")
+    backend = OnnxBackend(path if isinstance(path, bytes) else Path(path), multiple=1)
+    meta = dict(backend.session.get_modelmeta().custom_metadata_map)
+    if "glaredet_config" not in meta or "pad_multiple" not in meta:
+        raise ModelFileError(
+            where, "an ONNX file without glaredet metadata; export it with `glaredet export`"
+        )
+    return meta
+
+
+def verify_onnx(
+    network: Any,
+    onnx_model: bytes | Path,
+    images: Iterable[np.ndarray] = (),
+    tolerance: float = TOLERANCE,
+    seed: int = 0,
+) -> tuple[float, int]:
+    """Max abs difference of probabilities, torch vs onnxruntime, and the number of inputs.
+
+    Inputs: random maps at 1x1, 7x5, 37x53 and the model's 4:3 input size, plus the network
+    input of every image in ``images`` (``(H, W, 3) uint8`` RGB, resized as in detection).
+
+    Raises:
+        ExportCheckError: a difference above ``tolerance``.
+    """
+    from glaredet.backends import OnnxBackend, TorchBackend
+    from glaredet.preprocess import network_input
+
+    cfg: ModelConfig = network.config
+    tb = TorchBackend(network)
+    ob = OnnxBackend(onnx_model, multiple=2**cfg.depth)
+    rng = np.random.default_rng(seed)
+    c = sum(cfg.in_channels)
+    s = cfg.input_size
+    inputs = [
+        rng.random((c, h, w), dtype=np.float32)
+        for h, w in ((1, 1), (7, 5), (37, 53), (max(1, s * 3 // 4), s))
+    ]
+    inputs += [network_input(im, cfg) for im in images]
+    worst = 0.0
+    for x in inputs:
+        d = float(np.max(np.abs(tb.probability(x) - ob.probability(x))))
+        worst = max(worst, d)
+        if not d <= tolerance:
+            raise ExportCheckError(
+                f"ONNX export differs from torch by {d:.2e} (> {tolerance:g}) on an input of "
+                f"shape {x.shape}; the file was not written"
+            )
+    return worst, len(inputs)
+
+
+def export_onnx(
+    model_dir: str | os.PathLike[str],
+    out: str | os.PathLike[str] | None = None,
+    images: Iterable[np.ndarray] = (),
+    tolerance: float = TOLERANCE,
+) -> ExportReport:
+    """Export a model directory to ONNX (default ``MODEL_DIR/model.onnx``), verified.
+
+    ``images`` are real ``(H, W, 3) uint8`` RGB images to check on besides random inputs
+    and the built-in example scene. Nothing is written if the check fails.
+    """
+    from glaredet.modelio import WEIGHTS_NAME, load_network, read_model_files
+    from glaredet.synthetic import example_scene
+
+    files = read_model_files(model_dir)
+    network = load_network(files)
+    doc = json.loads((files.path / "config.json").read_text(encoding="utf-8"))
+    meta = {
+        "glaredet_config": json.dumps(doc, sort_keys=True),
+        "weights_sha256": weights_sha256(files.path / WEIGHTS_NAME),
+        "pad_multiple": str(2**files.model.depth),
+    }
+    blob = _onnx_bytes(network, meta)
+    checks = [example_scene(640, 480, seed=1)[0], *images]
+    worst, n = verify_onnx(network, blob, checks, tolerance=tolerance)
+    target = Path(out) if out is not None else files.path / ONNX_NAME
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_open(target, "wb") as fh:
+        fh.write(blob)
+    return ExportReport(target, worst, n, len(blob))
+
+
+def _cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "glaredet"
+
+
+def onnx_for(model_dir: str | os.PathLike[str]) -> Path:
+    """A current ONNX file for a model directory, exporting it once if needed.
+
+    Returns ``MODEL_DIR/model.onnx`` if its ``weights_sha256`` matches the weights;
+    otherwise exports (needs torch) to that path, or to ``~/.cache/glaredet/<sha>.onnx``
+    when the model directory is not writable.
+
+    Raises:
+        ModelFileError: no current ONNX file and torch is not installed to make one.
+    """
+    from glaredet.backends import available_backends
+    from glaredet.modelio import WEIGHTS_NAME
+
+    d = Path(model_dir)
+    digest = weights_sha256(d / WEIGHTS_NAME)
+    local = d / ONNX_NAME
+    cached = _cache_dir() / f"{digest}.onnx"
+    for cand in (local, cached):
+        if cand.is_file():
+            try:
+                if read_onnx_metadata(cand).get("weights_sha256") == digest:
+                    return cand
+            except ModelFileError:
+                pass  # corrupt or foreign: rebuild below
+    if "torch" not in available_backends():
+        why = "is stale (made from other weights)" if local.is_file() else "is missing"
+        raise ModelFileError(
+            local,
+            f"{why} and torch is not installed to rebuild it; run `glaredet export {d}` "
+            "where torch is installed, or use backend='torch'",
+        )
+    try:
+        return export_onnx(d, local).path
+    except OSError:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        return export_onnx(d, cached).path

@@ -1,0 +1,224 @@
+"""Tables and figures from stored cross-validation results, beside the paper's Table I."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from glaredet import representations as reps
+from glaredet.io import atomic_open
+from glaredet.metrics import summarize
+
+__all__ = [
+    "PAPER_NAMES",
+    "load_paper_table",
+    "load_results",
+    "make_figures",
+    "markdown_table",
+    "write_report",
+]
+
+PAPER_NAMES = {"RGB": "rgb", "HSV": "hsv", "C": "contrast", "G": "photometric"}
+METRICS = ("precision", "recall", "f1", "accuracy")
+RULES = ("default", "budget_5pct", "floor_only", "otsu", "fixed_0.5")
+
+
+def paper_combo(label: str) -> str:
+    """The paper's ``"RGB+G"`` -> ``"rgb+photometric"`` (canonical order)."""
+    return "+".join(reps.canonical([PAPER_NAMES[p.strip()] for p in label.split("+")]))
+
+
+def short_name(combo: str) -> str:
+    """``"rgb+photometric"`` -> ``"RGB+G"`` (the paper's labels)."""
+    back = {v: k for k, v in PAPER_NAMES.items()}
+    return "+".join(back.get(p, p) for p in combo.split("+"))
+
+
+def load_paper_table(path: str | os.PathLike[str]) -> dict[str, dict[str, float]]:
+    """``table1.csv`` -> combo -> metric values (``f1``, ``f1_std``, ...)."""
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    return {
+        paper_combo(r["representations"]): {
+            k: float(v) for k, v in r.items() if k != "representations"
+        }
+        for r in rows
+    }
+
+
+def load_results(results_dir: str | os.PathLike[str]) -> dict[str, dict[str, Any]]:
+    """All assembled ``<combo>.json`` files of a results folder, summaries recomputed from
+    the per-image records (so the table always matches the records)."""
+    out = {}
+    for f in sorted(Path(results_dir).glob("*.json")):
+        doc = json.loads(f.read_text())
+        if "images" not in doc:
+            continue
+        doc["summary"] = {"default": summarize(doc["images"])}
+        for rule in RULES[1:]:
+            if doc["images"] and rule in doc["images"][0]:
+                doc["summary"][rule] = summarize(doc["images"], key=rule)
+        out[doc.get("combo", f.stem)] = doc
+    return out
+
+
+def _order(combo: str) -> tuple[int, int, str]:
+    if combo.startswith("baseline"):
+        return (9, 0, combo)
+    parts = combo.split("+")
+    return (len(parts), sum(reps.NAMES.index(p) for p in parts), combo)
+
+
+def markdown_table(
+    results: dict[str, dict[str, Any]], paper: dict[str, dict[str, float]], rule: str = "default"
+) -> str:
+    """Ours vs the paper for every metric (mean ± std over images), plus pooled F1 / IoU."""
+    head = (
+        "| combination | recipe | "
+        + " | ".join(f"{m} ours | paper | Δ" for m in METRICS)
+        + " | pooled F1 | pooled IoU | mean IoU |"
+    )
+    sep = "|" + "---|" * (2 + 3 * len(METRICS) + 3)
+    lines = [head, sep]
+    for combo in sorted(results, key=_order):
+        doc = results[combo]
+        s = doc["summary"].get(rule)
+        if s is None:
+            continue
+        p = paper.get(combo)
+        cells = [f"`{combo}`", doc.get("recipe_name", "?")]
+        for m in METRICS:
+            cells.append(f"{s[m]:.4f} ± {s[m + '_std']:.4f}")
+            if p:
+                cells += [f"{p[m]:.4f} ± {p[m + '_std']:.4f}", f"{s[m] - p[m]:+.4f}"]
+            else:
+                cells += ["—", "—"]
+        cells += [
+            f"{s.get('pooled_f1', float('nan')):.4f}",
+            f"{s.get('pooled_iou', float('nan')):.4f}",
+            f"{s['iou']:.4f}",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def decision_table(results: dict[str, dict[str, Any]]) -> str:
+    """Per-image mean F1 (precision / recall) and the false-alarm rate on glare-free crops
+    under each decision rule, per combination."""
+    lines = [
+        "| combination | " + " | ".join(f"{r}: F1 (P / R), false alarms" for r in RULES) + " |",
+        "|" + "---|" * (1 + len(RULES)),
+    ]
+    for combo in sorted(results, key=_order):
+        doc = results[combo]
+        s = doc["summary"]
+        if "otsu" not in s:
+            continue
+        fa = doc.get("false_alarm_rate", {})
+        cells = [f"`{combo}`"]
+        for r in RULES:
+            x = s.get(r)
+            if x is None:
+                cells.append("—")
+                continue
+            rate = f", {fa[r]:.1%}" if r in fa else ""
+            cells.append(f"{x['f1']:.4f} ({x['precision']:.3f} / {x['recall']:.3f}){rate}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def make_figures(
+    results: dict[str, dict[str, Any]],
+    paper: dict[str, dict[str, float]],
+    out_dir: str | os.PathLike[str],
+) -> list[Path]:
+    """One bar chart per metric (paper Figs. 5-8): ours beside the paper, std error bars."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    combos = sorted(
+        (c for c in set(results) | set(paper) if not c.startswith("baseline")), key=_order
+    )
+    written = []
+    for m in METRICS:
+        fig, ax = plt.subplots(figsize=(12, 4.2))
+        x = np.arange(len(combos))
+        ours = [results[c]["summary"]["default"][m] if c in results else np.nan for c in combos]
+        ours_s = [
+            results[c]["summary"]["default"][m + "_std"] if c in results else 0 for c in combos
+        ]
+        pap = [paper[c][m] if c in paper else np.nan for c in combos]
+        pap_s = [paper[c][m + "_std"] if c in paper else 0 for c in combos]
+        ax.bar(x - 0.2, pap, 0.4, yerr=pap_s, capsize=2, label="paper (Table I)", color="#bbbbbb")
+        ax.bar(x + 0.2, ours, 0.4, yerr=ours_s, capsize=2, label="glaredet", color="#d9534f")
+        ax.set_xticks(x)
+        ax.set_xticklabels(
+            [
+                c.replace("photometric", "G").replace("contrast", "C").upper().replace("G", "G")
+                for c in combos
+            ],
+            rotation=35,
+            ha="right",
+            fontsize=8,
+        )
+        ax.set_ylim(0, 1.15)
+        ax.set_ylabel(f"per-image {m} (mean ± std)")
+        ax.set_title(f"{m.capitalize()} per representation combination, 8-fold CV")
+        ax.legend(loc="upper left", fontsize=8)
+        fig.tight_layout()
+        path = out / f"{m}.png"
+        tmp = path.with_suffix(".tmp.png")
+        fig.savefig(tmp, dpi=110)
+        plt.close(fig)
+        os.replace(tmp, path)
+        written.append(path)
+    return written
+
+
+def write_report(
+    results_dirs: list[str | os.PathLike[str]],
+    paper_csv: str | os.PathLike[str],
+    out_md: str | os.PathLike[str],
+    figures_dir: str | os.PathLike[str] | None,
+) -> str:
+    """Collect results from ``results_dirs`` (later folders win on the same combination
+    only if the earlier lacks it), write the Markdown report and the figures."""
+    paper = load_paper_table(paper_csv)
+    sections = [
+        "# Cross-validation results\n",
+        "Made by `glaredet report`; per-image metrics, mean ± std over the 199 test images "
+        "(SPEC section 5).\n",
+    ]
+    allres: dict[str, dict[str, Any]] = {}
+    for d in results_dirs:
+        res = load_results(d)
+        if not res:
+            continue
+        sections += [
+            f"## `{d}`\n",
+            markdown_table(res, paper),
+            "",
+            "Decision rules (default: Otsu + floor + washed-out check, chosen for the best F1 "
+            "minus false-alarm rate; budget_5pct: the same checks chosen for the best F1 within "
+            "5% false alarms; floor_only: without the washed-out check; otsu: the paper's plain "
+            "Otsu; fixed_0.5), with the false-alarm rate on glare-free crops of the test "
+            "images:\n",
+            decision_table(res),
+            "",
+        ]
+        for k, v in res.items():
+            allres.setdefault(k, v)
+    text = "\n".join(sections) + "\n"
+    with atomic_open(out_md, "w") as fh:
+        fh.write(text)
+    if figures_dir is not None and allres:
+        make_figures(allres, paper, figures_dir)
+    return text

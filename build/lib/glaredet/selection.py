@@ -1,0 +1,212 @@
+"""Out-of-fold predictions and the choice of the decision's area and washed-out checks.
+
+After the cross-validation has trained one model per fold, every image is predicted by
+the model that did not see it (out of fold), and so are glare-free crops cut from it
+(:func:`glaredet.glarefree.glare_free_crops`). The decision's checks — ``min_area``,
+``min_saturated`` and what counts as washed out (``saturation_channel`` and
+``saturation_level``) — are then chosen by **nested** cross-validation: for fold k, the
+gate is picked on the other seven folds and applied to fold k. ``p_min`` stays the one
+each fold's model tuned on its own validation images. The gate chosen on all eight folds
+becomes the default of the shipped model.
+
+Two rules pick a gate (:data:`RULES`): ``"default"`` maximises mean per-image F1 minus the
+false-alarm rate on glare-free crops (a false alarm on a glare-free frame weighs as much
+as a point of F1 on a glare frame); ``"budget"`` takes the best F1 among gates with at
+most 5% false alarms (or the fewest false alarms if none). Both are reported.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from glaredet.dataset import Sample, load_sample
+from glaredet.decision import DecisionConfig, decide
+from glaredet.glarefree import glare_free_crops
+from glaredet.metrics import counts, scores
+from glaredet.modelio import load_network, read_model_files
+from glaredet.preprocess import resize_long_side
+from glaredet.training import predict_probabilities
+
+__all__ = [
+    "GATE_GRID",
+    "MAX_FALSE_ALARMS",
+    "RULES",
+    "Gate",
+    "OutOfFold",
+    "choose_gate",
+    "collect",
+    "evaluate",
+    "nested",
+    "with_gate",
+]
+
+# (min_area, min_saturated, saturation_channel, saturation_level)
+Gate = tuple[float, float, str, int]
+# What counts as washed out: a clipped value channel, or every channel clipped (white).
+# Only clipping levels are offered: lower "white" levels fire on white cars, snow and
+# overcast skies (measured on glare_free_scene), which are not glare.
+WASHED_OUT = (("max", 250), ("min", 245), ("min", 250))
+GATE_GRID: tuple[Gate, ...] = tuple(
+    (a, s, c, lv) for a in (0.005, 0.01, 0.02) for s in (0.005, 0.02) for c, lv in WASHED_OUT
+)
+MAX_FALSE_ALARMS = 0.05
+RULES = ("default", "budget")
+
+
+@dataclass
+class OutOfFold:
+    """One test image as seen by the model of its fold: probabilities and the image
+    (``small``, ``(h, w, 3) uint8``) at network scale, the mask at native size; each crop is
+    ``(probabilities, small image, native (width, height))``."""
+
+    id: str
+    fold: int
+    base: DecisionConfig
+    prob: np.ndarray
+    small: np.ndarray
+    truth: np.ndarray
+    crops: list[tuple[np.ndarray, np.ndarray, tuple[int, int]]] = field(default_factory=list)
+
+
+def collect(
+    samples: dict[str, Sample],
+    folds: Sequence[Sequence[str]],
+    fold_dirs: Sequence[Path],
+    progress: bool = True,
+) -> list[OutOfFold]:
+    """Predict every fold's test images and their glare-free crops with that fold's model."""
+    from tqdm import tqdm
+
+    out = []
+    for k, (ids, d) in enumerate(zip(folds, fold_dirs, strict=True)):
+        files = read_model_files(d)
+        net = load_network(files)
+        cfg = files.model
+        for i in tqdm(sorted(ids), desc=f"out-of-fold {k}", disable=not progress, leave=False):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                image, truth = load_sample(samples[i])
+            smalls = [resize_long_side(image, cfg.input_size)]
+            crops = list(glare_free_crops(image, truth))
+            smalls += [resize_long_side(c, cfg.input_size) for c in crops]
+            probs = predict_probabilities(net, smalls, cfg)
+            item = OutOfFold(i, k, files.decision, probs[0], smalls[0], truth)
+            for c, s, p in zip(crops, smalls[1:], probs[1:], strict=True):
+                item.crops.append((p, s, (c.shape[1], c.shape[0])))
+            out.append(item)
+    return out
+
+
+def with_gate(base: DecisionConfig, gate: Gate | tuple[float, float]) -> DecisionConfig:
+    """``base`` with a gate's checks (a 2-tuple keeps ``base``'s washed-out definition)."""
+    d = replace(base, method="otsu+floor", min_area=gate[0], min_saturated=gate[1])
+    if len(gate) == 4:
+        d = replace(d, saturation_channel=gate[2], saturation_level=int(gate[3]))
+    return d
+
+
+def _score_item(it: OutOfFold, d: DecisionConfig) -> dict[str, Any]:
+    size = (it.truth.shape[1], it.truth.shape[0])
+    mask = decide(it.prob, d, out_size=size, with_regions=False, image=it.small).mask
+    c = counts(mask, it.truth)
+    fa = sum(
+        decide(p, d, out_size=s, with_regions=False, image=v).has_glare for p, v, s in it.crops
+    )
+    return {
+        "id": it.id,
+        "fold": it.fold,
+        **{k: round(v, 6) for k, v in scores(c).items()},
+        **c.to_dict(),
+        "glare_free_crops": len(it.crops),
+        "false_alarms": int(fa),
+    }
+
+
+Cache = dict[tuple[str, str], dict[str, Any]]
+
+
+def evaluate(
+    items: Sequence[OutOfFold],
+    rule: DecisionConfig | Gate | tuple[float, float] | None,
+    cache: Cache | None = None,
+) -> tuple[list[dict[str, Any]], int, int]:
+    """Per-image records (metrics and counts at native resolution) and the false alarms.
+
+    ``rule`` is a fixed decision, a gate ``(min_area, min_saturated)`` applied on top of each
+    fold's tuned decision, or None for each fold's decision unchanged. ``cache`` (shared by
+    the calls of one selection) keeps each (image, decision) scored once.
+    Returns ``(records, false_alarms, glare_free_crops)``.
+    """
+    recs = []
+    for it in items:
+        if isinstance(rule, DecisionConfig):
+            d = rule
+        elif rule is None:
+            d = it.base
+        else:
+            d = with_gate(it.base, rule)
+        if cache is None:
+            recs.append(_score_item(it, d))
+            continue
+        key = (it.id, repr(d))
+        if key not in cache:
+            cache[key] = _score_item(it, d)
+        recs.append(cache[key])
+    alarms = sum(r["false_alarms"] for r in recs)
+    n = sum(r["glare_free_crops"] for r in recs)
+    return recs, alarms, n
+
+
+def choose_gate(
+    items: Sequence[OutOfFold], cache: Cache | None = None, rule: str = "default"
+) -> tuple[Gate, list[dict[str, Any]]]:
+    """The gate picked by ``rule`` (see :data:`RULES`) and the table of every gate tried."""
+    if rule not in RULES:
+        raise ValueError(f"unknown selection rule {rule!r}; valid: {', '.join(RULES)}")
+    table: list[dict[str, Any]] = []
+    scored: list[tuple[Gate, float, float]] = []  # (gate, mean F1, false-alarm rate)
+    for gate in GATE_GRID:
+        recs, fa, n = evaluate(items, gate, cache)
+        f1 = float(np.mean([r["f1"] for r in recs])) if recs else 0.0
+        scored.append((gate, f1, fa / n if n else 0.0))
+        table.append(
+            {
+                "min_area": gate[0],
+                "min_saturated": gate[1],
+                "saturation_channel": gate[2],
+                "saturation_level": gate[3],
+                "f1": scored[-1][1],
+                "false_alarm_rate": scored[-1][2],
+            }
+        )
+    if rule == "default":
+        best = max(scored, key=lambda t: t[1] - t[2])
+    else:
+        ok = [t for t in scored if t[2] <= MAX_FALSE_ALARMS]
+        best = max(ok, key=lambda t: t[1]) if ok else min(scored, key=lambda t: (t[2], -t[1]))
+    return best[0], table
+
+
+def nested(
+    items: Sequence[OutOfFold], cache: Cache | None = None, rule: str = "default"
+) -> tuple[list[dict[str, Any]], dict[int, Gate], int, int]:
+    """Nested selection: each fold scored with the gate chosen (by ``rule``) on the others."""
+    folds = sorted({it.fold for it in items})
+    recs: list[dict[str, Any]] = []
+    gates: dict[int, Gate] = {}
+    alarms = n = 0
+    cache = {} if cache is None else cache
+    for k in folds:
+        gate, _ = choose_gate([it for it in items if it.fold != k], cache, rule)
+        gates[k] = gate
+        r, fa, m = evaluate([it for it in items if it.fold == k], gate, cache)
+        recs += r
+        alarms += fa
+        n += m
+    return sorted(recs, key=lambda r: r["id"]), gates, alarms, n

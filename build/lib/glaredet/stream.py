@@ -1,0 +1,111 @@
+"""Glare status over a stream of frames: per-frame detection plus hysteresis smoothing.
+
+``detector.stream(frames)`` yields one :class:`FrameResult` per frame. Each frame is
+detected with the model's decision except the minimum area (every kept glare region is
+reported, however small, so that a feature mask covers it and the hysteresis sees the
+fraction rise and fall); ``raw_has_glare`` is that frame's own verdict (fraction >= the
+model's ``min_area``) and ``has_glare`` the smoothed status of :mod:`glaredet.smoothing`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from glaredet.decision import GlareResult, Region
+from glaredet.smoothing import Hysteresis, HysteresisConfig
+
+if TYPE_CHECKING:
+    from glaredet.detector import GlareDetector
+
+__all__ = ["FrameResult", "stream"]
+
+
+@dataclass
+class FrameResult:
+    """One frame of a stream.
+
+    Attributes:
+        frame: index of the frame in the stream, from 0.
+        time_s: ``frame / fps`` when the rate is known, else seconds since the first frame.
+        has_glare: the smoothed status (hysteresis).
+        raw_has_glare: this frame alone: glare fraction >= the model's ``min_area``.
+        result: the frame's :class:`~glaredet.decision.GlareResult` (no minimum area).
+        latency_ms: time spent detecting this frame.
+        image: the frame itself, ``(H, W, 3) uint8`` RGB (not copied).
+    """
+
+    frame: int
+    time_s: float
+    has_glare: bool
+    raw_has_glare: bool
+    result: GlareResult
+    latency_ms: float
+    image: np.ndarray
+
+    @property
+    def mask(self) -> np.ndarray:
+        """``(H, W) bool``: every detected glare pixel of this frame."""
+        return self.result.mask
+
+    @property
+    def glare_fraction(self) -> float:
+        return self.result.glare_fraction
+
+    @property
+    def regions(self) -> list[Region]:
+        return self.result.regions
+
+    def feature_mask(self, margin: int = 8) -> np.ndarray:
+        """``(H, W) uint8``: 255 where features may be extracted, 0 on glare + ``margin``."""
+        return self.result.feature_mask(margin)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The STATUS line of ``glaredet video``."""
+        return {
+            "frame": self.frame,
+            "time_s": round(self.time_s, 4),
+            "has_glare": self.has_glare,
+            "raw_has_glare": self.raw_has_glare,
+            "glare_fraction": round(float(self.glare_fraction), 6),
+            "regions": [r.to_dict() for r in self.regions],
+            "latency_ms": round(self.latency_ms, 2),
+        }
+
+
+def stream(
+    detector: GlareDetector,
+    frames: Iterable[np.ndarray],
+    smoothing: HysteresisConfig | None = None,
+    fps: float | None = None,
+) -> Iterator[FrameResult]:
+    """Detect glare in each frame of ``frames`` (``(H, W, 3) uint8`` RGB) and smooth it.
+
+    Args:
+        detector: the detector to use (its decision gives ``min_area``).
+        frames: any iterable of RGB frames; sizes may change between frames.
+        smoothing: hysteresis parameters (default :class:`HysteresisConfig`).
+        fps: frame rate for ``time_s``; None: wall-clock seconds since the first frame.
+    """
+    decision = detector.decision
+    per_frame = replace(decision, min_area=0.0)
+    hyst = Hysteresis(smoothing, min_area=decision.min_area)
+    start = time.perf_counter()
+    for i, frame in enumerate(frames):
+        t0 = time.perf_counter()
+        r = detector.detect(frame, decision=per_frame)
+        latency = (time.perf_counter() - t0) * 1000
+        raw = r.glare_fraction > 0 and r.glare_fraction >= decision.min_area
+        yield FrameResult(
+            frame=i,
+            time_s=i / fps if fps else t0 - start,
+            has_glare=hyst.update(r.glare_fraction),
+            raw_has_glare=bool(raw),
+            result=r,
+            latency_ms=latency,
+            image=frame,
+        )

@@ -1,0 +1,572 @@
+"""Training: recipe, augmentation, the loop, checkpoints and resume.
+
+The loop is a few small functions (one epoch, evaluate, schedule, save). Every epoch
+draws its shuffling and augmentation from a generator seeded by ``(seed, epoch)``, and the
+checkpoint written after every epoch holds the weights, the optimizer state, the history
+and the epoch in one safetensors file (written atomically), so ``resume`` continues an
+interrupted run (``kill -9`` included) losing at most the epoch in progress, and 2 epochs
+in one go give the same weights as 1 epoch + resume + 1 epoch.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from glaredet.dataset import Sample, find_samples, load_sample
+from glaredet.decision import DecisionConfig, decide
+from glaredet.errors import DatasetError, GlareDetError, UnknownNameError
+from glaredet.io import atomic_open
+from glaredet.metrics import counts, scores
+from glaredet.model import ModelConfig, build_model
+from glaredet.modelio import save_model
+from glaredet.preprocess import network_input, resize_long_side
+
+__all__ = [
+    "RECIPES",
+    "Prepared",
+    "TrainConfig",
+    "TrainResult",
+    "predict_probabilities",
+    "prepare",
+    "train",
+    "train_prepared",
+    "tune_decision",
+]
+
+CHECKPOINT_NAME = "checkpoint.safetensors"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """A training recipe.
+
+    Attributes:
+        epochs: passes over the training images.
+        batch_size: crops per step.
+        crop: side of the square training crops, in network-scale pixels.
+        lr, weight_decay: AdamW; the learning rate follows a cosine schedule with a short
+            linear warm-up.
+        loss: ``"wce"`` (the paper's weighted cross-entropy) or ``"wce+dice"`` (plus a soft
+            Dice term with weight ``dice_weight``).
+        pos_weight: weight of the glare class in the cross-entropy.
+        negative_crops: share of crops drawn to contain no glare (the released images all
+            contain glare; these teach the network that bright is not glare).
+        val_fraction: share of the training images held out for checkpoint selection and
+            the decision floor (never the test images).
+        seed: seeds the split, the shuffling, the augmentation and the initial weights.
+        threads: torch CPU threads (None: torch's default).
+    """
+
+    epochs: int = 60
+    batch_size: int = 8
+    crop: int = 256
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    loss: str = "wce+dice"
+    pos_weight: float = 3.0
+    dice_weight: float = 1.0
+    negative_crops: float = 0.3
+    val_fraction: float = 0.1
+    seed: int = 0
+    threads: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.loss not in ("wce", "wce+dice"):
+            raise UnknownNameError("loss", self.loss, ("wce", "wce+dice"))
+        if self.epochs < 1 or self.batch_size < 1 or self.crop < 16:
+            raise ValueError("epochs and batch_size must be >= 1 and crop >= 16")
+        if not 0.0 <= self.val_fraction < 1.0:
+            raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in known})
+
+
+# Named recipes: a model config and a training config. "default" trains the shipped model.
+RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
+    "default": (
+        ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256),
+        TrainConfig(epochs=40, batch_size=8, crop=192),
+    ),
+    "ablation": (
+        ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256),
+        TrainConfig(epochs=12, batch_size=8, crop=192),
+    ),
+    # the fast model: depthwise-separable convolutions and a 192-pixel input, at 40% of
+    # default's network time on onnxruntime (width 16 runs faster there than width 12 and
+    # holds 3x the parameters of width 8); see benchmarks/bench_speed.py
+    "fast": (
+        ModelConfig(
+            representations=("rgb", "photometric"),
+            width=16,
+            depth=4,
+            input_size=192,
+            separable=True,
+        ),
+        TrainConfig(epochs=40, batch_size=8, crop=160),
+    ),
+    "paper-loss": (
+        ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256),
+        TrainConfig(epochs=40, batch_size=8, crop=192, loss="wce", dice_weight=0.0),
+    ),
+    "tiny": (
+        ModelConfig(representations=("rgb",), width=4, depth=2, input_size=48),
+        TrainConfig(epochs=1, batch_size=2, crop=32, val_fraction=0.25),
+    ),
+}
+
+
+def recipe(
+    name: str, representations: Sequence[str] | None = None
+) -> tuple[ModelConfig, TrainConfig]:
+    """The model and training configs of a named recipe, optionally with other representations."""
+    if name not in RECIPES:
+        raise UnknownNameError("recipe", name, tuple(RECIPES))
+    m, t = RECIPES[name]
+    if representations is not None:
+        from glaredet.representations import canonical
+
+        m = replace(m, representations=canonical(representations))
+    return m, t
+
+
+@dataclass
+class Prepared:
+    """A sample at network scale: ``image (h, w, 3) uint8`` and ``mask (h, w) bool``."""
+
+    id: str
+    image: np.ndarray
+    mask: np.ndarray
+
+
+def prepare(samples: Sequence[Sample], long_side: int, progress: bool = True) -> list[Prepared]:
+    """Load complete samples and bring them to network scale (mask by area, then > 0.5)."""
+    from tqdm import tqdm
+
+    out = []
+    for s in tqdm(samples, desc="loading", unit="img", disable=not progress, leave=False):
+        image, mask = load_sample(s)
+        small = resize_long_side(image, long_side)
+        m = cv2.resize(
+            mask.astype(np.float32), (small.shape[1], small.shape[0]), interpolation=cv2.INTER_AREA
+        )
+        out.append(Prepared(s.id, small, m > 0.5))
+    return out
+
+
+# ------------------------------------------------------------------ augmentation
+def _augmenter(crop: int) -> Any:
+    import albumentations as A
+
+    return A.Compose(
+        [
+            A.Affine(scale=(0.7, 1.4), rotate=(-10, 10), border_mode=cv2.BORDER_REFLECT_101, p=0.7),
+            A.HorizontalFlip(p=0.5),
+            A.PadIfNeeded(crop, crop, border_mode=cv2.BORDER_REFLECT_101),
+            A.RandomCrop(crop, crop),
+            A.ColorJitter(brightness=0.15, contrast=0.15, saturation=0.2, hue=0.02, p=0.6),
+            A.RandomGamma(gamma_limit=(85, 115), p=0.3),
+            A.GaussNoise(std_range=(0.01, 0.04), p=0.3),
+            A.ImageCompression(quality_range=(50, 95), p=0.3),
+        ],
+        seed=0,
+    )
+
+
+def _negative_crop(
+    s: Prepared, crop: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """A glare-free window of ``s`` (no glare pixel within 4 px), zoomed to ``crop x crop``.
+
+    The window side is 35-100% of ``crop`` (so bright sky, clouds or walls are also seen
+    enlarged, as in a close-up frame); None if no such window is found in a few tries.
+    """
+    h, w = s.mask.shape
+    side = int(min(h, w, crop) * rng.uniform(0.35, 1.0))
+    if side < 16:
+        return None
+    grown = cv2.dilate(s.mask.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+    for _ in range(10):
+        y = int(rng.integers(0, h - side + 1))
+        x = int(rng.integers(0, w - side + 1))
+        if not grown[y : y + side, x : x + side].any():
+            win = s.image[y : y + side, x : x + side]
+            zoomed = cv2.resize(win, (crop, crop), interpolation=cv2.INTER_LINEAR)
+            return zoomed, np.zeros((crop, crop), bool)
+    return None
+
+
+def _batch(
+    items: Sequence[Prepared],
+    model: ModelConfig,
+    train: TrainConfig,
+    aug: Any,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
+    xs, ys = [], []
+    for s in items:
+        image, mask = s.image, s.mask
+        if rng.random() < train.negative_crops:
+            neg = _negative_crop(s, train.crop, rng)
+            if neg is not None:
+                image, mask = neg
+        out = aug(image=image, mask=mask.astype(np.uint8))
+        xs.append(network_input(out["image"], model, resize=False))
+        ys.append(out["mask"][None].astype(np.float32))
+    return np.stack(xs), np.stack(ys)
+
+
+# ------------------------------------------------------------------ loss, schedule
+def _loss(logits: Any, target: Any, train: TrainConfig) -> Any:
+    import torch
+    import torch.nn.functional as F
+
+    pw = torch.tensor(train.pos_weight, dtype=logits.dtype)
+    loss = F.binary_cross_entropy_with_logits(logits, target, pos_weight=pw)
+    if train.loss == "wce+dice":
+        p = torch.sigmoid(logits)
+        inter = (p * target).sum(dim=(1, 2, 3))
+        denom = p.sum(dim=(1, 2, 3)) + target.sum(dim=(1, 2, 3))
+        dice = 1 - (2 * inter + 1.0) / (denom + 1.0)
+        loss = loss + train.dice_weight * dice.mean()
+    return loss
+
+
+def lr_at(step: int, total: int, train: TrainConfig) -> float:
+    """Learning rate at ``step`` of ``total``: linear warm-up (5%), then cosine to 2% of it."""
+    warm = max(1, int(0.05 * total))
+    if step < warm:
+        return train.lr * (step + 1) / warm
+    t = (step - warm) / max(1, total - warm)
+    return train.lr * (0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * min(1.0, t))))
+
+
+# ------------------------------------------------------------------ evaluation
+def predict_probabilities(
+    network: Any, images: Sequence[np.ndarray], model: ModelConfig
+) -> list[np.ndarray]:
+    """Probabilities ``(h, w) float32`` for images already at network scale."""
+    import torch
+
+    network.eval()
+    out = []
+    with torch.inference_mode():
+        for img in images:
+            x = torch.from_numpy(network_input(img, model, resize=False))[None]
+            out.append(torch.sigmoid(network(x))[0, 0].numpy())
+    return out
+
+
+def _mean_f1(
+    probs: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    decision: DecisionConfig,
+    images: Sequence[np.ndarray | None],
+) -> float:
+    f1 = [
+        scores(counts(decide(p, decision, with_regions=False, image=v).mask, m))["f1"]
+        for p, m, v in zip(probs, masks, images, strict=True)
+    ]
+    return float(np.mean(f1)) if f1 else 0.0
+
+
+P_MIN_GRID = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
+
+# The decision p_min is tuned under during training (and that a trained model's config
+# starts with): V >= 250 on 0.5% of a region, 1% minimum area. Kept fixed so that training
+# results do not depend on later changes of the decision's defaults; the shipped models'
+# checks are then chosen by nested cross-validation (glaredet.selection).
+TRAIN_DECISION = DecisionConfig(
+    p_min=0.5, min_area=0.01, saturation_level=250, min_saturated=0.005, saturation_channel="max"
+)
+
+
+def tune_decision(
+    probs: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    base: DecisionConfig | None = None,
+    images: Sequence[np.ndarray] | None = None,
+) -> tuple[DecisionConfig, dict[str, float]]:
+    """Pick ``p_min`` from :data:`P_MIN_GRID` by mean per-image F1 on validation images.
+
+    ``images`` are the validation images at network scale (for the washed-out check).
+    """
+    base = base or TRAIN_DECISION
+    vals: Sequence[np.ndarray | None] = images if images is not None else [None] * len(probs)
+    table = {str(p): _mean_f1(probs, masks, replace(base, p_min=p), vals) for p in P_MIN_GRID}
+    best = max(P_MIN_GRID, key=lambda p: (table[str(p)], -abs(p - 0.5)))
+    return replace(base, p_min=best), table
+
+
+# ------------------------------------------------------------------ checkpoints
+def _save_checkpoint(path: Path, network: Any, optimizer: Any, state: dict[str, Any]) -> None:
+    from safetensors.torch import save
+
+    tensors = {f"model.{k}": v.detach().contiguous() for k, v in network.state_dict().items()}
+    opt = optimizer.state_dict()
+    for idx, st in opt["state"].items():
+        for k, v in st.items():
+            tensors[f"opt.{idx}.{k}"] = v.detach().contiguous()
+    meta = {"state": json.dumps(state), "param_groups": json.dumps(opt["param_groups"])}
+    blob = save(tensors, metadata=meta)
+    with atomic_open(path, "wb") as fh:
+        fh.write(blob)
+
+
+def _load_checkpoint(path: Path, network: Any, optimizer: Any) -> dict[str, Any]:
+    from safetensors import SafetensorError, safe_open
+
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            meta = f.metadata()
+            tensors = {k: f.get_tensor(k) for k in f.keys()}
+    except (SafetensorError, OSError) as exc:
+        raise GlareDetError(
+            f"{path}: unreadable checkpoint ({exc}); delete it to start over"
+        ) from exc
+    network.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
+    opt_state: dict[int, dict[str, Any]] = {}
+    for k, v in tensors.items():
+        if k.startswith("opt."):
+            _, idx, name = k.split(".", 2)
+            opt_state.setdefault(int(idx), {})[name] = v
+    optimizer.load_state_dict(
+        {"state": opt_state, "param_groups": json.loads(meta["param_groups"])}
+    )
+    return dict(json.loads(meta["state"]))
+
+
+# ------------------------------------------------------------------ the loop
+@dataclass
+class TrainResult:
+    """Where the model went and how training went."""
+
+    out_dir: Path
+    best_epoch: int
+    best_val_f1: float
+    decision: DecisionConfig
+    history: list[dict[str, float]] = field(default_factory=list)
+
+
+def _split(ids: Sequence[str], fraction: float, seed: int) -> tuple[list[str], list[str]]:
+    order = sorted(ids)
+    n_val = round(len(order) * fraction) if fraction > 0 else 0
+    if fraction > 0 and len(order) > 1:
+        n_val = min(max(1, n_val), len(order) - 1)
+    perm = np.random.default_rng([seed, 7]).permutation(len(order))
+    val = sorted(order[i] for i in perm[:n_val])
+    return [i for i in order if i not in set(val)], val
+
+
+def _one_epoch(
+    network: Any,
+    optimizer: Any,
+    data: Sequence[Prepared],
+    model: ModelConfig,
+    train: TrainConfig,
+    epoch: int,
+    aug: Any,
+    progress: bool,
+) -> float:
+    import torch
+    from tqdm import tqdm
+
+    rng = np.random.default_rng([train.seed, epoch])
+    aug.set_random_seed(int(rng.integers(2**31)))
+    torch.manual_seed(int(rng.integers(2**31)))
+    order = rng.permutation(len(data))
+    steps = math.ceil(len(order) / train.batch_size)
+    total = steps * train.epochs
+    network.train()
+    losses = []
+    bar = tqdm(
+        range(steps),
+        desc=f"epoch {epoch + 1}/{train.epochs}",
+        unit="batch",
+        leave=False,
+        disable=not progress,
+    )
+    for b in bar:
+        idx = order[b * train.batch_size : (b + 1) * train.batch_size]
+        if len(idx) < 2 and len(order) >= 2:  # batch norm needs 2+ samples
+            idx = np.concatenate([idx, order[:1]])
+        x, y = _batch([data[i] for i in idx], model, train, aug, rng)
+        for g in optimizer.param_groups:
+            g["lr"] = lr_at(epoch * steps + b, total, train)
+        optimizer.zero_grad(set_to_none=True)
+        loss = _loss(network(torch.from_numpy(x)), torch.from_numpy(y), train)
+        loss.backward()
+        optimizer.step()
+        losses.append(float(loss.detach()))
+        bar.set_postfix(loss=f"{np.mean(losses):.4f}")
+    return float(np.mean(losses))
+
+
+def train_prepared(
+    data: Sequence[Prepared],
+    model: ModelConfig,
+    train: TrainConfig,
+    out_dir: str | os.PathLike[str],
+    resume: bool = False,
+    progress: bool = True,
+    log: Callable[[str], None] | None = None,
+    extra_info: dict[str, Any] | None = None,
+) -> TrainResult:
+    """Train on prepared samples; write the best model (by validation F1) to ``out_dir``.
+
+    ``out_dir`` receives ``config.json`` + ``model.safetensors`` (the model, updated when
+    validation F1 improves) and ``checkpoint.safetensors`` (after every epoch, for
+    ``resume``). Without ``resume`` an existing checkpoint is an error.
+    """
+    import torch
+    from tqdm import tqdm
+
+    out = Path(out_dir)
+    ckpt = out / CHECKPOINT_NAME
+    if ckpt.exists() and not resume:
+        raise GlareDetError(
+            f"{ckpt} exists; pass resume (--resume) to continue it or use another --out"
+        )
+    if len(data) < 2:
+        raise DatasetError(f"need at least 2 training images, got {len(data)}")
+    if train.threads:
+        torch.set_num_threads(train.threads)
+        cv2.setNumThreads(train.threads)
+    by_id = {d.id: d for d in data}
+    train_ids, val_ids = _split(list(by_id), train.val_fraction, train.seed)
+    tr = [by_id[i] for i in train_ids]
+    va = [by_id[i] for i in val_ids]
+    torch.manual_seed(train.seed)
+    network = build_model(model)
+    optimizer = torch.optim.AdamW(
+        network.parameters(), lr=train.lr, weight_decay=train.weight_decay
+    )
+    state: dict[str, Any] = {
+        "epoch": 0,
+        "history": [],
+        "best_val_f1": -1.0,
+        "best_epoch": -1,
+        "decision": TRAIN_DECISION.to_dict(),
+        "train_config": train.to_dict(),
+        "model_config": model.to_dict(),
+        "val_ids": val_ids,
+    }
+    if resume and ckpt.exists():
+        state = _load_checkpoint(ckpt, network, optimizer)
+
+        def same(a: dict[str, Any], b: dict[str, Any]) -> bool:  # threads do not change results
+            return {k: v for k, v in a.items() if k != "threads"} == {
+                k: v for k, v in b.items() if k != "threads"
+            }
+
+        if (
+            not same(state["train_config"], train.to_dict())
+            or state["model_config"] != model.to_dict()
+        ):
+            raise GlareDetError(f"{ckpt} was made with another recipe; use another --out")
+    aug = _augmenter(train.crop)
+    say = log or (lambda s: None)
+    bar = tqdm(
+        total=train.epochs,
+        initial=state["epoch"],
+        desc="training",
+        unit="epoch",
+        disable=not progress,
+    )
+    for epoch in range(state["epoch"], train.epochs):
+        t0 = time.perf_counter()
+        loss = _one_epoch(network, optimizer, tr, model, train, epoch, aug, progress)
+        val_f1, decision = float("nan"), TRAIN_DECISION
+        table: dict[str, float] = {}
+        if va:
+            probs = predict_probabilities(network, [s.image for s in va], model)
+            decision, table = tune_decision(
+                probs, [s.mask for s in va], images=[s.image for s in va]
+            )
+            val_f1 = table[str(decision.p_min)]
+        rec = {
+            "epoch": epoch + 1,
+            "loss": loss,
+            "val_f1": val_f1,
+            "p_min": decision.p_min,
+            "seconds": time.perf_counter() - t0,
+        }
+        state["history"].append(rec)
+        improved = not va or val_f1 > state["best_val_f1"]
+        if improved:
+            state["best_val_f1"] = val_f1 if va else float("nan")
+            state["best_epoch"] = epoch + 1
+            state["decision"] = decision.to_dict()
+            info = {
+                "recipe": train.to_dict(),
+                "epoch": epoch + 1,
+                "val_f1": val_f1,
+                "val_p_min_table": table,
+                "train_ids": len(tr),
+                "val_ids": val_ids,
+                **(extra_info or {}),
+            }
+            save_model(out, network, decision, info)
+        state["epoch"] = epoch + 1
+        _save_checkpoint(ckpt, network, optimizer, state)
+        say(json.dumps(rec))
+        bar.update(1)
+        bar.set_postfix(
+            loss=f"{loss:.4f}",
+            val_f1=f"{val_f1:.3f}",
+            best=f"{state['best_val_f1']:.3f}@{state['best_epoch']}",
+        )
+    bar.close()
+    return TrainResult(
+        out,
+        int(state["best_epoch"]),
+        float(state["best_val_f1"]),
+        DecisionConfig.from_dict(state["decision"]),
+        list(state["history"]),
+    )
+
+
+def train(
+    data_dir: str | os.PathLike[str],
+    model: ModelConfig,
+    train_config: TrainConfig,
+    out_dir: str | os.PathLike[str],
+    resume: bool = False,
+    ids: Sequence[str] | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] | None = None,
+    extra: dict[str, Any] | None = None,
+) -> TrainResult:
+    """Train on the complete pairs of a dataset folder (or only those in ``ids``)."""
+    samples = [s for s in find_samples(data_dir) if s.complete]
+    if ids is not None:
+        wanted = set(ids)
+        samples = [s for s in samples if s.id in wanted]
+    if not samples:
+        raise DatasetError(f"{data_dir}: no usable image/mask pair to train on")
+    data = prepare(samples, model.input_size, progress=progress)
+    return train_prepared(
+        data,
+        model,
+        train_config,
+        out_dir,
+        resume=resume,
+        progress=progress,
+        log=log,
+        extra_info={"images": len(data), **(extra or {})},
+    )
