@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import subprocess
@@ -94,52 +95,70 @@ def stages(det: GlareDetector, frame: np.ndarray, repeats: int) -> dict[str, flo
 
 
 PEAK_SCRIPT = """
-import resource, sys
+import sys
+import numpy as np
 from glaredet import GlareDetector
-from glaredet.synthetic import example_scene
+def hwm():  # peak resident memory of this process, MB (reset by exec, unlike ru_maxrss)
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
 det = GlareDetector.from_pretrained(sys.argv[1], backend=sys.argv[2], threads=2)
-image, _ = example_scene(5184, 3456, seed=2)
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+image = np.load(sys.argv[3])
+before = hwm()
 r = det.detect(image)
 assert r.mask.shape == (3456, 5184)
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(before / 1024, peak / 1024)
+print(before, hwm())
 """
 
 
 def peak_memory(name: str, backend: str) -> dict[str, float]:
-    out = subprocess.run(
-        [sys.executable, "-c", PEAK_SCRIPT, name, backend],
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.split()
+    """Max RSS of a fresh process that loads the model and a 5184x3456 image (an .npy made
+    here, so that making the synthetic scene does not count), then detects."""
+    with tempfile.TemporaryDirectory() as tmp:
+        npy = Path(tmp) / "big.npy"
+        np.save(npy, example_scene(5184, 3456, seed=2)[0])
+        out = subprocess.run(
+            [sys.executable, "-c", PEAK_SCRIPT, name, backend, str(npy)],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.split()
     return {"before_detect_mb": float(out[0]), "peak_mb": float(out[1])}
 
 
-def main(repeats: int, threads: int) -> dict[str, Any]:
+def main(repeats: int, threads: int, rounds: int = 5) -> dict[str, Any]:
+    """All configurations measured round-robin: ``rounds`` bursts of ``repeats / rounds``
+    frames each, interleaved, so that a noisy neighbour on a shared machine slows every
+    configuration alike; the median is over all frames of all bursts."""
     frames = {f"{w}x{h}": example_scene(w, h, seed=1)[0] for w, h in SIZES}
-    rows: list[dict[str, Any]] = []
+    times: dict[tuple[str, str, str], list[float]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         paper_dir = paper_sized_model(Path(tmp), GlareDetector.from_pretrained().config.input_size)
-        models: dict[str, Callable[[str], GlareDetector]] = {
-            "default": lambda b: GlareDetector.from_pretrained("default", b, threads),
-            "fast": lambda b: GlareDetector.from_pretrained("fast", b, threads),
-            "paper-sized U-Net": lambda b: GlareDetector.load(paper_dir, b, threads),
-        }
+        dets: dict[tuple[str, str], Any] = {}
         for backend in BACKENDS:
-            for name, make in models.items():
-                det = make(backend)
-                n = max(5, repeats // 6) if name.startswith("paper") else repeats
+            dets[("default", backend)] = GlareDetector.from_pretrained("default", backend, threads)
+            dets[("fast", backend)] = GlareDetector.from_pretrained("fast", backend, threads)
+            dets[("paper-sized U-Net", backend)] = GlareDetector.load(paper_dir, backend, threads)
+        for r in range(rounds):
+            for (name, backend), det in dets.items():
+                n = max(1, repeats // rounds)
+                if name.startswith("paper"):
+                    n = max(1, n // 6)
                 for size, frame in frames.items():
-                    ms = median_ms(lambda d=det, f=frame: d.detect(f), n)
-                    rows.append({"model": name, "backend": backend, "frame": size, "median_ms": ms})
-                    print(f"  {name:<18} {backend:<12} {size:<9} {ms:8.2f} ms", flush=True)
-    for size, frame in frames.items():
-        ms = median_ms(lambda f=frame: value_channel(f) >= 240, repeats)
+                    ts = burst(lambda d=det, f=frame: d.detect(f), n)
+                    times.setdefault((name, backend, size), []).extend(ts)
+            for size, frame in frames.items():
+                ts = burst(lambda f=frame: value_channel(f) >= 240, max(1, repeats // rounds))
+                times.setdefault(("V >= 240 threshold", "numpy", size), []).extend(ts)
+            print(f"  round {r + 1}/{rounds} done", flush=True)
+        split = stages(dets[("default", "onnxruntime")], frames["640x480"], repeats)
+    rows: list[dict[str, Any]] = []
+    for (name, backend, size), ts in times.items():
+        ms = statistics.median(ts) * 1000
         rows.append(
-            {"model": "V >= 240 threshold", "backend": "numpy", "frame": size, "median_ms": ms}
+            {"model": name, "backend": backend, "frame": size, "median_ms": ms, "frames": len(ts)}
         )
+        print(f"  {name:<18} {backend:<12} {size:<9} {ms:8.2f} ms", flush=True)
     for r in rows:
         r["fps"] = 1000.0 / r["median_ms"]
 
@@ -163,14 +182,13 @@ def main(repeats: int, threads: int) -> dict[str, Any]:
             for s in frames
         }
     )
-    det = GlareDetector.from_pretrained("default", "onnxruntime", threads)
-    split = stages(det, frames["640x480"], repeats)
     memory = {f"{n}, onnxruntime": peak_memory(n, "onnxruntime") for n in ("default", "fast")}
     return {
         "cpu": cpu_model(),
-        "cores": __import__("os").cpu_count(),
+        "cores": os.cpu_count(),
         "threads": threads,
         "repeats": repeats,
+        "rounds": rounds,
         "rows": rows,
         "ratios": ratios,
         "default_onnxruntime_640x480_stages_ms": split,
@@ -178,11 +196,24 @@ def main(repeats: int, threads: int) -> dict[str, Any]:
     }
 
 
+def burst(fn: Callable[[], object], n: int) -> list[float]:
+    """Seconds of each of ``n`` calls, after a pause (worker threads of the previous
+    configuration stop spinning) and one warm-up call."""
+    time.sleep(0.5)
+    fn()
+    out = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
 def markdown(res: dict[str, Any]) -> str:
     sizes = [f"{w}x{h}" for w, h in SIZES]
     lines = [
-        f"CPU: {res['cpu']}, {res['threads']} threads; median of {res['repeats']} frames "
-        "(paper-sized U-Net: fewer), decode excluded.",
+        f"CPU: {res['cpu']}, {res['threads']} threads; median over {res['repeats']} frames in "
+        f"{res['rounds']} interleaved rounds (paper-sized U-Net: fewer), decode excluded.",
         "",
         "| model | backend | " + " | ".join(f"{s} ms | {s} fps" for s in sizes) + " |",
         "|---|---|" + "---:|---:|" * len(sizes),
@@ -209,7 +240,7 @@ def markdown(res: dict[str, Any]) -> str:
     for k, v in res["peak_memory_5184x3456"].items():
         lines.append(
             f"5184x3456 image, {k}: peak memory {v['peak_mb']:.0f} MB "
-            f"({v['before_detect_mb']:.0f} MB before detect)"
+            f"({v['before_detect_mb']:.0f} MB with the model and the decoded image loaded)"
         )
     return "\n".join(lines)
 
