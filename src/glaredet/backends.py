@@ -142,12 +142,15 @@ class OnnxBackend:
     """The network's ONNX file in onnxruntime (CPU).
 
     The ONNX graph takes ``(N, C, H, W) float32`` with H and W multiples of
-    ``multiple`` and returns ``(N, 1, H, W)`` probabilities; this class pads and crops.
+    ``multiple`` (default: the file's ``pad_multiple`` metadata) and returns
+    ``(N, 1, H, W)`` probabilities; this class pads and crops.
     """
 
     name = "onnxruntime"
 
-    def __init__(self, model: bytes | str | Path, multiple: int, threads: int | None = None):
+    def __init__(
+        self, model: bytes | str | Path, multiple: int | None = None, threads: int | None = None
+    ):
         import onnxruntime as ort
 
         opts = ort.SessionOptions()
@@ -165,8 +168,13 @@ class OnnxBackend:
             raise ModelFileError(
                 where, f"not a valid ONNX model ({str(exc).splitlines()[0][:200]})"
             ) from exc
+        self.path = None if isinstance(model, bytes) else Path(model)
+        #: the file's metadata (``glaredet_config``, ``weights_sha256``, ``pad_multiple``)
+        self.metadata: dict[str, str] = dict(self.session.get_modelmeta().custom_metadata_map)
         self.input_name = self.session.get_inputs()[0].name
-        self.multiple = multiple
+        self.multiple = (
+            multiple if multiple is not None else int(self.metadata.get("pad_multiple", 1))
+        )
         self.threads = threads
 
     def probability(self, x: np.ndarray) -> np.ndarray:

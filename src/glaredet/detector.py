@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from glaredet.backends import Backend, OnnxBackend, resolve_backend
+from glaredet.backends import Backend, resolve_backend
 from glaredet.checks import check_rgb_image
 from glaredet.decision import DecisionConfig, GlareResult, decide
 from glaredet.errors import ModelFileError, UnknownNameError
@@ -82,9 +82,9 @@ class GlareDetector:
         name = resolve_backend(backend)
         if name == "torch":
             return cls.from_network(load_network(files), files.decision, files.training, threads)
-        from glaredet.onnxexport import onnx_for
+        from glaredet.onnxexport import open_current_onnx
 
-        b = OnnxBackend(onnx_for(files.path), 2**files.model.depth, threads)
+        b = open_current_onnx(files.path, threads)
         return cls(b, files.model, files.decision, files.training)
 
     @classmethod
@@ -111,18 +111,17 @@ class GlareDetector:
     @classmethod
     def _from_onnx_file(cls, path: Path, backend: str, threads: int | None) -> GlareDetector:
         from glaredet.modelio import parse_config
-        from glaredet.onnxexport import read_onnx_metadata
+        from glaredet.onnxexport import open_onnx
 
         if backend == "torch":
             raise ModelFileError(path, "an ONNX file runs on onnxruntime, not torch")
         resolve_backend("onnxruntime")
-        meta = read_onnx_metadata(path)
+        b = open_onnx(path, threads)
         try:
-            doc = json.loads(meta["glaredet_config"])
+            doc = json.loads(b.metadata["glaredet_config"])
         except json.JSONDecodeError as exc:
             raise ModelFileError(path, f"its glaredet_config metadata is not JSON ({exc})") from exc
         files = parse_config(doc, path, path.parent)
-        b = OnnxBackend(path, int(meta["pad_multiple"]), threads)
         return cls(b, files.model, files.decision, files.training)
 
     @classmethod

@@ -39,6 +39,8 @@ __all__ = [
     "ExportReport",
     "export_onnx",
     "onnx_for",
+    "open_current_onnx",
+    "open_onnx",
     "read_onnx_metadata",
     "verify_onnx",
     "weights_sha256",
@@ -129,18 +131,27 @@ def read_onnx_metadata(path: str | os.PathLike[str] | bytes) -> dict[str, str]:
     Raises:
         ModelFileError: the file is missing, not ONNX, or has no glaredet metadata.
     """
+    return open_onnx(path).metadata
+
+
+def open_onnx(path: str | os.PathLike[str] | bytes, threads: int | None = None) -> Any:
+    """An :class:`~glaredet.backends.OnnxBackend` for a glaredet ONNX file, its metadata
+    checked (one session both reads the metadata and runs the model).
+
+    Raises:
+        ModelFileError: the file is missing, not ONNX, or has no glaredet metadata.
+    """
     from glaredet.backends import OnnxBackend
 
     where: Any = "<in memory>" if isinstance(path, bytes) else path
     if not isinstance(path, bytes) and not Path(path).is_file():
         raise ModelFileError(path, "no such ONNX file")
-    backend = OnnxBackend(path if isinstance(path, bytes) else Path(path), multiple=1)
-    meta = dict(backend.session.get_modelmeta().custom_metadata_map)
-    if "glaredet_config" not in meta or "pad_multiple" not in meta:
+    backend = OnnxBackend(path if isinstance(path, bytes) else Path(path), threads=threads)
+    if "glaredet_config" not in backend.metadata or "pad_multiple" not in backend.metadata:
         raise ModelFileError(
             where, "an ONNX file without glaredet metadata; export it with `glaredet export`"
         )
-    return meta
+    return backend
 
 
 def verify_onnx(
@@ -231,6 +242,13 @@ def onnx_for(model_dir: str | os.PathLike[str]) -> Path:
     Raises:
         ModelFileError: no current ONNX file and torch is not installed to make one.
     """
+    path: Path = open_current_onnx(model_dir).path
+    return path
+
+
+def open_current_onnx(model_dir: str | os.PathLike[str], threads: int | None = None) -> Any:
+    """:func:`onnx_for`, opened: the :class:`~glaredet.backends.OnnxBackend` of the current
+    ONNX file (the session that checked the file is the one returned)."""
     from glaredet.backends import available_backends
     from glaredet.modelio import WEIGHTS_NAME
 
@@ -241,10 +259,11 @@ def onnx_for(model_dir: str | os.PathLike[str]) -> Path:
     for cand in (local, cached):
         if cand.is_file():
             try:
-                if read_onnx_metadata(cand).get("weights_sha256") == digest:
-                    return cand
+                backend = open_onnx(cand, threads)
             except ModelFileError:
-                pass  # corrupt or foreign: rebuild below
+                continue  # corrupt or foreign: rebuild below
+            if backend.metadata.get("weights_sha256") == digest:
+                return backend
     if "torch" not in available_backends():
         why = "is stale (made from other weights)" if local.is_file() else "is missing"
         raise ModelFileError(
@@ -253,7 +272,8 @@ def onnx_for(model_dir: str | os.PathLike[str]) -> Path:
             "where torch is installed, or use backend='torch'",
         )
     try:
-        return export_onnx(d, local).path
+        made = export_onnx(d, local).path
     except OSError:
         cached.parent.mkdir(parents=True, exist_ok=True)
-        return export_onnx(d, cached).path
+        made = export_onnx(d, cached).path
+    return open_onnx(made, threads)
