@@ -36,6 +36,7 @@ __all__ = [
     "atomic_open",
     "read_image",
     "to_rgb8",
+    "usual_permissions",
     "write_image",
 ]
 
@@ -185,6 +186,14 @@ def _decode_opencv(data: bytes) -> np.ndarray | None:
 
 
 @contextlib.contextmanager
+def usual_permissions(path: str | os.PathLike[str]) -> None:
+    """Give a file made by :func:`tempfile.mkstemp` (mode 0600) the permissions a plain
+    ``open`` would give it under the current umask."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
 def atomic_open(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path``; on success rename it to ``path``.
 
@@ -194,9 +203,7 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO[A
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
+    usual_permissions(tmp)  # mkstemp makes 0600
     try:
         with os.fdopen(fd, mode) as fh:
             yield fh

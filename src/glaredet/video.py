@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 
 from glaredet.errors import GlareDetError
-from glaredet.io import write_image
+from glaredet.io import usual_permissions, write_image
 from glaredet.smoothing import HysteresisConfig
 from glaredet.visualize import annotate_frame
 
@@ -180,17 +180,11 @@ class _AtomicVideo:
         if self.writer is not None:
             self.writer.release()
         if keep and self.frames:
-            os.chmod(self.tmp, 0o666 & ~_umask())
+            usual_permissions(self.tmp)
             os.replace(self.tmp, self.path)
         else:
             with contextlib.suppress(FileNotFoundError):
                 self.tmp.unlink()
-
-
-def _umask() -> int:
-    m = os.umask(0)
-    os.umask(m)
-    return m
 
 
 class _AtomicLines:
@@ -211,7 +205,7 @@ class _AtomicLines:
     def close(self, keep: bool) -> None:
         self.fh.close()
         if keep and self.lines:
-            os.chmod(self.tmp, 0o666 & ~_umask())
+            usual_permissions(self.tmp)
             os.replace(self.tmp, self.path)
         else:
             with contextlib.suppress(FileNotFoundError):
