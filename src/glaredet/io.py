@@ -185,7 +185,6 @@ def _decode_opencv(data: bytes) -> np.ndarray | None:
         return None
 
 
-@contextlib.contextmanager
 def usual_permissions(path: str | os.PathLike[str]) -> None:
     """Give a file made by :func:`tempfile.mkstemp` (mode 0600) the permissions a plain
     ``open`` would give it under the current umask."""
@@ -194,6 +193,7 @@ def usual_permissions(path: str | os.PathLike[str]) -> None:
     os.chmod(path, 0o666 & ~umask)
 
 
+@contextlib.contextmanager
 def atomic_open(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path``; on success rename it to ``path``.
 
