@@ -9,14 +9,14 @@ import torch
 
 from glaredet import GlareDetector, GlareResult
 from glaredet.decision import DecisionConfig
-from glaredet.detector import pretrained_dir
+from glaredet.detector import PRETRAINED, pretrained_dir
 from glaredet.errors import InvalidImageError, UnknownNameError
 from glaredet.io import to_rgb8
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import save_model
 from glaredet.synthetic import example_scene
 
-GOLDEN = Path(__file__).parent / "data" / "golden_default.npz"
+GOLDEN_DIR = Path(__file__).parent / "data"
 
 
 @pytest.fixture(scope="module")
@@ -77,10 +77,11 @@ def test_shipped_config_records_the_recipe():
     assert size < 8_000_000  # weights twice: safetensors (torch) and ONNX
 
 
-def test_shipped_golden(shipped):
-    """A stored input and the shipped model's probabilities for it (see make_golden.py)."""
-    g = np.load(GOLDEN)
-    prob = shipped.probability(g["image"])
+@pytest.mark.parametrize("name", PRETRAINED)
+def test_shipped_golden(name):
+    """A stored input and a shipped model's probabilities for it (see make_golden.py)."""
+    g = np.load(GOLDEN_DIR / f"golden_{name}.npz")
+    prob = GlareDetector.from_pretrained(name).probability(g["image"])
     np.testing.assert_allclose(prob, g["probability"], atol=2e-4)
 
 

@@ -459,7 +459,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="comma-separated subset of rgb,hsv,contrast,photometric (default: the recipe's)",
     )
-    tr.add_argument("--recipe", default="default", help="default, fast, ablation, paper-loss, tiny")
+    tr.add_argument(
+        "--recipe", default="default", help="default, fast, plain256, ablation, paper-loss, tiny"
+    )
     tr.add_argument("--out", required=True, help="model directory to write")
     tr.add_argument("--epochs", type=int, default=None)
     tr.add_argument("--seed", type=int, default=None)

@@ -92,10 +92,11 @@ def otsu_threshold(prob: np.ndarray, bins: int = 256) -> float:
     Maximises the between-class variance over a ``bins``-bin histogram; pixels strictly
     above the returned value form the upper class. A constant map returns its value.
     """
-    p = np.asarray(prob, dtype=np.float64).ravel()
+    p = np.asarray(prob).ravel()
     if p.size == 0:
         return 0.5
-    hist, edges = np.histogram(np.clip(p, 0, 1), bins=bins, range=(0.0, 1.0))
+    hist = _histogram01(p, bins)
+    edges = np.linspace(0.0, 1.0, bins + 1)
     w0 = np.cumsum(hist).astype(np.float64)
     w1 = w0[-1] - w0
     centers = (edges[:-1] + edges[1:]) / 2
@@ -106,6 +107,21 @@ def otsu_threshold(prob: np.ndarray, bins: int = 256) -> float:
     if not np.any(between > 0):
         return float(p.max())
     return float(edges[int(np.argmax(between)) + 1])
+
+
+def _histogram01(p: np.ndarray, bins: int) -> np.ndarray:
+    """``np.histogram(np.clip(p, 0, 1), bins, range=(0, 1))[0]``, several times faster.
+
+    Bin ``k`` holds ``k / bins <= v < (k + 1) / bins`` (the last bin also holds 1.0).
+    For a power-of-two ``bins`` the product ``v * bins`` is exact in floating point, so
+    its integer part is the bin numpy's histogram gives; other counts take numpy's path.
+    """
+    if bins & (bins - 1) or not np.issubdtype(p.dtype, np.floating):
+        return np.histogram(np.clip(p.astype(np.float64), 0, 1), bins=bins, range=(0.0, 1.0))[0]
+    scaled = p * p.dtype.type(bins)
+    np.clip(scaled, 0, bins - 1, out=scaled)
+    idx = scaled.astype(np.intp)  # NaN-free input: probabilities
+    return np.bincount(idx, minlength=bins)
 
 
 @dataclass(frozen=True)
@@ -209,7 +225,11 @@ def threshold_for(prob: np.ndarray, config: DecisionConfig) -> tuple[float, floa
 
 def washed_out_map(image: np.ndarray, channel: str = "min") -> np.ndarray:
     """``(h, w, 3) uint8 -> (h, w) uint8``: min or max over R, G, B (see DecisionConfig)."""
-    return np.asarray(image.min(axis=2) if channel == "min" else image.max(axis=2))
+    r, g, b = image[..., 0], image[..., 1], image[..., 2]
+    # cv2.min / cv2.max are ~20x faster than image.min(axis=2) on uint8
+    if channel == "min":
+        return np.asarray(cv2.min(cv2.min(r, g), b))
+    return np.asarray(cv2.max(cv2.max(r, g), b))
 
 
 def saturated_regions(mask: np.ndarray, value: np.ndarray, level: int, share: float) -> np.ndarray:
@@ -260,11 +280,11 @@ def decide(
         if keep is not None:
             keep = cv2.resize(keep, tuple(out_size), interpolation=cv2.INTER_NEAREST)
     mask = p > t if config.method == "otsu" else p >= t
-    if config.method == "otsu+floor":
+    if config.method == "otsu+floor" and t <= t_otsu:  # t > t_otsu: p >= t implies p > t_otsu
         mask &= p > t_otsu
     if keep is not None:
         mask &= keep > 0
-    fraction = float(mask.mean()) if mask.size else 0.0
+    fraction = np.count_nonzero(mask) / mask.size if mask.size else 0.0
     has = fraction > 0 if config.method == "otsu" else fraction >= max(config.min_area, 1e-12)
     if not has and config.method != "otsu":
         mask[:] = False

@@ -46,5 +46,4 @@ def network_input(image: np.ndarray, config: ModelConfig, resize: bool = True) -
     training passes crops that are already at network scale.
     """
     small = resize_long_side(image, config.input_size) if resize else check_rgb_image(image)
-    maps = reps.compute(small, config.representations, window=config.window)
-    return np.ascontiguousarray(maps.transpose(2, 0, 1))
+    return reps.compute(small, config.representations, window=config.window, channels_first=True)

@@ -229,6 +229,7 @@ def compute(
     names: Iterable[str] | str,
     window: int = DEFAULT_WINDOW,
     stride: int = 1,
+    channels_first: bool = False,
 ) -> np.ndarray:
     """Stack the named representations in canonical order.
 
@@ -237,9 +238,11 @@ def compute(
         names: any non-empty subset of :data:`NAMES` (list or ``"a,b"`` string).
         window: contrast window side (odd, default 17).
         stride: contrast stride (1 = exact).
+        channels_first: return ``(C, H, W)`` (the network's layout) instead.
 
     Returns:
-        ``(H, W, C) float32`` in [0, 1], C the sum of :data:`CHANNELS` of the names.
+        ``(H, W, C) float32`` in [0, 1], C the sum of :data:`CHANNELS` of the names
+        (``(C, H, W)`` with ``channels_first``).
 
     Raises:
         UnknownNameError: a name is not one of :data:`NAMES` (the message lists them).
@@ -257,4 +260,12 @@ def compute(
         cache["photometric"] = photometric(
             image, window, stride, _hsv=cache["hsv"], _contrast=cache["contrast"]
         )
-    return np.ascontiguousarray(np.concatenate([cache[n] for n in order], axis=2))
+    if not channels_first:
+        return np.ascontiguousarray(np.concatenate([cache[n] for n in order], axis=2))
+    h, w = image.shape[:2]
+    out = np.empty((sum(CHANNELS[n] for n in order), h, w), np.float32)
+    c = 0
+    for n in order:
+        out[c : c + CHANNELS[n]] = cache[n].transpose(2, 0, 1)
+        c += CHANNELS[n]
+    return out

@@ -97,20 +97,14 @@ class TrainConfig:
         return cls(**{k: v for k, v in d.items() if k in known})
 
 
-# Named recipes: a model config and a training config. "default" trains the shipped model.
+# Named recipes: a model config and a training config. "default" and "fast" train the
+# shipped models of the same names.
 RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
+    # depthwise-separable convolutions, width 16, a 192-pixel input: more accurate than
+    # "plain256" in 8-fold CV (results/cv_default vs results/cv_plain256) at half its
+    # network time (width 16 runs faster on onnxruntime than width 12 and holds 3x the
+    # parameters of width 8); see benchmarks/bench_speed.py
     "default": (
-        ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256),
-        TrainConfig(epochs=40, batch_size=8, crop=192),
-    ),
-    "ablation": (
-        ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256),
-        TrainConfig(epochs=12, batch_size=8, crop=192),
-    ),
-    # the fast model: depthwise-separable convolutions and a 192-pixel input, at 40% of
-    # default's network time on onnxruntime (width 16 runs faster there than width 12 and
-    # holds 3x the parameters of width 8); see benchmarks/bench_speed.py
-    "fast": (
         ModelConfig(
             representations=("rgb", "photometric"),
             width=16,
@@ -119,6 +113,26 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
             separable=True,
         ),
         TrainConfig(epochs=40, batch_size=8, crop=160),
+    ),
+    # the default's network on a 160-pixel input (640x480 frames shrink by exactly 4)
+    "fast": (
+        ModelConfig(
+            representations=("rgb", "photometric"),
+            width=16,
+            depth=4,
+            input_size=160,
+            separable=True,
+        ),
+        TrainConfig(epochs=40, batch_size=8, crop=128),
+    ),
+    # the first default: plain 3x3 convolutions, width 8, a 256-pixel input
+    "plain256": (
+        ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256),
+        TrainConfig(epochs=40, batch_size=8, crop=192),
+    ),
+    "ablation": (
+        ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256),
+        TrainConfig(epochs=12, batch_size=8, crop=192),
     ),
     "paper-loss": (
         ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256),
