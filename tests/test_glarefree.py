@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 import json
-import warnings
 
 import numpy as np
 import pytest
 
 from glaredet import GlareDetector
-from glaredet.dataset import find_samples, load_sample
 from glaredet.detector import pretrained_dir
-from glaredet.glarefree import false_alarm_rate, glare_free_crops
+from glaredet.glarefree import false_alarm_rate, glare_free_crops, held_out_crops
 from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene
 
 # Synthetic bright scenes (overcast, clouds, a white car and wall, snow): the 5% target.
@@ -48,13 +46,7 @@ def test_real_glare_free_crops_of_held_out_images(detector, dataset_dir):
     cfg = pretrained_dir(detector.info["recipe_name"]) / "config.json"
     val_ids = set(json.loads(cfg.read_text())["training"]["val_ids"])
     assert val_ids, "the shipped model records its held-out validation images"
-    crops = []
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        for s in find_samples(dataset_dir):
-            if s.id in val_ids and s.complete:
-                image, mask = load_sample(s)
-                crops += list(glare_free_crops(image, mask))
+    crops = held_out_crops(dataset_dir, val_ids)
     assert len(crops) >= 10
     rate, alarms, n = false_alarm_rate(detector, crops)
     assert rate <= MAX_FALSE_ALARMS_REAL_CROPS, f"{alarms}/{n} glare-free crops flagged"

@@ -498,7 +498,11 @@ def build_parser() -> argparse.ArgumentParser:
     bl.set_defaults(func=_cmd_baseline)
 
     rp = sub.add_parser("report", help="tables and figures from stored results")
-    rp.add_argument("results", nargs="*", default=["results/cv_default", "results/cv"])
+    rp.add_argument(
+        "results",
+        nargs="*",
+        default=["results/cv_default", "results/cv_fast", "results/cv_plain256", "results/cv"],
+    )
     rp.add_argument("--paper", default="../shared/paper/table1.csv")
     rp.add_argument("--out", default="results/REPORT.md")
     rp.add_argument("--figures", default="results/figures")

@@ -8,6 +8,8 @@ made synthetically (:mod:`glaredet.synthetic`).
 
 from __future__ import annotations
 
+import os
+import warnings
 from collections.abc import Iterable, Iterator
 
 import cv2
@@ -15,7 +17,7 @@ import numpy as np
 
 from glaredet.detector import GlareDetector
 
-__all__ = ["false_alarm_rate", "glare_free_crops"]
+__all__ = ["false_alarm_rate", "glare_free_crops", "held_out_crops"]
 
 
 def glare_free_crops(
@@ -66,3 +68,19 @@ def false_alarm_rate(
         n += 1
         alarms += int(detector.detect(img, with_regions=False).has_glare)
     return (alarms / n if n else 0.0), alarms, n
+
+
+def held_out_crops(data_dir: str | os.PathLike[str], ids: Iterable[str]) -> list[np.ndarray]:
+    """The glare-free crops (:func:`glare_free_crops`) of the dataset images ``ids``, e.g. the
+    ``val_ids`` a model held out from training (``detector.info["val_ids"]``)."""
+    from glaredet.dataset import find_samples, load_sample
+
+    wanted = set(ids)
+    crops: list[np.ndarray] = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the dataset's known quirks (a mis-sized mask)
+        for s in find_samples(data_dir):
+            if s.id in wanted and s.complete:
+                image, mask = load_sample(s)
+                crops += list(glare_free_crops(image, mask))
+    return crops
