@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 IMAGE  ?=
 OUT    ?= demo_out
 
-.PHONY: demo test lint typecheck pytest bench train-default clean
+.PHONY: demo test lint typecheck pytest bench clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
