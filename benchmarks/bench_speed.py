@@ -4,7 +4,7 @@ For 640x480 and 1280x720 frames: median end-to-end latency of ``GlareDetector.de
 (representations + network + decision; the frame is already decoded) for the shipped
 ``default`` and ``fast`` models on both backends, for a paper-sized U-Net (width 64, one RGB
 branch, 31 M parameters, random weights, default's input size) on both backends, and for
-the learning-free V >= 240 threshold. Also the default model's latency split into stages,
+the learning-free V >= 240 threshold. Also each shipped model's latency split into stages,
 and the peak memory (max RSS of a fresh process) of detecting a 5184x3456 image.
 
 Writes ``results/bench.json`` and ``results/bench.md``, the Markdown table the README shows.
@@ -126,8 +126,8 @@ def peak_memory(name: str, backend: str) -> dict[str, float]:
     return {"before_detect_mb": float(out[0]), "peak_mb": float(out[1])}
 
 
-def main(repeats: int, threads: int, rounds: int = 5) -> dict[str, Any]:
-    """All configurations measured round-robin: ``rounds`` bursts of ``repeats / rounds``
+def main(repeats: int, threads: int, rounds: int = 40) -> dict[str, Any]:
+    """All configurations measured round-robin: ``rounds`` short bursts of ``repeats / rounds``
     frames each, interleaved, so that a noisy neighbour on a shared machine slows every
     configuration alike; the median is over all frames of all bursts."""
     frames = {f"{w}x{h}": example_scene(w, h, seed=1)[0] for w, h in SIZES}
@@ -151,7 +151,10 @@ def main(repeats: int, threads: int, rounds: int = 5) -> dict[str, Any]:
                 ts = burst(lambda f=frame: value_channel(f) >= 240, max(1, repeats // rounds))
                 times.setdefault(("V >= 240 threshold", "numpy", size), []).extend(ts)
             print(f"  round {r + 1}/{rounds} done", flush=True)
-        split = stages(dets[("default", "onnxruntime")], frames["640x480"], repeats)
+        split = {
+            m: stages(dets[(m, "onnxruntime")], frames["640x480"], repeats)
+            for m in ("default", "fast")
+        }
     rows: list[dict[str, Any]] = []
     for (name, backend, size), ts in times.items():
         ms = statistics.median(ts) * 1000
@@ -191,7 +194,7 @@ def main(repeats: int, threads: int, rounds: int = 5) -> dict[str, Any]:
         "rounds": rounds,
         "rows": rows,
         "ratios": ratios,
-        "default_onnxruntime_640x480_stages_ms": split,
+        "onnxruntime_640x480_stages_ms": split,
         "peak_memory_5184x3456": memory,
     }
 
@@ -199,7 +202,7 @@ def main(repeats: int, threads: int, rounds: int = 5) -> dict[str, Any]:
 def burst(fn: Callable[[], object], n: int) -> list[float]:
     """Seconds of each of ``n`` calls, after a pause (worker threads of the previous
     configuration stop spinning) and one warm-up call."""
-    time.sleep(0.5)
+    time.sleep(0.1)
     fn()
     out = []
     for _ in range(n):
@@ -231,12 +234,12 @@ def markdown(res: dict[str, Any]) -> str:
         lines.append(f"| {m} | {b} | " + " | ".join(cells) + " |")
     lines += ["", "| ratio (frames/s) | value |", "|---|---:|"]
     lines += [f"| {k} | {v:.1f}x |" for k, v in res["ratios"].items()]
-    st = res["default_onnxruntime_640x480_stages_ms"]
-    lines += [
-        "",
-        "default on onnxruntime, 640x480, by stage: "
-        + ", ".join(f"{k} {v:.1f} ms" for k, v in st.items()),
-    ]
+    lines.append("")
+    for m, st in res["onnxruntime_640x480_stages_ms"].items():
+        lines.append(
+            f"{m} on onnxruntime, 640x480, by stage: "
+            + ", ".join(f"{k} {v:.1f} ms" for k, v in st.items())
+        )
     for k, v in res["peak_memory_5184x3456"].items():
         lines.append(
             f"5184x3456 image, {k}: peak memory {v['peak_mb']:.0f} MB "
@@ -247,7 +250,7 @@ def markdown(res: dict[str, Any]) -> str:
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=60)
+    ap.add_argument("--repeats", type=int, default=200)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", default=str(ROOT / "results" / "bench.json"))
     a = ap.parse_args()

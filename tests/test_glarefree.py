@@ -14,9 +14,10 @@ from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene
 
 # Synthetic bright scenes (overcast, clouds, a white car and wall, snow): the 5% target.
 MAX_FALSE_ALARMS = 0.05
-# Real glare-free crops cut from glare photos: the 8-fold CV measured 8.1% for the default
-# model (173 crops, results/cv_default); the 5% target is not met there, this bound guards
-# against regressions (see the README's results).
+# Real glare-free crops cut from glare photos: the 8-fold CV measured 5.2% for the default
+# recipe and 7.5% for the fast one (173 crops, results/cv_default, results/cv_fast); the
+# shipped weights flag 0 of the 17 crops of their held-out images. This bound guards against
+# regressions (see the README's results).
 MAX_FALSE_ALARMS_REAL_CROPS = 0.10
 
 
