@@ -169,3 +169,27 @@ def test_decision_from_a_legacy_config_means_the_value_channel():
     assert (d.saturation_channel, d.saturation_level) == ("max", 250)
     new = DecisionConfig(saturation_channel="min", saturation_level=225)
     assert DecisionConfig.from_dict(new.to_dict()) == new
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    arrays(
+        st.sampled_from([np.float32, np.float64]),
+        st.integers(1, 300),
+        elements=st.floats(-0.5, 1.5, width=32) | st.sampled_from([0.0, 0.5, 1.0, 255 / 256]),
+    )
+)
+def test_fast_histogram_equals_numpys(p):
+    """Otsu's histogram by bincount gives numpy's histogram of the clipped values, bin for bin."""
+    from glaredet.decision import _histogram01
+
+    expected = np.histogram(np.clip(p.astype(np.float64), 0, 1), bins=256, range=(0.0, 1.0))[0]
+    assert np.array_equal(_histogram01(p, 256), expected)
+    q = p.copy()
+    q[0] = np.nan  # left out, as numpy does
+    expected_nan = np.histogram(np.clip(q.astype(np.float64), 0, 1), bins=256, range=(0.0, 1.0))[0]
+    assert np.array_equal(_histogram01(q, 256), expected_nan)
+    assert np.array_equal(
+        _histogram01(p, 100),
+        np.histogram(np.clip(p.astype(np.float64), 0, 1), bins=100, range=(0.0, 1.0))[0],
+    )

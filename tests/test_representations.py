@@ -130,3 +130,14 @@ def test_any_image_gives_finite_values_in_range(img, stride):
     assert out.dtype == np.float32
     assert np.isfinite(out).all()
     assert out.min() >= 0.0 and out.max() <= 1.0
+
+
+@pytest.mark.parametrize(
+    "names", ["rgb", "rgb,photometric", "hsv,contrast", "rgb,hsv,contrast,photometric"]
+)
+def test_channels_first_is_the_transposed_stack(names):
+    img = example_scene(53, 37, seed=3)[0]
+    hwc = reps.compute(img, names)
+    chw = reps.compute(img, names, channels_first=True)
+    assert chw.flags.c_contiguous and chw.dtype == np.float32
+    assert np.array_equal(chw, hwc.transpose(2, 0, 1))

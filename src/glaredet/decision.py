@@ -116,12 +116,16 @@ def _histogram01(p: np.ndarray, bins: int) -> np.ndarray:
     For a power-of-two ``bins`` the product ``v * bins`` is exact in floating point, so
     its integer part is the bin numpy's histogram gives; other counts take numpy's path.
     """
-    if bins & (bins - 1) or not np.issubdtype(p.dtype, np.floating):
+    def numpy_path() -> np.ndarray:
         return np.histogram(np.clip(p.astype(np.float64), 0, 1), bins=bins, range=(0.0, 1.0))[0]
+
+    if bins & (bins - 1) or not np.issubdtype(p.dtype, np.floating):
+        return numpy_path()
     scaled = p * p.dtype.type(bins)
     np.clip(scaled, 0, bins - 1, out=scaled)
-    idx = scaled.astype(np.intp)  # NaN-free input: probabilities
-    return np.bincount(idx, minlength=bins)
+    if np.isnan(scaled).any():  # numpy's histogram leaves NaN out
+        return numpy_path()
+    return np.bincount(scaled.astype(np.intp), minlength=bins)
 
 
 @dataclass(frozen=True)
