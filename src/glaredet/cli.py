@@ -460,7 +460,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="comma-separated subset of rgb,hsv,contrast,photometric (default: the recipe's)",
     )
     tr.add_argument(
-        "--recipe", default="default", help="default, fast, plain256, ablation, paper-loss, tiny"
+        "--recipe",
+        default="default",
+        help="default, fast, plain256, ablation, ablation-sep160, paper-loss, tiny",
     )
     tr.add_argument("--out", required=True, help="model directory to write")
     tr.add_argument("--epochs", type=int, default=None)

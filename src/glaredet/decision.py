@@ -116,6 +116,7 @@ def _histogram01(p: np.ndarray, bins: int) -> np.ndarray:
     For a power-of-two ``bins`` the product ``v * bins`` is exact in floating point, so
     its integer part is the bin numpy's histogram gives; other counts take numpy's path.
     """
+
     def numpy_path() -> np.ndarray:
         return np.histogram(np.clip(p.astype(np.float64), 0, 1), bins=bins, range=(0.0, 1.0))[0]
 

@@ -134,6 +134,18 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256),
         TrainConfig(epochs=12, batch_size=8, crop=192),
     ),
+    # a stronger ablation recipe: the fast model's network and input, 25 epochs (about
+    # 30 minutes per two-branch combination here)
+    "ablation-sep160": (
+        ModelConfig(
+            representations=("rgb", "photometric"),
+            width=16,
+            depth=4,
+            input_size=160,
+            separable=True,
+        ),
+        TrainConfig(epochs=25, batch_size=8, crop=128),
+    ),
     "paper-loss": (
         ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256),
         TrainConfig(epochs=40, batch_size=8, crop=192, loss="wce", dice_weight=0.0),
