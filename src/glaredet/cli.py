@@ -503,7 +503,13 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument(
         "results",
         nargs="*",
-        default=["results/cv_default", "results/cv_fast", "results/cv_plain256", "results/cv"],
+        default=[
+            "results/cv_default",
+            "results/cv_fast",
+            "results/cv_plain256",
+            "results/cv_ablation",
+            "results/cv",
+        ],
     )
     rp.add_argument("--paper", default="../shared/paper/table1.csv")
     rp.add_argument("--out", default="results/REPORT.md")
