@@ -49,15 +49,20 @@ def cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
+def timed(fn: Callable[[], object], n: int) -> list[float]:
+    """Seconds of each of ``n`` calls of ``fn``."""
+    out = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
 def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 3) -> float:
     for _ in range(warmup):
         fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) * 1000
+    return statistics.median(timed(fn, repeats)) * 1000
 
 
 def paper_sized_model(tmp: Path, input_size: int) -> Path:
@@ -204,12 +209,7 @@ def burst(fn: Callable[[], object], n: int) -> list[float]:
     configuration stop spinning) and one warm-up call."""
     time.sleep(0.1)
     fn()
-    out = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return out
+    return timed(fn, n)
 
 
 def markdown(res: dict[str, Any]) -> str:

@@ -97,57 +97,36 @@ class TrainConfig:
         return cls(**{k: v for k, v in d.items() if k in known})
 
 
+# The two networks the recipes use: depthwise-separable convolutions at width 16 (192-px
+# input), and plain 3x3 convolutions at width 8 (256-px input).
+_SEPARABLE_16 = ModelConfig(
+    representations=("rgb", "photometric"), width=16, depth=4, input_size=192, separable=True
+)
+_PLAIN_8 = ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256)
+
 # Named recipes: a model config and a training config. "default" and "fast" train the
 # shipped models of the same names.
 RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
-    # depthwise-separable convolutions, width 16, a 192-pixel input: more accurate than
-    # "plain256" in 8-fold CV (results/cv_default vs results/cv_plain256) at half its
-    # network time (width 16 runs faster on onnxruntime than width 12 and holds 3x the
-    # parameters of width 8); see benchmarks/bench_speed.py
-    "default": (
-        ModelConfig(
-            representations=("rgb", "photometric"),
-            width=16,
-            depth=4,
-            input_size=192,
-            separable=True,
-        ),
-        TrainConfig(epochs=40, batch_size=8, crop=160),
-    ),
+    # more accurate than "plain256" in 8-fold CV (results/cv_default vs results/cv_plain256)
+    # at half its network time (width 16 runs faster on onnxruntime than width 12 and holds
+    # 3x the parameters of width 8); see benchmarks/bench_speed.py
+    "default": (_SEPARABLE_16, TrainConfig(epochs=40, batch_size=8, crop=160)),
     # the default's network on a 160-pixel input (640x480 frames shrink by exactly 4)
     "fast": (
-        ModelConfig(
-            representations=("rgb", "photometric"),
-            width=16,
-            depth=4,
-            input_size=160,
-            separable=True,
-        ),
+        replace(_SEPARABLE_16, input_size=160),
         TrainConfig(epochs=40, batch_size=8, crop=128),
     ),
-    # the first default: plain 3x3 convolutions, width 8, a 256-pixel input
-    "plain256": (
-        ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256),
-        TrainConfig(epochs=40, batch_size=8, crop=192),
-    ),
-    "ablation": (
-        ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256),
-        TrainConfig(epochs=12, batch_size=8, crop=192),
-    ),
+    # the first default
+    "plain256": (_PLAIN_8, TrainConfig(epochs=40, batch_size=8, crop=192)),
+    "ablation": (_PLAIN_8, TrainConfig(epochs=12, batch_size=8, crop=192)),
     # a stronger ablation recipe: the fast model's network and input, 25 epochs (about
-    # 30 minutes per two-branch combination here)
+    # 21 minutes per single-representation combination here; two branches cost more)
     "ablation-sep160": (
-        ModelConfig(
-            representations=("rgb", "photometric"),
-            width=16,
-            depth=4,
-            input_size=160,
-            separable=True,
-        ),
+        replace(_SEPARABLE_16, input_size=160),
         TrainConfig(epochs=25, batch_size=8, crop=128),
     ),
     "paper-loss": (
-        ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256),
+        _PLAIN_8,
         TrainConfig(epochs=40, batch_size=8, crop=192, loss="wce", dice_weight=0.0),
     ),
     "tiny": (
