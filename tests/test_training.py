@@ -119,3 +119,44 @@ def test_tune_decision_picks_best_floor():
     prob[15:, 15:] = 0.45  # a false alarm the floor should remove
     d, table = tune_decision([prob], [truth])
     assert d.p_min >= 0.5 and table[str(d.p_min)] == pytest.approx(1.0)
+
+
+def test_hard_negative_windows_are_the_washed_out_ones():
+    from glaredet.training import Prepared, _negative_crop
+
+    img = np.zeros((100, 100, 3), np.uint8)
+    img[:30, 60:] = 255  # a white patch (clipped sky), not labelled glare
+    mask = np.zeros((100, 100), bool)
+    mask[80:, :20] = True
+    s = Prepared("x", img, mask)
+    rng = np.random.default_rng(0)
+
+    def white(hard: bool) -> float:
+        crops = [_negative_crop(s, 48, rng, hard) for _ in range(100)]
+        assert all(c is not None and not c[1].any() for c in crops)  # never holds glare
+        return float(np.mean([(c[0].min(axis=2) >= 235).mean() for c in crops if c]))
+
+    assert white(True) > 2 * white(False)
+    with pytest.raises(ValueError):
+        TrainConfig(hard_negatives=1.5)
+
+
+def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_path):
+    from glaredet.training import recipe_identity
+
+    old = {k: v for k, v in TrainConfig(threads=2).to_dict().items() if k != "hard_negatives"}
+    assert recipe_identity(old) == TrainConfig().identity()  # stored before the field existed
+    assert TrainConfig(hard_negatives=0.5).identity() != TrainConfig().identity()
+    model, tc = _tiny(1)
+    tc = replace(tc, hard_negatives=0.5, negative_crops=0.5)
+    train(tiny_data, model, tc, tmp_path / "m", progress=False)
+    with pytest.raises(GlareDetError, match="another recipe"):
+        train(
+            tiny_data,
+            model,
+            replace(tc, hard_negatives=0.0),
+            tmp_path / "m",
+            resume=True,
+            progress=False,
+        )
+    train(tiny_data, model, replace(tc, threads=2), tmp_path / "m", resume=True, progress=False)

@@ -36,6 +36,7 @@ from glaredet.training import (
     TrainConfig,
     prepare,
     recipe,
+    recipe_identity,
     train_prepared,
 )
 
@@ -146,7 +147,7 @@ def run_cv(
     if missing:
         raise DatasetError(f"{data_dir}: fold ids without a complete pair: {missing[:5]}")
     todo = [k for k in range(len(folds)) if only_folds is None or k in only_folds]
-    identity = {"model": model.to_dict(), "train": _recipe_key(tcfg)}
+    identity = {"model": model.to_dict(), "train": tcfg.identity()}
     check_same_recipe(out / f"{combo}.json", identity)
     for stored in sorted(parts_dir.glob("fold_*.json")) if parts_dir.exists() else []:
         check_same_recipe(stored, identity)
@@ -205,15 +206,10 @@ def run_cv(
     return _assemble_cv(out, combo, parts, items, meta)
 
 
-def _recipe_key(tcfg: TrainConfig) -> dict[str, Any]:
-    """The training config without what does not change results (threads)."""
-    return {k: v for k, v in tcfg.to_dict().items() if k != "threads"}
-
-
 def recipe_doc(recipe_name: str, representations: Sequence[str] | str) -> dict[str, Any]:
     """What identifies a recipe's results: the model config and the training config."""
     model, tcfg = recipe(recipe_name, representations)
-    return {"model": model.to_dict(), "train": _recipe_key(tcfg)}
+    return {"model": model.to_dict(), "train": tcfg.identity()}
 
 
 def check_same_recipe(path: Path, recipe_doc: dict[str, Any]) -> None:
@@ -223,11 +219,14 @@ def check_same_recipe(path: Path, recipe_doc: dict[str, Any]) -> None:
         return
     doc = json.loads(path.read_text())
     stored = doc.get("recipe") or (
-        {"model": doc["model"], "train": {k: v for k, v in doc["train"].items() if k != "threads"}}
+        {"model": doc["model"], "train": doc["train"]}
         if "model" in doc and "train" in doc
         else None
     )
-    if stored is not None and stored != recipe_doc:
+    if stored is not None and (
+        stored["model"] != recipe_doc["model"]
+        or recipe_identity(stored["train"]) != recipe_identity(recipe_doc["train"])
+    ):
         raise GlareDetError(
             f"{path} was made with another recipe; use another --out or remove it to redo it"
         )

@@ -38,6 +38,7 @@ __all__ = [
     "TrainResult",
     "predict_probabilities",
     "prepare",
+    "recipe_identity",
     "train",
     "train_prepared",
     "tune_decision",
@@ -61,6 +62,9 @@ class TrainConfig:
         pos_weight: weight of the glare class in the cross-entropy.
         negative_crops: share of crops drawn to contain no glare (the released images all
             contain glare; these teach the network that bright is not glare).
+        hard_negatives: share of those glare-free crops taken as the most washed-out of
+            several candidate windows (the most pixels with min(R, G, B) >= 235: clipped
+            sky, white walls, lamps that are not glare), instead of any one window.
         val_fraction: share of the training images held out for checkpoint selection and
             the decision floor (never the test images).
         seed: seeds the split, the shuffling, the augmentation and the initial weights.
@@ -76,6 +80,7 @@ class TrainConfig:
     pos_weight: float = 3.0
     dice_weight: float = 1.0
     negative_crops: float = 0.3
+    hard_negatives: float = 0.0
     val_fraction: float = 0.1
     seed: int = 0
     threads: int | None = None
@@ -85,6 +90,8 @@ class TrainConfig:
             raise UnknownNameError("loss", self.loss, ("wce", "wce+dice"))
         if self.epochs < 1 or self.batch_size < 1 or self.crop < 16:
             raise ValueError("epochs and batch_size must be >= 1 and crop >= 16")
+        if not (0.0 <= self.negative_crops <= 1.0 and 0.0 <= self.hard_negatives <= 1.0):
+            raise ValueError("negative_crops and hard_negatives must be in [0, 1]")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
 
@@ -95,6 +102,24 @@ class TrainConfig:
     def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
         known = {f.name for f in fields(cls)}
         return cls(**{k: v for k, v in d.items() if k in known})
+
+    def identity(self) -> dict[str, Any]:
+        """What decides the results (:func:`recipe_identity` of :meth:`to_dict`)."""
+        return recipe_identity(self.to_dict())
+
+
+# Fields added after results were stored, with the value that means "as before".
+_NEUTRAL = {"hard_negatives": 0.0}
+
+
+def recipe_identity(train: dict[str, Any]) -> dict[str, Any]:
+    """A stored training config without what does not change results: ``threads``, and
+    fields added later at their neutral value (so older checkpoints and results match)."""
+    return {
+        k: v
+        for k, v in train.items()
+        if k != "threads" and not (k in _NEUTRAL and v == _NEUTRAL[k])
+    }
 
 
 # The two networks the recipes use: depthwise-separable convolutions at width 16 (192-px
@@ -115,6 +140,15 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     "fast": (
         replace(_SEPARABLE_16, input_size=160),
         TrainConfig(epochs=40, batch_size=8, crop=128),
+    ),
+    # half of the glare-free crops are the most washed-out of 10 windows (results/cv_fast_hn)
+    "fast-hn": (
+        replace(_SEPARABLE_16, input_size=160),
+        TrainConfig(epochs=40, batch_size=8, crop=128, hard_negatives=0.5),
+    ),
+    "default-hn": (
+        _SEPARABLE_16,
+        TrainConfig(epochs=40, batch_size=8, crop=160, hard_negatives=0.5),
     ),
     # the first default
     "plain256": (_PLAIN_8, TrainConfig(epochs=40, batch_size=8, crop=192)),
@@ -194,26 +228,37 @@ def _augmenter(crop: int) -> Any:
 
 
 def _negative_crop(
-    s: Prepared, crop: int, rng: np.random.Generator
+    s: Prepared, crop: int, rng: np.random.Generator, hard: bool = False
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """A glare-free window of ``s`` (no glare pixel within 4 px), zoomed to ``crop x crop``.
 
     The window side is 35-100% of ``crop`` (so bright sky, clouds or walls are also seen
     enlarged, as in a close-up frame); None if no such window is found in a few tries.
+    ``hard``: of the glare-free windows among the tries, the one with the most washed-out
+    pixels (min(R, G, B) >= 235), the look-alikes a detector must learn to refuse.
     """
     h, w = s.mask.shape
     side = int(min(h, w, crop) * rng.uniform(0.35, 1.0))
     if side < 16:
         return None
     grown = cv2.dilate(s.mask.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+    best, best_white = None, -1
     for _ in range(10):
         y = int(rng.integers(0, h - side + 1))
         x = int(rng.integers(0, w - side + 1))
-        if not grown[y : y + side, x : x + side].any():
-            win = s.image[y : y + side, x : x + side]
-            zoomed = cv2.resize(win, (crop, crop), interpolation=cv2.INTER_LINEAR)
-            return zoomed, np.zeros((crop, crop), bool)
-    return None
+        if grown[y : y + side, x : x + side].any():
+            continue
+        win = s.image[y : y + side, x : x + side]
+        if not hard:
+            best = win
+            break
+        white = int(np.count_nonzero(win.min(axis=2) >= 235))
+        if white > best_white:
+            best, best_white = win, white
+    if best is None:
+        return None
+    zoomed = cv2.resize(best, (crop, crop), interpolation=cv2.INTER_LINEAR)
+    return zoomed, np.zeros((crop, crop), bool)
 
 
 def _batch(
@@ -227,7 +272,8 @@ def _batch(
     for s in items:
         image, mask = s.image, s.mask
         if rng.random() < train.negative_crops:
-            neg = _negative_crop(s, train.crop, rng)
+            hard = train.hard_negatives > 0 and rng.random() < train.hard_negatives
+            neg = _negative_crop(s, train.crop, rng, hard)
             if neg is not None:
                 image, mask = neg
         out = aug(image=image, mask=mask.astype(np.uint8))
@@ -473,14 +519,8 @@ def train_prepared(
     }
     if resume and ckpt.exists():
         state = _load_checkpoint(ckpt, network, optimizer)
-
-        def same(a: dict[str, Any], b: dict[str, Any]) -> bool:  # threads do not change results
-            return {k: v for k, v in a.items() if k != "threads"} == {
-                k: v for k, v in b.items() if k != "threads"
-            }
-
         if (
-            not same(state["train_config"], train.to_dict())
+            recipe_identity(state["train_config"]) != train.identity()
             or state["model_config"] != model.to_dict()
         ):
             raise GlareDetError(f"{ckpt} was made with another recipe; use another --out")
