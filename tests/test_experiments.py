@@ -134,3 +134,16 @@ def test_results_of_another_recipe_are_not_reused(setup):
     other = replace(_tiny_train(), lr=0.123)
     with pytest.raises(ex.GlareDetError, match="another recipe"):
         _run_tiny_cv(root, data, train=other)
+
+
+def test_frames_flagged_counts_non_empty_masks():
+    from glaredet.report import frames_flagged
+
+    recs = [
+        {"tp": 5, "fp": 0, "otsu": {"tp": 0, "fp": 3}},
+        {"tp": 0, "fp": 2, "otsu": {"tp": 1, "fp": 0}},
+        {"tp": 0, "fp": 0, "otsu": {"tp": 0, "fp": 0}},
+        {"tp": 0, "fp": 0, "otsu": {"tp": 0, "fp": 1}},
+    ]
+    assert frames_flagged(recs) == pytest.approx(0.5)
+    assert frames_flagged(recs, "otsu") == pytest.approx(0.75)

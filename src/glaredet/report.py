@@ -105,11 +105,22 @@ def markdown_table(
     return "\n".join(lines)
 
 
+def frames_flagged(images: list[dict[str, Any]], rule: str = "default") -> float:
+    """Share of the per-image records whose mask is not empty under ``rule`` (every test
+    image of the dataset holds glare, so this is the frame-level detection rate)."""
+    recs = [r if rule == "default" else r[rule] for r in images]
+    recs = [r for r in recs if "tp" in r]
+    return sum(r["tp"] + r["fp"] > 0 for r in recs) / len(recs) if recs else float("nan")
+
+
 def decision_table(results: dict[str, dict[str, Any]]) -> str:
-    """Per-image mean F1 (precision / recall) and the false-alarm rate on glare-free crops
-    under each decision rule, per combination."""
+    """Per-image mean F1 (precision / recall), the share of (glare) test images in which
+    anything is flagged, and the false-alarm rate on glare-free crops under each decision
+    rule, per combination."""
     lines = [
-        "| combination | " + " | ".join(f"{r}: F1 (P / R), false alarms" for r in RULES) + " |",
+        "| combination | "
+        + " | ".join(f"{r}: F1 (P / R), glare frames flagged, false alarms" for r in RULES)
+        + " |",
         "|" + "---|" * (1 + len(RULES)),
     ]
     for combo in sorted(results, key=_order):
@@ -125,7 +136,10 @@ def decision_table(results: dict[str, dict[str, Any]]) -> str:
                 cells.append("—")
                 continue
             rate = f", {fa[r]:.1%}" if r in fa else ""
-            cells.append(f"{x['f1']:.4f} ({x['precision']:.3f} / {x['recall']:.3f}){rate}")
+            flagged = frames_flagged(doc["images"], r)
+            cells.append(
+                f"{x['f1']:.4f} ({x['precision']:.3f} / {x['recall']:.3f}), {flagged:.1%}{rate}"
+            )
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
