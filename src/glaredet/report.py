@@ -24,6 +24,11 @@ __all__ = [
 PAPER_NAMES = {"RGB": "rgb", "HSV": "hsv", "C": "contrast", "G": "photometric"}
 METRICS = ("precision", "recall", "f1", "accuracy")
 RULES = ("default", "budget_5pct", "floor_only", "otsu", "fixed_0.5")
+# (bar offset, rule, legend, colour) of our bars in the figures, beside the paper's
+FIGURE_RULES = (
+    (0.0, "otsu", "glaredet, plain Otsu (the paper's rule)", "#f0ad4e"),
+    (0.27, "default", "glaredet, shipped rule (Otsu + floor + checks)", "#d9534f"),
+)
 
 
 def paper_combo(label: str) -> str:
@@ -149,7 +154,8 @@ def make_figures(
     paper: dict[str, dict[str, float]],
     out_dir: str | os.PathLike[str],
 ) -> list[Path]:
-    """One bar chart per metric (paper Figs. 5-8): ours beside the paper, std error bars."""
+    """One bar chart per metric (paper Figs. 5-8): the paper, ours with the paper's plain
+    Otsu and ours with the shipped rule, std over images as error bars."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -165,14 +171,22 @@ def make_figures(
     for m in METRICS:
         fig, ax = plt.subplots(figsize=(12, 4.2))
         x = np.arange(len(combos))
-        ours = [results[c]["summary"]["default"][m] if c in results else np.nan for c in combos]
-        ours_s = [
-            results[c]["summary"]["default"][m + "_std"] if c in results else 0 for c in combos
-        ]
         pap = [paper[c][m] if c in paper else np.nan for c in combos]
         pap_s = [paper[c][m + "_std"] if c in paper else 0 for c in combos]
-        ax.bar(x - 0.2, pap, 0.4, yerr=pap_s, capsize=2, label="paper (Table I)", color="#bbbbbb")
-        ax.bar(x + 0.2, ours, 0.4, yerr=ours_s, capsize=2, label="glaredet", color="#d9534f")
+        ax.bar(
+            x - 0.27,
+            pap,
+            0.27,
+            yerr=pap_s,
+            capsize=2,
+            label="paper (Table I, plain Otsu)",
+            color="#bbbbbb",
+        )
+        for off, rule, label, color in FIGURE_RULES:
+            stats = [results[c]["summary"].get(rule) if c in results else None for c in combos]
+            ours = [st[m] if st else np.nan for st in stats]
+            ours_s = [st[m + "_std"] if st else 0 for st in stats]
+            ax.bar(x + off, ours, 0.27, yerr=ours_s, capsize=2, label=label, color=color)
         ax.set_xticks(x)
         ax.set_xticklabels(
             [
