@@ -146,6 +146,7 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_SEPARABLE_16, input_size=160),
         TrainConfig(epochs=40, batch_size=8, crop=128, hard_negatives=0.5),
     ),
+    # the same on the default's network (results/cv_default_hn)
     "default-hn": (
         _SEPARABLE_16,
         TrainConfig(epochs=40, batch_size=8, crop=160, hard_negatives=0.5),
