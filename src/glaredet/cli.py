@@ -462,7 +462,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument(
         "--recipe",
         default="default",
-        help="default, fast, plain256, ablation, ablation-sep160, paper-loss, tiny",
+        help="a named recipe of glaredet.training.RECIPES (an unknown name lists them)",
     )
     tr.add_argument("--out", required=True, help="model directory to write")
     tr.add_argument("--epochs", type=int, default=None)

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from glaredet.dataset import Sample, find_samples, load_sample
-from glaredet.decision import DecisionConfig, decide
+from glaredet.decision import DecisionConfig, decide, washed_out_map
 from glaredet.errors import DatasetError, GlareDetError, UnknownNameError
 from glaredet.io import atomic_open
 from glaredet.metrics import counts, scores
@@ -45,6 +45,8 @@ __all__ = [
 ]
 
 CHECKPOINT_NAME = "checkpoint.safetensors"
+# min(R, G, B) from which a pixel of a candidate glare-free window counts as washed out
+HARD_NEGATIVE_LEVEL = 235
 
 
 @dataclass(frozen=True)
@@ -63,8 +65,9 @@ class TrainConfig:
         negative_crops: share of crops drawn to contain no glare (the released images all
             contain glare; these teach the network that bright is not glare).
         hard_negatives: share of those glare-free crops taken as the most washed-out of
-            several candidate windows (the most pixels with min(R, G, B) >= 235: clipped
-            sky, white walls, lamps that are not glare), instead of any one window.
+            several candidate windows (the most pixels with min(R, G, B) >=
+            ``HARD_NEGATIVE_LEVEL``: clipped sky, white walls, lamps that are not glare),
+            instead of any one window.
         val_fraction: share of the training images held out for checkpoint selection and
             the decision floor (never the test images).
         seed: seeds the split, the shuffling, the augmentation and the initial weights.
@@ -128,6 +131,8 @@ _SEPARABLE_16 = ModelConfig(
     representations=("rgb", "photometric"), width=16, depth=4, input_size=192, separable=True
 )
 _PLAIN_8 = ModelConfig(representations=("rgb", "photometric"), width=8, depth=4, input_size=256)
+# the separable network on a 160-pixel input (640x480 frames shrink by exactly 4)
+_SEPARABLE_16_160 = replace(_SEPARABLE_16, input_size=160)
 
 # Named recipes: a model config and a training config. "default" and "fast" train the
 # shipped models of the same names.
@@ -138,12 +143,12 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     "default": (_SEPARABLE_16, TrainConfig(epochs=40, batch_size=8, crop=160)),
     # the default's network on a 160-pixel input (640x480 frames shrink by exactly 4)
     "fast": (
-        replace(_SEPARABLE_16, input_size=160),
+        _SEPARABLE_16_160,
         TrainConfig(epochs=40, batch_size=8, crop=128),
     ),
     # half of the glare-free crops are the most washed-out of 10 windows (results/cv_fast_hn)
     "fast-hn": (
-        replace(_SEPARABLE_16, input_size=160),
+        _SEPARABLE_16_160,
         TrainConfig(epochs=40, batch_size=8, crop=128, hard_negatives=0.5),
     ),
     # the same on the default's network (results/cv_default_hn)
@@ -157,7 +162,7 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # a stronger ablation recipe: the fast model's network and input, 25 epochs (about
     # 21 minutes per single-representation combination here; two branches cost more)
     "ablation-sep160": (
-        replace(_SEPARABLE_16, input_size=160),
+        _SEPARABLE_16_160,
         TrainConfig(epochs=25, batch_size=8, crop=128),
     ),
     "paper-loss": (
@@ -236,7 +241,8 @@ def _negative_crop(
     The window side is 35-100% of ``crop`` (so bright sky, clouds or walls are also seen
     enlarged, as in a close-up frame); None if no such window is found in a few tries.
     ``hard``: of the glare-free windows among the tries, the one with the most washed-out
-    pixels (min(R, G, B) >= 235), the look-alikes a detector must learn to refuse.
+    pixels (min(R, G, B) >= ``HARD_NEGATIVE_LEVEL``), the look-alikes a detector must learn
+    to refuse.
     """
     h, w = s.mask.shape
     side = int(min(h, w, crop) * rng.uniform(0.35, 1.0))
@@ -253,7 +259,7 @@ def _negative_crop(
         if not hard:
             best = win
             break
-        white = int(np.count_nonzero(win.min(axis=2) >= 235))
+        white = int(np.count_nonzero(washed_out_map(win, "min") >= HARD_NEGATIVE_LEVEL))
         if white > best_white:
             best, best_white = win, white
     if best is None:
