@@ -508,6 +508,7 @@ def build_parser() -> argparse.ArgumentParser:
             "results/cv_fast",
             "results/cv_plain256",
             "results/cv_fast_hn",
+            "results/cv_default_hn",
             "results/cv_ablation",
             "results/cv",
         ],
