@@ -14,6 +14,7 @@ from glaredet.report import (
     load_results,
     markdown_table,
     paper_combo,
+    paper_comparison,
     write_report,
 )
 from glaredet.training import RECIPES
@@ -147,3 +148,24 @@ def test_frames_flagged_counts_non_empty_masks():
     ]
     assert frames_flagged(recs) == pytest.approx(0.5)
     assert frames_flagged(recs, "otsu") == pytest.approx(0.75)
+
+
+def test_paper_comparison_counts_combinations_at_or_above_the_paper():
+    paper = {
+        "rgb": {"f1": 0.40},
+        "hsv": {"f1": 0.50},
+        "rgb+photometric": {"f1": 0.45},
+    }
+
+    def doc(otsu, floor):
+        return {"recipe_name": "r", "summary": {"otsu": {"f1": otsu}, "floor_only": {"f1": floor}}}
+
+    results = {
+        "rgb": doc(0.40, 0.41),  # equal counts as at or above
+        "hsv": doc(0.45, 0.55),  # below with plain Otsu, above with the floor: not counted
+        "contrast+photometric": doc(0.9, 0.9),  # not in the paper: not compared
+    }
+    table, beat, n = paper_comparison(results, paper)
+    assert (beat, n) == (1, 2)
+    assert "| `hsv` | r | 0.5000 | 0.4500 | -0.0500 | 0.5500 | +0.0500 |" in table
+    assert "contrast+photometric" not in table

@@ -110,6 +110,42 @@ def markdown_table(
     return "\n".join(lines)
 
 
+def paper_comparison(
+    results: dict[str, dict[str, Any]], paper: dict[str, dict[str, float]]
+) -> tuple[str, int, int]:
+    """Like for like with Table I: the paper's per-image F1 (plain Otsu) beside ours with
+    plain Otsu and with Otsu + floor, for each combination the paper reports.
+
+    Returns ``(markdown table, combinations at or above the paper with plain Otsu,
+    combinations compared)``.
+    """
+    lines = [
+        "| combination | recipe | paper F1 | ours, plain Otsu | Δ | ours, Otsu + floor | Δ |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    beat = n = 0
+    for combo in sorted(results, key=_order):
+        p = paper.get(combo)
+        s = results[combo]["summary"]
+        if p is None or "otsu" not in s:
+            continue
+        n += 1
+        ours = s["otsu"]["f1"]
+        beat += ours >= p["f1"]
+        floor = s.get("floor_only")
+        cells = [
+            f"`{combo}`",
+            results[combo].get("recipe_name", "?"),
+            f"{p['f1']:.4f}",
+            f"{ours:.4f}",
+            f"{ours - p['f1']:+.4f}",
+            f"{floor['f1']:.4f}" if floor else "—",
+            f"{floor['f1'] - p['f1']:+.4f}" if floor else "—",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines), beat, n
+
+
 def frames_flagged(images: list[dict[str, Any]], rule: str = "default") -> float:
     """Share of the per-image records whose mask is not empty under ``rule`` (every test
     image of the dataset holds glare, so this is the frame-level detection rate)."""
@@ -242,6 +278,14 @@ def write_report(
             decision_table(res),
             "",
         ]
+        table, beat, n = paper_comparison(res, paper)
+        if n:
+            sections += [
+                f"Like for like with the paper (its rule, plain Otsu): {beat} of {n} "
+                "combinations at or above the paper's per-image F1:\n",
+                table,
+                "",
+            ]
         for k, v in res.items():
             allres.setdefault(k, v)
     text = "\n".join(sections) + "\n"
