@@ -162,10 +162,10 @@ def test_paper_comparison_counts_combinations_at_or_above_the_paper():
 
     results = {
         "rgb": doc(0.40, 0.41),  # equal counts as at or above
-        "hsv": doc(0.45, 0.55),  # below with plain Otsu, above with the floor: not counted
+        "hsv": doc(0.45, 0.55),  # below with plain Otsu, above with the floor
         "contrast+photometric": doc(0.9, 0.9),  # not in the paper: not compared
     }
-    table, beat, n = paper_comparison(results, paper)
-    assert (beat, n) == (1, 2)
+    table, beat, beat_floor, n = paper_comparison(results, paper)
+    assert (beat, beat_floor, n) == (1, 2, 2)
     assert "| `hsv` | r | 0.5000 | 0.4500 | -0.0500 | 0.5500 | +0.0500 |" in table
     assert "contrast+photometric" not in table

@@ -112,18 +112,18 @@ def markdown_table(
 
 def paper_comparison(
     results: dict[str, dict[str, Any]], paper: dict[str, dict[str, float]]
-) -> tuple[str, int, int]:
+) -> tuple[str, int, int, int]:
     """Like for like with Table I: the paper's per-image F1 (plain Otsu) beside ours with
     plain Otsu and with Otsu + floor, for each combination the paper reports.
 
-    Returns ``(markdown table, combinations at or above the paper with plain Otsu,
-    combinations compared)``.
+    Returns ``(markdown table, combinations at or above the paper with plain Otsu, the
+    same with Otsu + floor, combinations compared)``.
     """
     lines = [
         "| combination | recipe | paper F1 | ours, plain Otsu | Δ | ours, Otsu + floor | Δ |",
         "|---|---|---|---|---|---|---|",
     ]
-    beat = n = 0
+    beat = beat_floor = n = 0
     for combo in sorted(results, key=_order):
         p = paper.get(combo)
         s = results[combo]["summary"]
@@ -133,6 +133,7 @@ def paper_comparison(
         ours = s["otsu"]["f1"]
         beat += ours >= p["f1"]
         floor = s.get("floor_only")
+        beat_floor += bool(floor) and floor["f1"] >= p["f1"]
         cells = [
             f"`{combo}`",
             results[combo].get("recipe_name", "?"),
@@ -143,7 +144,7 @@ def paper_comparison(
             f"{floor['f1'] - p['f1']:+.4f}" if floor else "—",
         ]
         lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines), beat, n
+    return "\n".join(lines), beat, beat_floor, n
 
 
 def frames_flagged(images: list[dict[str, Any]], rule: str = "default") -> float:
@@ -278,11 +279,11 @@ def write_report(
             decision_table(res),
             "",
         ]
-        table, beat, n = paper_comparison(res, paper)
+        table, beat, beat_floor, n = paper_comparison(res, paper)
         if n:
             sections += [
-                f"Like for like with the paper (its rule, plain Otsu): {beat} of {n} "
-                "combinations at or above the paper's per-image F1:\n",
+                f"Per-image F1 beside the paper's: {beat} of {n} combinations at or above it "
+                f"with the paper's rule (plain Otsu), {beat_floor} of {n} with Otsu + floor:\n",
                 table,
                 "",
             ]
