@@ -11,8 +11,17 @@ import numpy as np
 import pytest
 from safetensors.numpy import load_file
 
+from glaredet.dataset import find_samples
 from glaredet.errors import GlareDetError, UnknownNameError
-from glaredet.training import RECIPES, TrainConfig, lr_at, recipe, train, tune_decision
+from glaredet.training import (
+    RECIPES,
+    TrainConfig,
+    lr_at,
+    prepare,
+    recipe,
+    train,
+    tune_decision,
+)
 from tests.helpers import make_synthetic_dataset
 
 
@@ -144,9 +153,11 @@ def test_hard_negative_windows_are_the_washed_out_ones():
 def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_path):
     from glaredet.training import recipe_identity
 
-    old = {k: v for k, v in TrainConfig(threads=2).to_dict().items() if k != "hard_negatives"}
+    new_fields = ("hard_negatives", "overexpose")
+    old = {k: v for k, v in TrainConfig(threads=2).to_dict().items() if k not in new_fields}
     assert recipe_identity(old) == TrainConfig().identity()  # stored before the field existed
     assert TrainConfig(hard_negatives=0.5).identity() != TrainConfig().identity()
+    assert TrainConfig(overexpose=0.3).identity() != TrainConfig().identity()
     model, tc = _tiny(1)
     tc = replace(tc, hard_negatives=0.5, negative_crops=0.5)
     train(tiny_data, model, tc, tmp_path / "m", progress=False)
@@ -160,3 +171,32 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
             progress=False,
         )
     train(tiny_data, model, replace(tc, threads=2), tmp_path / "m", resume=True, progress=False)
+
+
+def test_overexposed_clips_whites_and_keeps_darks_in_order():
+    from glaredet.training import overexposed
+
+    img = np.array([[[0, 100, 200], [230, 240, 250]]], np.uint8)
+    out = overexposed(img, 1.2)
+    assert out.dtype == np.uint8 and out.shape == img.shape
+    assert out.tolist() == [[[0, 120, 240], [255, 255, 255]]]
+    assert np.array_equal(overexposed(img, 1.0), img)
+
+
+def test_overexpose_draws_only_when_enabled(tiny_data, tmp_path):
+    """overexpose=0 leaves the random draws, so older recipes' weights, unchanged; > 0
+    changes the batches."""
+    from glaredet.training import _augmenter, _batch
+
+    model, tc = _tiny(1)
+    items = prepare(find_samples(tiny_data), model.input_size, progress=False)
+
+    def batch(train):
+        aug = _augmenter(train.crop)
+        return _batch(items, model, train, aug, np.random.default_rng(0))
+
+    a, b = batch(tc), batch(replace(tc, overexpose=0.0))
+    assert np.array_equal(a[0], b[0])
+    c = batch(replace(tc, overexpose=1.0))
+    assert np.array_equal(a[1], c[1])  # masks unchanged: clipping is not glare
+    assert c[0][:, :3].mean() > a[0][:, :3].mean()  # brighter RGB

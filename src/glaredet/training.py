@@ -36,6 +36,7 @@ __all__ = [
     "Prepared",
     "TrainConfig",
     "TrainResult",
+    "overexposed",
     "predict_probabilities",
     "prepare",
     "recipe_identity",
@@ -47,6 +48,8 @@ __all__ = [
 CHECKPOINT_NAME = "checkpoint.safetensors"
 # min(R, G, B) from which a pixel of a candidate glare-free window counts as washed out
 HARD_NEGATIVE_LEVEL = 235
+# range of the exposure gain of an over-exposed crop (see TrainConfig.overexpose)
+OVEREXPOSE_GAIN = (1.1, 1.6)
 
 
 @dataclass(frozen=True)
@@ -68,6 +71,10 @@ class TrainConfig:
             several candidate windows (the most pixels with min(R, G, B) >=
             ``HARD_NEGATIVE_LEVEL``: clipped sky, white walls, lamps that are not glare),
             instead of any one window.
+        overexpose: share of the crops (glare or not) brightened by a gain drawn from
+            ``OVEREXPOSE_GAIN`` and clipped at 255, as an over-exposed camera records
+            them: white clouds, snow and white cars clip, and stay "not glare" in the
+            mask, so that the network cannot take clipping alone for glare.
         val_fraction: share of the training images held out for checkpoint selection and
             the decision floor (never the test images).
         seed: seeds the split, the shuffling, the augmentation and the initial weights.
@@ -84,6 +91,7 @@ class TrainConfig:
     dice_weight: float = 1.0
     negative_crops: float = 0.3
     hard_negatives: float = 0.0
+    overexpose: float = 0.0
     val_fraction: float = 0.1
     seed: int = 0
     threads: int | None = None
@@ -93,8 +101,9 @@ class TrainConfig:
             raise UnknownNameError("loss", self.loss, ("wce", "wce+dice"))
         if self.epochs < 1 or self.batch_size < 1 or self.crop < 16:
             raise ValueError("epochs and batch_size must be >= 1 and crop >= 16")
-        if not (0.0 <= self.negative_crops <= 1.0 and 0.0 <= self.hard_negatives <= 1.0):
-            raise ValueError("negative_crops and hard_negatives must be in [0, 1]")
+        shares = (self.negative_crops, self.hard_negatives, self.overexpose)
+        if not all(0.0 <= x <= 1.0 for x in shares):
+            raise ValueError("negative_crops, hard_negatives and overexpose must be in [0, 1]")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
 
@@ -112,7 +121,7 @@ class TrainConfig:
 
 
 # Fields added after results were stored, with the value that means "as before".
-_NEUTRAL = {"hard_negatives": 0.0}
+_NEUTRAL = {"hard_negatives": 0.0, "overexpose": 0.0}
 
 
 def recipe_identity(train: dict[str, Any]) -> dict[str, Any]:
@@ -155,6 +164,11 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     "default-hn": (
         _SEPARABLE_16,
         TrainConfig(epochs=40, batch_size=8, crop=160, hard_negatives=0.5),
+    ),
+    # a third of the crops over-exposed (clipped whites that are not glare)
+    "default-oe": (
+        _SEPARABLE_16,
+        TrainConfig(epochs=40, batch_size=8, crop=160, overexpose=0.3),
     ),
     # the first default
     "plain256": (_PLAIN_8, TrainConfig(epochs=40, batch_size=8, crop=192)),
@@ -268,6 +282,11 @@ def _negative_crop(
     return zoomed, np.zeros((crop, crop), bool)
 
 
+def overexposed(image: np.ndarray, gain: float) -> np.ndarray:
+    """``image (h, w, 3) uint8`` times ``gain`` (>= 1), clipped at 255: over-exposure."""
+    return np.asarray(np.clip(image.astype(np.float32) * gain, 0, 255).round(), np.uint8)
+
+
 def _batch(
     items: Sequence[Prepared],
     model: ModelConfig,
@@ -284,6 +303,8 @@ def _batch(
             if neg is not None:
                 image, mask = neg
         out = aug(image=image, mask=mask.astype(np.uint8))
+        if train.overexpose > 0 and rng.random() < train.overexpose:
+            out["image"] = overexposed(out["image"], float(rng.uniform(*OVEREXPOSE_GAIN)))
         xs.append(network_input(out["image"], model, resize=False))
         ys.append(out["mask"][None].astype(np.float32))
     return np.stack(xs), np.stack(ys)
