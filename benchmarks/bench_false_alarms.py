@@ -4,6 +4,9 @@ For each shipped model, the share of glare-free images for which ``has_glare`` i
 
 - **synthetic**: the 20 built-in glare-free scenes (``glaredet.synthetic.glare_free_scene``:
   bright overcast sky, blue sky with white clouds, a white car and wall, snow; 5 seeds each);
+- **synthetic, over-exposed x1.2**: the same 20 scenes as an over-exposed camera records
+  them (brightness x1.2, clipped: the clouds, the car, the wall and the snow turn pure
+  white; still no light source in view). No model trains on these scenes;
 - **held-out crops**: crops with no glare pixel and a margin around them
   (``glaredet.glarefree.glare_free_crops``) cut from the 20 dataset images the model held
   out from training (its validation split, ``val_ids`` in its config.json).
@@ -12,7 +15,10 @@ The 8-fold cross-validation measures the same kind of crops on all 199 images wi
 fold models (``"false_alarm_rate"`` in ``results/cv_*/<combo>.json``); this script measures
 the shipped weights themselves. Run:
 ``python benchmarks/bench_false_alarms.py --data ../shared/data/glare-dataset``.
-Writes ``results/bench_false_alarms.json``.
+Writes ``results/bench_false_alarms.json``. ``--models`` takes shipped names or model
+folders (e.g. the fold models of a CV under ``runs/``) to compare recipes; a folder's
+model keeps its own ``p_min`` and gets the shipped default's checks (minimum area and
+washed-out check, chosen by the nested CV), so that recipes are compared under one rule.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -31,15 +38,28 @@ from glaredet.detector import PRETRAINED  # noqa: E402
 from glaredet.glarefree import false_alarm_rate, held_out_crops  # noqa: E402
 from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene  # noqa: E402
 
+# (row name, exposure gain) of the synthetic scene sets
+EXPOSURES = (("synthetic", 1.0), ("synthetic_overexposed_1.2", 1.2))
 
-def main(data: Path, threads: int) -> dict[str, Any]:
-    scenes = [glare_free_scene(k, seed=s) for k in GLARE_FREE_KINDS for s in range(5)]
+
+def main(data: Path, threads: int, models: list[str]) -> dict[str, Any]:
+    scenes = {
+        row: [glare_free_scene(k, seed=s, exposure=g) for k in GLARE_FREE_KINDS for s in range(5)]
+        for row, g in EXPOSURES
+    }
     out: dict[str, Any] = {"threads": threads, "models": {}}
-    for name in PRETRAINED:
-        det = GlareDetector.from_pretrained(name, threads=threads)
+    shipped = GlareDetector.from_pretrained(PRETRAINED[0]).decision
+    for name in models:
+        if name in PRETRAINED:
+            det = GlareDetector.from_pretrained(name, threads=threads)
+        else:
+            det = GlareDetector.load(name, backend="torch", threads=threads)
+            # the folder's own floor, the shipped default's checks
+            det.decision = replace(shipped, p_min=det.decision.p_min)
         rows: dict[str, Any] = {}
-        r, a, n = false_alarm_rate(det, scenes)
-        rows["synthetic"] = {"alarms": a, "images": n, "rate": r}
+        for row, images in scenes.items():
+            r, a, n = false_alarm_rate(det, images)
+            rows[row] = {"alarms": a, "images": n, "rate": r}
         if data.is_dir():
             crops = held_out_crops(data, det.info.get("val_ids", []))
             r, a, n = false_alarm_rate(det, crops)
@@ -58,8 +78,9 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--models", nargs="+", default=list(PRETRAINED))
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench_false_alarms.json")
     args = ap.parse_args()
-    doc = main(args.data, args.threads)
+    doc = main(args.data, args.threads, args.models)
     args.out.write_text(json.dumps(doc, indent=1) + "\n")
     print(f"wrote {args.out}")

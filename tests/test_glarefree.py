@@ -35,6 +35,19 @@ def test_glare_free_crops_hold_no_glare():
     assert list(glare_free_crops(img, np.ones((200, 300), bool))) == []
 
 
+def test_overexposed_scenes_clip_whites_and_nothing_else():
+    for kind in GLARE_FREE_KINDS:
+        plain = glare_free_scene(kind, seed=1)
+        assert (plain.min(axis=2) == 255).mean() < 0.001  # hardly anything clips
+        assert np.array_equal(glare_free_scene(kind, seed=1, exposure=1.0), plain)
+        over = glare_free_scene(kind, seed=1, exposure=1.2)
+        assert over.shape == plain.shape and over.dtype == np.uint8
+        assert (over.min(axis=2) == 255).mean() > 0.005  # white things clip
+        assert (over >= plain).all()
+    with pytest.raises(ValueError, match="exposure"):
+        glare_free_scene("snow", exposure=0)
+
+
 def test_synthetic_glare_free_scenes(detector):
     scenes = [glare_free_scene(k, seed=s) for k in GLARE_FREE_KINDS for s in range(5)]
     rate, alarms, n = false_alarm_rate(detector, scenes)

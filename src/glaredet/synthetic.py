@@ -93,12 +93,22 @@ def example_scene(
     return image, mask
 
 
-def glare_free_scene(kind: str, width: int = 640, height: int = 480, seed: int = 0) -> np.ndarray:
+def glare_free_scene(
+    kind: str, width: int = 640, height: int = 480, seed: int = 0, exposure: float = 1.0
+) -> np.ndarray:
     """A bright scene without glare: no light source or specular reflection in view.
 
     Args:
         kind: one of :data:`GLARE_FREE_KINDS`.
+        exposure: gain on the scene's brightness before clipping at 255; above about 1.05
+            an over-exposed camera's view, where the white clouds, car, wall and snow clip
+            (still no glare: nothing in view emits or mirrors a light source).
+
+    Returns:
+        ``(height, width, 3) uint8`` RGB.
     """
+    if exposure <= 0:
+        raise ValueError(f"exposure must be > 0, got {exposure}")
     rng = np.random.default_rng(seed)
     h, w = height, width
     horizon = int(h * rng.uniform(0.45, 0.6))
@@ -150,7 +160,7 @@ def glare_free_scene(kind: str, width: int = 640, height: int = 480, seed: int =
             )
     else:
         raise ValueError(f"unknown glare-free kind {kind!r}; valid: {', '.join(GLARE_FREE_KINDS)}")
-    return np.clip(img + rng.normal(0, 2.0, img.shape), 0, 255).astype(np.uint8)
+    return np.clip((img + rng.normal(0, 2.0, img.shape)) * exposure, 0, 255).astype(np.uint8)
 
 
 def sun_video(
