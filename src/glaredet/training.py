@@ -43,6 +43,7 @@ __all__ = [
     "train",
     "train_prepared",
     "tune_decision",
+    "with_lookalike",
 ]
 
 CHECKPOINT_NAME = "checkpoint.safetensors"
@@ -71,6 +72,9 @@ class TrainConfig:
             several candidate windows (the most pixels with min(R, G, B) >=
             ``HARD_NEGATIVE_LEVEL``: clipped sky, white walls, lamps that are not glare),
             instead of any one window.
+        lookalikes: share of the crops onto which one clipped white shape that is not a
+            light source is painted away from the glare (a cloud-like blob, a flat plane
+            from the bottom edge, or a panel), the mask unchanged.
         overexpose: share of the crops (glare or not) brightened by a gain drawn from
             ``OVEREXPOSE_GAIN`` and clipped at 255, as an over-exposed camera records
             them: white clouds, snow and white cars clip, and stay "not glare" in the
@@ -92,6 +96,7 @@ class TrainConfig:
     negative_crops: float = 0.3
     hard_negatives: float = 0.0
     overexpose: float = 0.0
+    lookalikes: float = 0.0
     val_fraction: float = 0.1
     seed: int = 0
     threads: int | None = None
@@ -101,9 +106,11 @@ class TrainConfig:
             raise UnknownNameError("loss", self.loss, ("wce", "wce+dice"))
         if self.epochs < 1 or self.batch_size < 1 or self.crop < 16:
             raise ValueError("epochs and batch_size must be >= 1 and crop >= 16")
-        shares = (self.negative_crops, self.hard_negatives, self.overexpose)
+        shares = (self.negative_crops, self.hard_negatives, self.overexpose, self.lookalikes)
         if not all(0.0 <= x <= 1.0 for x in shares):
-            raise ValueError("negative_crops, hard_negatives and overexpose must be in [0, 1]")
+            raise ValueError(
+                "negative_crops, hard_negatives, overexpose and lookalikes must be in [0, 1]"
+            )
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
 
@@ -121,7 +128,7 @@ class TrainConfig:
 
 
 # Fields added after results were stored, with the value that means "as before".
-_NEUTRAL = {"hard_negatives": 0.0, "overexpose": 0.0}
+_NEUTRAL = {"hard_negatives": 0.0, "overexpose": 0.0, "lookalikes": 0.0}
 
 
 def recipe_identity(train: dict[str, Any]) -> dict[str, Any]:
@@ -169,6 +176,11 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     "default-oe": (
         _SEPARABLE_16,
         TrainConfig(epochs=40, batch_size=8, crop=160, overexpose=0.3),
+    ),
+    # a third of the crops carry a painted clipped look-alike (not glare)
+    "default-la": (
+        _SEPARABLE_16,
+        TrainConfig(epochs=40, batch_size=8, crop=160, lookalikes=0.3),
     ),
     # the first default
     "plain256": (_PLAIN_8, TrainConfig(epochs=40, batch_size=8, crop=192)),
@@ -287,6 +299,42 @@ def overexposed(image: np.ndarray, gain: float) -> np.ndarray:
     return np.asarray(np.clip(image.astype(np.float32) * gain, 0, 255).round(), np.uint8)
 
 
+def with_lookalike(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``image (h, w, 3) uint8`` with one clipped white shape painted where ``mask (h, w)
+    bool`` (the glare) is not, within 4 px: a blob of overlapping ellipses (a clipped
+    cloud), a plane from the bottom edge (snow, a white road marking field) or a
+    rectangle (a panel, a wall); edges softened by a blur of 0.5-3 px."""
+    h, w = mask.shape
+    shape = np.zeros((h, w), np.uint8)
+    kind = int(rng.integers(0, 3))
+    if kind == 0:
+        cx, cy = rng.uniform(0, w), rng.uniform(0, h)
+        for _ in range(int(rng.integers(3, 8))):
+            c = (int(cx + rng.normal(0, w * 0.12)), int(cy + rng.normal(0, h * 0.06)))
+            ax = (
+                max(1, int(rng.uniform(0.08, 0.25) * w)),
+                max(1, int(rng.uniform(0.05, 0.15) * h)),
+            )
+            cv2.ellipse(shape, c, ax, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+    elif kind == 1:
+        top = rng.uniform(0.4, 0.85) * h
+        xs = np.linspace(0, w, 6)
+        ys = top + rng.normal(0, h * 0.04, xs.size)
+        poly = np.array([*zip(xs, ys, strict=True), (w, h), (0, h)], np.int32)
+        cv2.fillPoly(shape, [poly], 1)
+    else:
+        x0, y0 = rng.uniform(0, 0.8) * w, rng.uniform(0, 0.8) * h
+        x1, y1 = x0 + rng.uniform(0.1, 0.5) * w, y0 + rng.uniform(0.05, 0.3) * h
+        cv2.rectangle(shape, (int(x0), int(y0)), (int(x1), int(y1)), 1, -1)
+    grown = cv2.dilate(mask.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+    sigma = float(rng.uniform(0.5, 3.0))
+    alpha = np.asarray(cv2.GaussianBlur(shape.astype(np.float32), (0, 0), sigma), np.float32)
+    alpha[grown] = 0.0
+    level = float(rng.uniform(250, 255))
+    out = image.astype(np.float32) * (1 - alpha[..., None]) + level * alpha[..., None]
+    return np.asarray(np.clip(out, 0, 255).round(), np.uint8)
+
+
 def _batch(
     items: Sequence[Prepared],
     model: ModelConfig,
@@ -303,6 +351,8 @@ def _batch(
             if neg is not None:
                 image, mask = neg
         out = aug(image=image, mask=mask.astype(np.uint8))
+        if train.lookalikes > 0 and rng.random() < train.lookalikes:
+            out["image"] = with_lookalike(out["image"], out["mask"] > 0, rng)
         if train.overexpose > 0 and rng.random() < train.overexpose:
             out["image"] = overexposed(out["image"], float(rng.uniform(*OVEREXPOSE_GAIN)))
         xs.append(network_input(out["image"], model, resize=False))
