@@ -9,7 +9,8 @@ For each shipped model, the share of glare-free images for which ``has_glare`` i
   white; still no light source in view). No model trains on these scenes;
 - **held-out crops**: crops with no glare pixel and a margin around them
   (``glaredet.glarefree.glare_free_crops``) cut from the 20 dataset images the model held
-  out from training (its validation split, ``val_ids`` in its config.json).
+  out from training (its validation split, ``val_ids`` in its config.json), as they are
+  and over-exposed the same way (x1.2, clipped).
 
 The 8-fold cross-validation measures the same kind of crops on all 199 images with the
 fold models (``"false_alarm_rate"`` in ``results/cv_*/<combo>.json``); this script measures
@@ -36,7 +37,7 @@ DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
 from glaredet import GlareDetector  # noqa: E402
 from glaredet.detector import PRETRAINED  # noqa: E402
 from glaredet.glarefree import false_alarm_rate, held_out_crops  # noqa: E402
-from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene  # noqa: E402
+from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene, overexposed  # noqa: E402
 
 # (row name, exposure gain) of the synthetic scene sets
 EXPOSURES = (("synthetic", 1.0), ("synthetic_overexposed_1.2", 1.2))
@@ -62,8 +63,9 @@ def main(data: Path, threads: int, models: list[str]) -> dict[str, Any]:
             rows[row] = {"alarms": a, "images": n, "rate": r}
         if data.is_dir():
             crops = held_out_crops(data, det.info.get("val_ids", []))
-            r, a, n = false_alarm_rate(det, crops)
-            rows["held_out_crops"] = {"alarms": a, "images": n, "rate": r}
+            for row, g in (("held_out_crops", 1.0), ("held_out_crops_overexposed_1.2", 1.2)):
+                r, a, n = false_alarm_rate(det, [overexposed(c, g) for c in crops])
+                rows[row] = {"alarms": a, "images": n, "rate": r}
         out["models"][name] = rows
         line = ", ".join(
             f"{k} {v['alarms']}/{v['images']} ({100 * v['rate']:.1f}%)" for k, v in rows.items()

@@ -174,7 +174,7 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
 
 
 def test_overexposed_clips_whites_and_keeps_darks_in_order():
-    from glaredet.training import overexposed
+    from glaredet.synthetic import overexposed
 
     img = np.array([[[0, 100, 200], [230, 240, 250]]], np.uint8)
     out = overexposed(img, 1.2)
@@ -200,3 +200,17 @@ def test_overexpose_draws_only_when_enabled(tiny_data, tmp_path):
     c = batch(replace(tc, overexpose=1.0))
     assert np.array_equal(a[1], c[1])  # masks unchanged: clipping is not glare
     assert c[0][:, :3].mean() > a[0][:, :3].mean()  # brighter RGB
+
+
+def test_lookalike_is_white_clipped_and_never_touches_the_glare():
+    from glaredet.training import with_lookalike
+
+    rng = np.random.default_rng(3)
+    img = np.full((96, 128, 3), (90, 120, 200), np.uint8)
+    mask = np.zeros((96, 128), bool)
+    mask[30:60, 40:80] = True
+    for _ in range(30):
+        out = with_lookalike(img, mask, rng)
+        assert out.shape == img.shape and out.dtype == np.uint8
+        assert np.array_equal(out[mask], img[mask])  # glare (and 4 px around it) untouched
+        assert (out.min(axis=2) >= 245).any()  # a clipped white shape was painted

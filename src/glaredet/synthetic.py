@@ -14,7 +14,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["GLARE_FREE_KINDS", "example_scene", "glare_free_scene", "sun_video"]
+__all__ = ["GLARE_FREE_KINDS", "example_scene", "glare_free_scene", "overexposed", "sun_video"]
 
 GLARE_FREE_KINDS: tuple[str, ...] = ("overcast", "clouds", "white_car", "snow")
 
@@ -91,6 +91,14 @@ def example_scene(
     image = np.clip(img + rng.normal(0, 2.0, img.shape), 0, 255).astype(np.uint8)
     mask = (image.min(axis=2) >= 235) & (light[..., 0] > 0.6)
     return image, mask
+
+
+def overexposed(image: np.ndarray, gain: float) -> np.ndarray:
+    """``image (h, w, 3) uint8`` times ``gain`` (> 0), rounded and clipped at 255, as an
+    over-exposed camera records the scene; ``gain == 1`` returns the same values."""
+    if gain <= 0:
+        raise ValueError(f"exposure gain must be > 0, got {gain}")
+    return np.asarray(np.clip(image.astype(np.float32) * gain, 0, 255).round(), np.uint8)
 
 
 def glare_free_scene(

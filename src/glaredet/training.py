@@ -30,13 +30,13 @@ from glaredet.metrics import counts, scores
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import save_model
 from glaredet.preprocess import network_input, resize_long_side
+from glaredet.synthetic import overexposed
 
 __all__ = [
     "RECIPES",
     "Prepared",
     "TrainConfig",
     "TrainResult",
-    "overexposed",
     "predict_probabilities",
     "prepare",
     "recipe_identity",
@@ -292,11 +292,6 @@ def _negative_crop(
         return None
     zoomed = cv2.resize(best, (crop, crop), interpolation=cv2.INTER_LINEAR)
     return zoomed, np.zeros((crop, crop), bool)
-
-
-def overexposed(image: np.ndarray, gain: float) -> np.ndarray:
-    """``image (h, w, 3) uint8`` times ``gain`` (>= 1), clipped at 255: over-exposure."""
-    return np.asarray(np.clip(image.astype(np.float32) * gain, 0, 255).round(), np.uint8)
 
 
 def with_lookalike(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
