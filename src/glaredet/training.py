@@ -172,12 +172,14 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16,
         TrainConfig(epochs=40, batch_size=8, crop=160, hard_negatives=0.5),
     ),
-    # a third of the crops over-exposed (clipped whites that are not glare)
+    # a third of the crops over-exposed (clipped whites that are not glare); tried on fold 0
+    # only (results/cv_default_oe/parts): no better on over-exposed scenes (README)
     "default-oe": (
         _SEPARABLE_16,
         TrainConfig(epochs=40, batch_size=8, crop=160, overexpose=0.3),
     ),
-    # a third of the crops carry a painted clipped look-alike (not glare)
+    # a third of the crops carry a painted clipped look-alike (not glare); fold 0 only
+    # (results/cv_default_la/parts): fewer over-exposed false alarms, lower F1 (README)
     "default-la": (
         _SEPARABLE_16,
         TrainConfig(epochs=40, batch_size=8, crop=160, lookalikes=0.3),
