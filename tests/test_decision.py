@@ -7,7 +7,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from glaredet.decision import DecisionConfig, decide, feature_mask, otsu_threshold, regions
+from glaredet.decision import (
+    DecisionConfig,
+    decide,
+    feature_mask,
+    otsu_threshold,
+    regions,
+    standout_regions,
+)
 from glaredet.metrics import Counts, counts, scores, summarize
 
 
@@ -161,6 +168,39 @@ def test_white_clipping_check_keeps_white_glare_and_drops_an_orange_sky():
     assert anyc.mask.sum() == 200
     with pytest.raises(ValueError, match="saturation_channel"):
         DecisionConfig(saturation_channel="mean")
+
+
+def test_surround_check_keeps_a_light_source_and_drops_a_blown_out_field():
+    p = np.zeros((40, 60), np.float32)
+    p[5:15, 5:15] = 0.95  # a white light source on a dark background: glare
+    p[25:35, 30:50] = 0.95  # a white patch inside a larger white field: blown out
+    img = np.full((40, 60, 3), 60, np.uint8)
+    img[5:15, 5:15] = 255
+    img[20:40, 20:60] = 250  # the field, larger than the detected patch
+    img[25:35, 30:50] = 255
+    base = DecisionConfig(p_min=0.5, min_area=0.0, min_saturated=0.0)
+    off = decide(p, base, image=img)
+    assert off.mask.sum() == 100 + 200
+    on = decide(p, DecisionConfig(p_min=0.5, min_area=0.0, max_surround=220), image=img)
+    assert on.mask[:20, :20].sum() == 100 and not on.mask[20:, 20:].any()
+    # a region filling the frame has no surround inside it and is kept
+    white = np.full((8, 8), 255, np.uint8)
+    assert standout_regions(np.ones((8, 8), bool), white, 220).all()
+    assert standout_regions(np.ones((8, 8), bool), white, 256).all()
+    with pytest.raises(ValueError, match="max_surround"):
+        DecisionConfig(max_surround=300)
+
+
+def test_gates_old_and_new():
+    from glaredet.selection import GATE_GRID, with_gate
+
+    base = DecisionConfig(max_surround=200)
+    assert with_gate(base, (0.02, 0.0)).max_surround == 200  # 2 values keep the base's
+    assert with_gate(base, (0.02, 0.01, "min", 245)).max_surround == 256  # stored before
+    assert with_gate(base, (0.02, 0.01, "max", 250, 220)).max_surround == 220
+    assert all(len(g) == 5 for g in GATE_GRID) and any(g[4] == 256 for g in GATE_GRID)
+    with pytest.raises(ValueError, match="gate"):
+        with_gate(base, (0.02,))
 
 
 def test_decision_from_a_legacy_config_means_the_value_channel():

@@ -10,7 +10,10 @@ wall or snow mostly does not; and the frame has glare only if the glare area is 
 ``min(R, G, B) >= saturation_level`` by default (``saturation_channel="min"``: every
 channel clipped, white, as a light source drives a sensor; an orange sunset sky or a
 blue sky saturates one channel only) or ``max(R, G, B) >= saturation_level``
-(``"max"``, the value channel V).
+(``"max"``, the value channel V). A kept region may also have to stand out from its
+surroundings (``max_surround``): a light source is far brighter than what lies around it,
+while a blown-out sky, snow field or white wall of an over-exposed frame is surrounded by
+more of the same.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ __all__ = [
     "otsu_threshold",
     "regions",
     "saturated_regions",
+    "standout_regions",
     "washed_out_map",
 ]
 
@@ -49,6 +53,11 @@ class DecisionConfig:
             be kept (``otsu+floor`` only, and only when the image is given; 0 disables).
         saturation_channel: ``"min"`` (all of R, G, B at or above the level: white) or
             ``"max"`` (any of them: V = max(R, G, B)).
+        max_surround: a kept region must also stand out from its surroundings: the median
+            of min(R, G, B) over a ring ``SURROUND_RING`` px outside it (network scale)
+            must be below this level (0..256; 256 disables). Glare is a light source, far
+            brighter than what lies around it; a blown-out sky, snow field or wall is
+            surrounded by more bright (``otsu+floor`` only, and only with the image).
     """
 
     method: str = "otsu+floor"
@@ -57,6 +66,7 @@ class DecisionConfig:
     saturation_level: int = 245
     min_saturated: float = 0.005
     saturation_channel: str = "min"
+    max_surround: int = 256
 
     def __post_init__(self) -> None:
         if self.method not in ("otsu+floor", "otsu", "fixed"):
@@ -69,6 +79,8 @@ class DecisionConfig:
             raise ValueError(f"min_area must be in [0, 1], got {self.min_area}")
         if not 0.0 <= self.min_saturated <= 1.0:
             raise ValueError(f"min_saturated must be in [0, 1], got {self.min_saturated}")
+        if not 0 <= self.max_surround <= 256:
+            raise ValueError(f"max_surround must be in [0, 256], got {self.max_surround}")
         if self.saturation_channel not in ("min", "max"):
             raise ValueError(
                 f"saturation_channel must be 'min' or 'max', got {self.saturation_channel!r}"
@@ -237,6 +249,27 @@ def washed_out_map(image: np.ndarray, channel: str = "min") -> np.ndarray:
     return np.asarray(cv2.max(cv2.max(r, g), b))
 
 
+# (inner, outer) distance in px at network scale of the ring a region's surround is read on
+SURROUND_RING = (2, 6)
+
+
+def standout_regions(mask: np.ndarray, white: np.ndarray, max_surround: int) -> np.ndarray:
+    """Keep the connected regions of ``mask`` whose surround — the pixels between
+    ``SURROUND_RING`` px outside the region — has a median ``white`` below ``max_surround``
+    (a region with no surround inside the image is kept):
+    ``(h, w) bool, (h, w) uint8 min(R, G, B) -> (h, w) bool``."""
+    if max_surround >= 256:
+        return mask
+    n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    inner, outer = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in SURROUND_RING)
+    keep = np.zeros(n, bool)
+    for i in range(1, n):
+        region = (labels == i).astype(np.uint8)
+        ring = (cv2.dilate(region, outer) > 0) & ~(cv2.dilate(region, inner) > 0)
+        keep[i] = not ring.any() or float(np.median(white[ring])) < max_surround
+    return np.asarray(keep[labels])
+
+
 def saturated_regions(mask: np.ndarray, value: np.ndarray, level: int, share: float) -> np.ndarray:
     """Keep the connected regions of ``mask`` in which at least ``share`` of the pixels have
     ``value >= level``: ``(h, w) bool, (h, w) uint8 -> (h, w) bool``."""
@@ -272,10 +305,14 @@ def decide(
     p = np.asarray(prob, np.float32)
     t, t_otsu = threshold_for(p, config)
     keep = None
-    if config.method == "otsu+floor" and image is not None and config.min_saturated > 0:
+    checks = config.min_saturated > 0 or config.max_surround < 256
+    if config.method == "otsu+floor" and image is not None and checks:
         small = (p >= t) & (p > t_otsu)
-        value = washed_out_map(image, config.saturation_channel)
-        kept = saturated_regions(small, value, config.saturation_level, config.min_saturated)
+        kept = small
+        if config.min_saturated > 0:
+            value = washed_out_map(image, config.saturation_channel)
+            kept = saturated_regions(kept, value, config.saturation_level, config.min_saturated)
+        kept = standout_regions(kept, washed_out_map(image, "min"), config.max_surround)
         if not np.array_equal(kept, small):
             # grow by 2 px so that upsampled edges of kept regions are not cut
             keep = cv2.dilate(kept.astype(np.uint8), np.ones((5, 5), np.uint8))

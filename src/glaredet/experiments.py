@@ -272,7 +272,13 @@ def _assemble_cv(
         "combo": combo,
         "folds": _fold_summaries(parts),
         "gate": {
-            "fields": ["min_area", "min_saturated", "saturation_channel", "saturation_level"],
+            "fields": [
+                "min_area",
+                "min_saturated",
+                "saturation_channel",
+                "saturation_level",
+                "max_surround",
+            ],
             "nested_per_fold": {str(k): list(v) for k, v in gates.items()},
             "chosen_on_all_folds": list(gate_all),
             "budget_5pct_nested_per_fold": {str(k): list(v) for k, v in budget_gates.items()},

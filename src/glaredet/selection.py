@@ -3,8 +3,9 @@
 After the cross-validation has trained one model per fold, every image is predicted by
 the model that did not see it (out of fold), and so are glare-free crops cut from it
 (:func:`glaredet.glarefree.glare_free_crops`). The decision's checks — ``min_area``,
-``min_saturated`` and what counts as washed out (``saturation_channel`` and
-``saturation_level``) — are then chosen by **nested** cross-validation: for fold k, the
+``min_saturated``, what counts as washed out (``saturation_channel`` and
+``saturation_level``) and how dark a region's surround must be (``max_surround``) — are
+then chosen by **nested** cross-validation: for fold k, the
 gate is picked on the other seven folds and applied to fold k. ``p_min`` stays the one
 each fold's model tuned on its own validation images. The gate chosen on all eight folds
 becomes the default of the shipped model.
@@ -46,14 +47,20 @@ __all__ = [
     "with_gate",
 ]
 
-# (min_area, min_saturated, saturation_channel, saturation_level)
-Gate = tuple[float, float, str, int]
+# (min_area, min_saturated, saturation_channel, saturation_level, max_surround)
+Gate = tuple[float, float, str, int, int]
 # What counts as washed out: a clipped value channel, or every channel clipped (white).
 # Only clipping levels are offered: lower "white" levels fire on white cars, snow and
 # overcast skies (measured on glare_free_scene), which are not glare.
 WASHED_OUT = (("max", 250), ("min", 245), ("min", 250))
+# How dark a region's surround must be (DecisionConfig.max_surround; 256: no check).
+SURROUNDS = (256, 180, 200, 220, 240)
 GATE_GRID: tuple[Gate, ...] = tuple(
-    (a, s, c, lv) for a in (0.005, 0.01, 0.02) for s in (0.005, 0.02) for c, lv in WASHED_OUT
+    (a, s, c, lv, m)
+    for a in (0.005, 0.01, 0.02)
+    for s in (0.005, 0.02)
+    for c, lv in WASHED_OUT
+    for m in SURROUNDS
 )
 MAX_FALSE_ALARMS = 0.05
 RULES = ("default", "budget")
@@ -103,11 +110,16 @@ def collect(
     return out
 
 
-def with_gate(base: DecisionConfig, gate: Gate | tuple[float, float]) -> DecisionConfig:
-    """``base`` with a gate's checks (a 2-tuple keeps ``base``'s washed-out definition)."""
+def with_gate(base: DecisionConfig, gate: Sequence[Any]) -> DecisionConfig:
+    """``base`` with a gate's checks: ``(min_area, min_saturated)`` keeps ``base``'s
+    washed-out definition and surround check; 4 values set the washed-out definition and
+    no surround check (gates stored before it existed); 5 values set all of :data:`Gate`."""
+    if len(gate) not in (2, 4, 5):
+        raise ValueError(f"a gate has 2, 4 or 5 values, got {list(gate)}")
     d = replace(base, method="otsu+floor", min_area=gate[0], min_saturated=gate[1])
-    if len(gate) == 4:
+    if len(gate) >= 4:
         d = replace(d, saturation_channel=gate[2], saturation_level=int(gate[3]))
+        d = replace(d, max_surround=int(gate[4]) if len(gate) == 5 else 256)
     return d
 
 
@@ -133,7 +145,7 @@ Cache = dict[tuple[str, str], dict[str, Any]]
 
 def evaluate(
     items: Sequence[OutOfFold],
-    rule: DecisionConfig | Gate | tuple[float, float] | None,
+    rule: DecisionConfig | Sequence[Any] | None,
     cache: Cache | None = None,
 ) -> tuple[list[dict[str, Any]], int, int]:
     """Per-image records (metrics and counts at native resolution) and the false alarms.
@@ -181,6 +193,7 @@ def choose_gate(
                 "min_saturated": gate[1],
                 "saturation_channel": gate[2],
                 "saturation_level": gate[3],
+                "max_surround": gate[4],
                 "f1": scored[-1][1],
                 "false_alarm_rate": scored[-1][2],
             }
