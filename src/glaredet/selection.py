@@ -53,8 +53,11 @@ Gate = tuple[float, float, str, int, int]
 # Only clipping levels are offered: lower "white" levels fire on white cars, snow and
 # overcast skies (measured on glare_free_scene), which are not glare.
 WASHED_OUT = (("max", 250), ("min", 245), ("min", 250))
-# How dark a region's surround must be (DecisionConfig.max_surround; 256: no check).
-SURROUNDS = (256, 180, 200, 220, 240)
+# How dark a region's surround must be (DecisionConfig.max_surround; 256: no check). Only
+# clipping levels: a surround at 240 or above is a blown-out sky, snow field or wall. Lower
+# levels (180-220 were tried) also reject the sun in a pale sky, whose surround beyond the
+# bloom reaches min(R, G, B) = 214 in the built-in sun video, and that is glare.
+SURROUNDS = (256, 240, 250)
 GATE_GRID: tuple[Gate, ...] = tuple(
     (a, s, c, lv, m)
     for a in (0.005, 0.01, 0.02)
