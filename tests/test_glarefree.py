@@ -14,8 +14,8 @@ from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene
 
 # Synthetic bright scenes (overcast, clouds, a white car and wall, snow): the 5% target.
 MAX_FALSE_ALARMS = 0.05
-# Real glare-free crops cut from glare photos: the 8-fold CV measured 5.2% for the default
-# recipe and 7.5% for the fast one (173 crops, results/cv_default, results/cv_fast); the
+# Real glare-free crops cut from glare photos: the 8-fold CV measured 4.0% for the default
+# recipe and 4.6% for the fast one (173 crops, results/cv_default, results/cv_fast); the
 # shipped weights flag 0 of the 17 crops of their held-out images. This bound guards against
 # regressions (see the README's results).
 MAX_FALSE_ALARMS_REAL_CROPS = 0.10
@@ -53,6 +53,18 @@ def test_synthetic_glare_free_scenes(detector):
     rate, alarms, n = false_alarm_rate(detector, scenes)
     assert n == 20
     assert rate <= MAX_FALSE_ALARMS, f"{alarms}/{n} glare-free synthetic scenes flagged"
+
+
+# Over-exposed glare-free scenes (x1.2: white clouds, car, wall and snow clip): a known
+# weakness (README). The white-clipping check alone let 11 (default) and 15 (fast) of the
+# 20 through; with the surround check 5 and 6 are flagged. This bound guards the check.
+MAX_FALSE_ALARMS_OVEREXPOSED = 0.35
+
+
+def test_overexposed_glare_free_scenes(detector):
+    scenes = [glare_free_scene(k, seed=s, exposure=1.2) for k in GLARE_FREE_KINDS for s in range(5)]
+    rate, alarms, n = false_alarm_rate(detector, scenes)
+    assert rate <= MAX_FALSE_ALARMS_OVEREXPOSED, f"{alarms}/{n} over-exposed scenes flagged"
 
 
 def test_real_glare_free_crops_of_held_out_images(detector, dataset_dir):
