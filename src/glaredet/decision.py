@@ -57,7 +57,8 @@ class DecisionConfig:
             of min(R, G, B) over a ring ``SURROUND_RING`` px outside it (network scale)
             must be below this level (0..256; 256 disables). Glare is a light source, far
             brighter than what lies around it; a blown-out sky, snow field or wall is
-            surrounded by more bright (``otsu+floor`` only, and only with the image).
+            surrounded by more clipped white (``otsu+floor`` only, and only with the
+            image).
     """
 
     method: str = "otsu+floor"
@@ -312,7 +313,8 @@ def decide(
         if config.min_saturated > 0:
             value = washed_out_map(image, config.saturation_channel)
             kept = saturated_regions(kept, value, config.saturation_level, config.min_saturated)
-        kept = standout_regions(kept, washed_out_map(image, "min"), config.max_surround)
+        if config.max_surround < 256:
+            kept = standout_regions(kept, washed_out_map(image, "min"), config.max_surround)
         if not np.array_equal(kept, small):
             # grow by 2 px so that upsampled edges of kept regions are not cut
             keep = cv2.dilate(kept.astype(np.uint8), np.ones((5, 5), np.uint8))
