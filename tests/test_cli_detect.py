@@ -195,5 +195,29 @@ def test_set_decision_from_cv(tmp_path):
     got = read_model_files(d).decision
     assert (got.p_min, got.min_area, got.min_saturated) == (0.6, 0.02, 0.05)
     assert (got.saturation_channel, got.saturation_level) == ("min", 235)
+    assert got.max_surround == 256  # a gate stored before the surround check: no check
+    gate = [0.02, 0.05, "min", 235, 240]
+    cv.write_text(_json.dumps({"gate": {"chosen_on_all_folds": gate}}))
+    assert main(["set-decision", str(d), "--from-cv", str(cv)]) == 0
+    assert read_model_files(d).decision.max_surround == 240
     cv.write_text("{}")
     assert main(["set-decision", str(d), "--from-cv", str(cv)]) == 2
+
+
+def test_detect_decision_overrides(tmp_path, monkeypatch):
+    import glaredet.batch as batch
+    from glaredet.cli import main
+
+    seen = []
+
+    def fake_run_jobs(jobs, detector, fh, progress, workers):
+        seen.append(detector.decision)
+        return len(jobs), 0
+
+    monkeypatch.setattr(batch, "run_jobs", fake_run_jobs)
+    img = tmp_path / "a.png"
+    Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(img)
+    args = ["detect", str(img), "--out", str(tmp_path / "o")]
+    flags = ["--p-min", "0.4", "--min-area", "0.03", "--max-surround", "256"]
+    assert main([*args, *flags]) == 0
+    assert (seen[0].p_min, seen[0].min_area, seen[0].max_surround) == (0.4, 0.03, 256)

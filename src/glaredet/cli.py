@@ -141,6 +141,8 @@ def _cmd_detect(args: argparse.Namespace) -> int:
         detector.decision = replace(detector.decision, p_min=args.p_min)
     if args.min_area is not None:
         detector.decision = replace(detector.decision, min_area=args.min_area)
+    if args.max_surround is not None:
+        detector.decision = replace(detector.decision, max_surround=args.max_surround)
     progress = sys.stderr.isatty() and len(jobs) > 1
     if args.jsonl == "-":
         ok, failed = run_jobs(jobs, detector, sys.stdout, progress, args.workers)
@@ -414,6 +416,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         help="override the minimum glare fraction for has_glare",
+    )
+    det.add_argument(
+        "--max-surround",
+        type=int,
+        default=None,
+        help="override the surround check: a region is glare only if its surround's median "
+        "min(R,G,B) is below this (256: no check)",
     )
     det.add_argument("--force", action="store_true", help="replace existing outputs")
     det.set_defaults(func=_cmd_detect)
