@@ -299,7 +299,7 @@ def _negative_crop(
 def with_lookalike(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """``image (h, w, 3) uint8`` with one clipped white shape painted where ``mask (h, w)
     bool`` (the glare) is not, within 4 px: a blob of overlapping ellipses (a clipped
-    cloud), a plane from the bottom edge (snow, a white road marking field) or a
+    cloud), a plane from the bottom edge (a snow field, a white floor) or a
     rectangle (a panel, a wall); edges softened by a blur of 0.5-3 px."""
     h, w = mask.shape
     shape = np.zeros((h, w), np.uint8)
