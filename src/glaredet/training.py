@@ -150,40 +150,30 @@ _PLAIN_8 = ModelConfig(representations=("rgb", "photometric"), width=8, depth=4,
 # the separable network on a 160-pixel input (640x480 frames shrink by exactly 4)
 _SEPARABLE_16_160 = replace(_SEPARABLE_16, input_size=160)
 
+# The training of the shipped models: 40 epochs on 160-px crops for the 192-px network,
+# 128-px crops for the 160-px one; the recipes below vary one thing on top of them.
+_DEFAULT_TRAIN = TrainConfig(epochs=40, batch_size=8, crop=160)
+_FAST_TRAIN = TrainConfig(epochs=40, batch_size=8, crop=128)
+
 # Named recipes: a model config and a training config. "default" and "fast" train the
 # shipped models of the same names.
 RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # more accurate than "plain256" in 8-fold CV (results/cv_default vs results/cv_plain256)
     # at half its network time (width 16 runs faster on onnxruntime than width 12 and holds
     # 3x the parameters of width 8); see benchmarks/bench_speed.py
-    "default": (_SEPARABLE_16, TrainConfig(epochs=40, batch_size=8, crop=160)),
+    "default": (_SEPARABLE_16, _DEFAULT_TRAIN),
     # the default's network on a 160-pixel input (640x480 frames shrink by exactly 4)
-    "fast": (
-        _SEPARABLE_16_160,
-        TrainConfig(epochs=40, batch_size=8, crop=128),
-    ),
+    "fast": (_SEPARABLE_16_160, _FAST_TRAIN),
     # half of the glare-free crops are the most washed-out of 10 windows (results/cv_fast_hn)
-    "fast-hn": (
-        _SEPARABLE_16_160,
-        TrainConfig(epochs=40, batch_size=8, crop=128, hard_negatives=0.5),
-    ),
+    "fast-hn": (_SEPARABLE_16_160, replace(_FAST_TRAIN, hard_negatives=0.5)),
     # the same on the default's network (results/cv_default_hn)
-    "default-hn": (
-        _SEPARABLE_16,
-        TrainConfig(epochs=40, batch_size=8, crop=160, hard_negatives=0.5),
-    ),
+    "default-hn": (_SEPARABLE_16, replace(_DEFAULT_TRAIN, hard_negatives=0.5)),
     # a third of the crops over-exposed (clipped whites that are not glare); tried on fold 0
     # only (results/cv_default_oe/parts): no better on over-exposed scenes (README)
-    "default-oe": (
-        _SEPARABLE_16,
-        TrainConfig(epochs=40, batch_size=8, crop=160, overexpose=0.3),
-    ),
+    "default-oe": (_SEPARABLE_16, replace(_DEFAULT_TRAIN, overexpose=0.3)),
     # a third of the crops carry a painted clipped look-alike (not glare); fold 0 only
     # (results/cv_default_la/parts): fewer over-exposed false alarms, lower F1 (README)
-    "default-la": (
-        _SEPARABLE_16,
-        TrainConfig(epochs=40, batch_size=8, crop=160, lookalikes=0.3),
-    ),
+    "default-la": (_SEPARABLE_16, replace(_DEFAULT_TRAIN, lookalikes=0.3)),
     # the first default
     "plain256": (_PLAIN_8, TrainConfig(epochs=40, batch_size=8, crop=192)),
     "ablation": (_PLAIN_8, TrainConfig(epochs=12, batch_size=8, crop=192)),
