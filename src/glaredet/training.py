@@ -251,6 +251,12 @@ def _augmenter(crop: int) -> Any:
     )
 
 
+def _near_glare(mask: np.ndarray) -> np.ndarray:
+    """``(h, w) bool`` glare mask grown by 4 px: where a glare-free crop or a painted
+    look-alike must not reach."""
+    return np.asarray(cv2.dilate(mask.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0)
+
+
 def _negative_crop(
     s: Prepared, crop: int, rng: np.random.Generator, hard: bool = False
 ) -> tuple[np.ndarray, np.ndarray] | None:
@@ -266,7 +272,7 @@ def _negative_crop(
     side = int(min(h, w, crop) * rng.uniform(0.35, 1.0))
     if side < 16:
         return None
-    grown = cv2.dilate(s.mask.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+    grown = _near_glare(s.mask)
     best, best_white = None, -1
     for _ in range(10):
         y = int(rng.integers(0, h - side + 1))
@@ -313,7 +319,7 @@ def with_lookalike(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator
         x0, y0 = rng.uniform(0, 0.8) * w, rng.uniform(0, 0.8) * h
         x1, y1 = x0 + rng.uniform(0.1, 0.5) * w, y0 + rng.uniform(0.05, 0.3) * h
         cv2.rectangle(shape, (int(x0), int(y0)), (int(x1), int(y1)), 1, -1)
-    grown = cv2.dilate(mask.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+    grown = _near_glare(mask)
     sigma = float(rng.uniform(0.5, 3.0))
     alpha = np.asarray(cv2.GaussianBlur(shape.astype(np.float32), (0, 0), sigma), np.float32)
     alpha[grown] = 0.0
