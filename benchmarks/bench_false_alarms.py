@@ -35,8 +35,9 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
 
 from glaredet import GlareDetector  # noqa: E402
-from glaredet.detector import PRETRAINED  # noqa: E402
+from glaredet.detector import PRETRAINED, pretrained_dir  # noqa: E402
 from glaredet.glarefree import false_alarm_rate, held_out_crops  # noqa: E402
+from glaredet.modelio import read_model_files  # noqa: E402
 from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene, overexposed  # noqa: E402
 
 # (row name, exposure gain) of the synthetic scene sets
@@ -49,7 +50,8 @@ def main(data: Path, threads: int, models: list[str]) -> dict[str, Any]:
         for row, g in EXPOSURES
     }
     out: dict[str, Any] = {"threads": threads, "models": {}}
-    shipped = GlareDetector.from_pretrained(PRETRAINED[0]).decision
+    # the shipped default's decision, for model folders (read from its config only)
+    shipped = read_model_files(pretrained_dir(PRETRAINED[0])).decision
     for name in models:
         if name in PRETRAINED:
             det = GlareDetector.from_pretrained(name, threads=threads)
