@@ -14,7 +14,7 @@ from glaredet.errors import InvalidImageError, UnknownNameError
 from glaredet.io import to_rgb8
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import save_model
-from glaredet.synthetic import example_scene
+from glaredet.synthetic import example_scene, night_scene
 
 GOLDEN_DIR = Path(__file__).parent / "data"
 
@@ -83,6 +83,40 @@ def test_shipped_golden(name):
     g = np.load(GOLDEN_DIR / f"golden_{name}.npz")
     prob = GlareDetector.from_pretrained(name).probability(g["image"])
     np.testing.assert_allclose(prob, g["probability"], atol=2e-4)
+
+
+@pytest.mark.parametrize("name", PRETRAINED)
+def test_shipped_finds_oncoming_headlights_at_night(name):
+    """Headlights are glare too (the dataset is mostly sun): both lamps of a car at night,
+    each 2.5% of the long side, are found, and the dark road and sky are left alone."""
+    image, truth = night_scene(1280, 720, radius=0.025, seed=1)
+    r = GlareDetector.from_pretrained(name).detect(image)
+    assert r.has_glare and len(r.regions) >= 1
+    assert r.mask[truth].mean() > 0.95
+    rows = np.nonzero(r.mask.any(axis=1))[0]
+    assert rows.min() > 0.3 * image.shape[0] and rows.max() < 0.8 * image.shape[0]
+
+
+def test_small_headlights_are_masked_in_a_stream_but_do_not_blind(shipped):
+    """Lamps that cover under 1% of a 720p frame: the frame is not reported blinded, but a
+    stream (where the per-frame minimum area is left to the hysteresis) still keeps
+    features off them."""
+    image, truth = night_scene(1280, 720, radius=0.012, seed=2)
+    assert 0 < truth.mean() < 0.01
+    assert not shipped.detect(image).has_glare
+    last = list(shipped.stream([image] * 4, fps=30))[-1]
+    assert not last.has_glare
+    assert (last.feature_mask(0)[truth] == 0).mean() > 0.8
+    assert (last.feature_mask()[truth] == 0).mean() > 0.95  # the default 8-px margin
+
+
+def test_night_scene():
+    image, truth = night_scene(320, 240, radius=0.05, seed=0)
+    assert image.shape == (240, 320, 3) and image.dtype == np.uint8
+    assert truth.any() and (image[truth] >= 235).all()
+    assert np.median(image[:60]) < 40 and np.median(image[-60:]) < 40  # dark sky and road
+    with pytest.raises(ValueError, match="radius"):
+        night_scene(radius=0)
 
 
 def test_shipped_finds_the_sun_in_the_example(shipped):

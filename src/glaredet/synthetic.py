@@ -5,6 +5,7 @@
 - :func:`sun_video`: frames of a road scene in which the sun moves into and out of view.
 - :func:`glare_free_scene`: bright scenes that contain no glare (overcast sky, blue sky
   with white clouds, white car and wall, snow), for false-alarm checks.
+- :func:`night_scene`: a dark road at night with the headlights of an oncoming car.
 
 All return ``(H, W, 3) uint8`` RGB and are deterministic in ``seed``.
 """
@@ -14,7 +15,14 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["GLARE_FREE_KINDS", "example_scene", "glare_free_scene", "overexposed", "sun_video"]
+__all__ = [
+    "GLARE_FREE_KINDS",
+    "example_scene",
+    "glare_free_scene",
+    "night_scene",
+    "overexposed",
+    "sun_video",
+]
 
 GLARE_FREE_KINDS: tuple[str, ...] = ("overcast", "clouds", "white_car", "snow")
 
@@ -90,6 +98,41 @@ def example_scene(
     img, light = _add_sun(img, cx, cy, rng)
     image = np.clip(img + rng.normal(0, 2.0, img.shape), 0, 255).astype(np.uint8)
     mask = (image.min(axis=2) >= 235) & (light[..., 0] > 0.6)
+    return image, mask
+
+
+def night_scene(
+    width: int = 1280, height: int = 720, radius: float = 0.025, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """A dark road at night with the two headlights of an oncoming car, each a clipped
+    disc of ``radius`` (a fraction of the long side) with a bloom around it.
+
+    Returns:
+        image ``(height, width, 3) uint8`` RGB and mask ``(height, width) bool``: the
+        washed-out headlights and their clipped bloom.
+    """
+    if radius <= 0:
+        raise ValueError(f"radius must be > 0, got {radius}")
+    rng = np.random.default_rng(seed)
+    h, w = height, width
+    img = _vertical_gradient(h, w, (8, 10, 18), (22, 24, 28))
+    horizon = int(h * 0.55)
+    _road(img, horizon, rng, tone=30.0)
+    img *= 0.35  # unlit asphalt, verge and trees
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    r = radius * max(h, w)
+    cx, cy = w * rng.uniform(0.4, 0.6), horizon + 0.3 * r
+    light = np.zeros((h, w), np.float32)
+    core = np.zeros((h, w), bool)
+    for x in (cx - 2.8 * r, cx + 2.8 * r):
+        d = np.hypot(xx - x, yy - cy)
+        light = np.maximum(light, np.clip(1.4 * np.exp(-np.maximum(d - r, 0) / (1.5 * r)), 0, 1))
+        core |= d < r
+    lamp = np.asarray([255, 250, 238], np.float32)
+    img = img * (1 - light[..., None]) + lamp * light[..., None]
+    img[core] = 255  # the lamps clip the sensor: white
+    image = np.clip(img + rng.normal(0, 2.0, img.shape), 0, 255).astype(np.uint8)
+    mask = (image.min(axis=2) >= 235) & (light > 0.6)
     return image, mask
 
 
