@@ -109,6 +109,16 @@ def test_report_reproduces_summary(setup, tmp_path):
         [root / "results"], tmp_path / "t1.csv", tmp_path / "R.md", tmp_path / "fig"
     )
     assert (tmp_path / "fig" / "f1.png").exists() and "rgb" in text
+    # the figures show only the folder named for them (here one without results: none)
+    (tmp_path / "empty").mkdir()
+    write_report(
+        [root / "results"],
+        tmp_path / "t1.csv",
+        tmp_path / "R2.md",
+        tmp_path / "fig2",
+        figures_from=tmp_path / "empty",
+    )
+    assert (tmp_path / "R2.md").read_text() == text and not (tmp_path / "fig2").exists()
 
 
 def test_paper_names():

@@ -333,7 +333,7 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
 def _cmd_report(args: argparse.Namespace) -> int:
     from glaredet.report import write_report
 
-    text = write_report(args.results, args.paper, args.out, args.figures)
+    text = write_report(args.results, args.paper, args.out, args.figures, args.figures_from)
     print(text)
     return 0
 
@@ -525,6 +525,11 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--paper", default="../shared/paper/table1.csv")
     rp.add_argument("--out", default="results/REPORT.md")
     rp.add_argument("--figures", default="results/figures")
+    rp.add_argument(
+        "--figures-from",
+        default="results/cv_ablation",
+        help="the results folder the figures show (one recipe for every combination)",
+    )
     rp.set_defaults(func=_cmd_report)
     return p
 

@@ -25,9 +25,11 @@ PAPER_NAMES = {"RGB": "rgb", "HSV": "hsv", "C": "contrast", "G": "photometric"}
 METRICS = ("precision", "recall", "f1", "accuracy")
 RULES = ("default", "budget_5pct", "floor_only", "otsu", "fixed_0.5")
 # (bar offset, rule, legend, colour) of our bars in the figures, beside the paper's
+BAR = 0.2
 FIGURE_RULES = (
-    (0.0, "otsu", "glaredet, plain Otsu (the paper's rule)", "#f0ad4e"),
-    (0.27, "default", "glaredet, shipped rule (Otsu + floor + checks)", "#d9534f"),
+    (-0.5 * BAR, "otsu", "glaredet, plain Otsu (the paper's rule)", "#f0ad4e"),
+    (0.5 * BAR, "floor_only", "glaredet, Otsu + floor", "#5bc0de"),
+    (1.5 * BAR, "default", "glaredet, shipped rule (Otsu + floor + checks)", "#d9534f"),
 )
 
 
@@ -192,7 +194,8 @@ def make_figures(
     out_dir: str | os.PathLike[str],
 ) -> list[Path]:
     """One bar chart per metric (paper Figs. 5-8): the paper, ours with the paper's plain
-    Otsu and ours with the shipped rule, std over images as error bars."""
+    Otsu, with Otsu + floor and with the shipped rule, std over images as error bars. The
+    title names the recipes of ``results``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -204,6 +207,7 @@ def make_figures(
     combos = sorted(
         (c for c in set(results) | set(paper) if not c.startswith("baseline")), key=_order
     )
+    recipes = ", ".join(sorted({str(results[c].get("recipe_name", "?")) for c in results}))
     written = []
     for m in METRICS:
         fig, ax = plt.subplots(figsize=(12, 4.2))
@@ -211,9 +215,9 @@ def make_figures(
         pap = [paper[c][m] if c in paper else np.nan for c in combos]
         pap_s = [paper[c][m + "_std"] if c in paper else 0 for c in combos]
         ax.bar(
-            x - 0.27,
+            x - 1.5 * BAR,
             pap,
-            0.27,
+            BAR,
             yerr=pap_s,
             capsize=2,
             label="paper (Table I, plain Otsu)",
@@ -223,7 +227,7 @@ def make_figures(
             stats = [results[c]["summary"].get(rule) if c in results else None for c in combos]
             ours = [st[m] if st else np.nan for st in stats]
             ours_s = [st[m + "_std"] if st else 0 for st in stats]
-            ax.bar(x + off, ours, 0.27, yerr=ours_s, capsize=2, label=label, color=color)
+            ax.bar(x + off, ours, BAR, yerr=ours_s, capsize=2, label=label, color=color)
         ax.set_xticks(x)
         ax.set_xticklabels(
             [
@@ -236,7 +240,9 @@ def make_figures(
         )
         ax.set_ylim(0, 1.15)
         ax.set_ylabel(f"per-image {m} (mean ± std)")
-        ax.set_title(f"{m.capitalize()} per representation combination, 8-fold CV")
+        ax.set_title(
+            f"{m.capitalize()} per representation combination, 8-fold CV, recipe {recipes}"
+        )
         ax.legend(loc="upper left", fontsize=8)
         fig.tight_layout()
         path = out / f"{m}.png"
@@ -253,9 +259,12 @@ def write_report(
     paper_csv: str | os.PathLike[str],
     out_md: str | os.PathLike[str],
     figures_dir: str | os.PathLike[str] | None,
+    figures_from: str | os.PathLike[str] | None = None,
 ) -> str:
     """Collect results from ``results_dirs`` (later folders win on the same combination
-    only if the earlier lacks it), write the Markdown report and the figures."""
+    only if the earlier lacks it), write the Markdown report and the figures. The figures
+    show ``figures_from`` alone when given (one recipe for every combination, so that the
+    bars compare representations, not recipes), else everything collected."""
     paper = load_paper_table(paper_csv)
     sections = [
         "# Cross-validation results\n",
@@ -292,6 +301,7 @@ def write_report(
     text = "\n".join(sections) + "\n"
     with atomic_open(out_md, "w") as fh:
         fh.write(text)
-    if figures_dir is not None and allres:
-        make_figures(allres, paper, figures_dir)
+    figres = load_results(figures_from) if figures_from is not None else allres
+    if figures_dir is not None and figres:
+        make_figures(figres, paper, figures_dir)
     return text
