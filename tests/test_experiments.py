@@ -121,6 +121,24 @@ def test_report_reproduces_summary(setup, tmp_path):
     assert (tmp_path / "R2.md").read_text() == text and not (tmp_path / "fig2").exists()
 
 
+def test_cli_report(setup, tmp_path, capsys):
+    from glaredet.cli import main
+
+    root, _ = setup
+    (tmp_path / "t1.csv").write_text(PAPER)
+    res = str(root / "results")
+    args = ["report", res, "--paper", str(tmp_path / "t1.csv"), "--out", str(tmp_path / "R.md")]
+    rc = main([*args, "--figures", str(tmp_path / "fig"), "--figures-from", res])
+    assert rc == 0 and "rgb" in capsys.readouterr().out
+    assert (tmp_path / "R.md").exists()
+    assert sorted(f.name for f in (tmp_path / "fig").iterdir()) == [
+        "accuracy.png",
+        "f1.png",
+        "precision.png",
+        "recall.png",
+    ]
+
+
 def test_paper_names():
     assert paper_combo("RGB+G") == "rgb+photometric"
     assert paper_combo("G+HSV+C") == "hsv+contrast+photometric"
