@@ -63,11 +63,18 @@ def measure(det: GlareDetector, radius: float) -> dict[str, float]:
     return {k: round(float(v), 4) for k, v in zip(keys, m, strict=True)}
 
 
-def main(threads: int) -> dict[str, Any]:
+def main(threads: int, progress: bool = True) -> dict[str, Any]:
+    from tqdm import tqdm
+
     out: dict[str, Any] = {"size": list(SIZE), "seeds": len(SEEDS), "models": {}}
+    bar = tqdm(total=len(PRETRAINED) * len(RADII), desc="headlights", disable=not progress)
     for name in PRETRAINED:
         det = GlareDetector.from_pretrained(name, threads=threads)
-        out["models"][name] = {f"{r:g}": measure(det, r) for r in RADII}
+        out["models"][name] = {}
+        for r in RADII:
+            out["models"][name][f"{r:g}"] = measure(det, r)
+            bar.update()
+    bar.close()
     return out
 
 
