@@ -110,6 +110,10 @@ def night_scene(
     Returns:
         image ``(height, width, 3) uint8`` RGB and mask ``(height, width) bool``: the
         washed-out headlights and their clipped bloom.
+
+    >>> image, lamps = night_scene(320, 180, radius=0.03)
+    >>> image.shape, bool(lamps.any()), int(image[lamps].min()) >= 235
+    ((180, 320, 3), True, True)
     """
     if radius <= 0:
         raise ValueError(f"radius must be > 0, got {radius}")
