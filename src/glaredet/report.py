@@ -24,8 +24,8 @@ __all__ = [
 PAPER_NAMES = {"RGB": "rgb", "HSV": "hsv", "C": "contrast", "G": "photometric"}
 METRICS = ("precision", "recall", "f1", "accuracy")
 RULES = ("default", "budget_5pct", "floor_only", "otsu", "fixed_0.5")
+BAR = 0.2  # bar width in the figures (the paper's bar and three of ours per combination)
 # (bar offset, rule, legend, colour) of our bars in the figures, beside the paper's
-BAR = 0.2
 FIGURE_RULES = (
     (-0.5 * BAR, "otsu", "glaredet, plain Otsu (the paper's rule)", "#f0ad4e"),
     (0.5 * BAR, "floor_only", "glaredet, Otsu + floor", "#5bc0de"),
