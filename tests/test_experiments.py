@@ -124,7 +124,8 @@ def test_report_reproduces_summary(setup, tmp_path):
 def test_cli_report(setup, tmp_path, capsys):
     from glaredet.cli import main
 
-    root, _ = setup
+    root, data = setup
+    _run_tiny_cv(root, data, train=_tiny_train())  # reused if the tests above ran it
     (tmp_path / "t1.csv").write_text(PAPER)
     res = str(root / "results")
     args = ["report", res, "--paper", str(tmp_path / "t1.csv"), "--out", str(tmp_path / "R.md")]
