@@ -30,6 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from glaredet import GlareDetector  # noqa: E402
 from glaredet.detector import PRETRAINED  # noqa: E402
+from glaredet.io import atomic_open  # noqa: E402
 from glaredet.synthetic import night_scene  # noqa: E402
 
 RADII = (0.006, 0.008, 0.012, 0.018, 0.025, 0.04)
@@ -102,7 +103,6 @@ if __name__ == "__main__":
     a = ap.parse_args()
     res = main(a.threads)
     print(table(res))
-    tmp = a.out.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(res, indent=1) + "\n")
-    tmp.replace(a.out)
+    with atomic_open(a.out, "w") as fh:
+        fh.write(json.dumps(res, indent=1) + "\n")
     print(f"wrote {a.out}", file=sys.stderr)
