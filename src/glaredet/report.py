@@ -272,8 +272,9 @@ def write_report(
         "(SPEC section 5).\n",
     ]
     allres: dict[str, dict[str, Any]] = {}
+    loaded: dict[Path, dict[str, dict[str, Any]]] = {}
     for d in results_dirs:
-        res = load_results(d)
+        res = loaded[Path(d)] = load_results(d)
         if not res:
             continue
         sections += [
@@ -301,7 +302,10 @@ def write_report(
     text = "\n".join(sections) + "\n"
     with atomic_open(out_md, "w") as fh:
         fh.write(text)
-    figres = load_results(figures_from) if figures_from is not None else allres
+    if figures_from is None:
+        figres = allres
+    else:  # usually one of results_dirs, already read
+        figres = loaded.get(Path(figures_from)) or load_results(figures_from)
     if figures_dir is not None and figres:
         make_figures(figres, paper, figures_dir)
     return text
