@@ -130,3 +130,47 @@ def test_atomic_open_leaves_nothing_on_failure(tmp_path):
         fh.write("partial")
         raise RuntimeError("boom")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_bilevel_image(tmp_path):
+    im = Image.new("1", (3, 2))
+    im.putpixel((2, 1), 1)
+    im.save(tmp_path / "b.png")
+    out = read_image(tmp_path / "b.png")
+    assert out.shape == (2, 3, 3)
+    assert out[1, 2].tolist() == [255] * 3 and out[0, 0].tolist() == [0] * 3
+
+
+def test_grayscale_with_alpha_is_composited_over_black(tmp_path):
+    la = np.zeros((2, 2, 2), np.uint8)
+    la[..., 0] = 200
+    la[0, 0, 1] = 255  # opaque; the others transparent
+    Image.fromarray(la, mode="LA").save(tmp_path / "la.png")
+    out = read_image(tmp_path / "la.png")
+    assert out[0, 0].tolist() == [200] * 3 and out[1, 1].tolist() == [0] * 3
+
+
+def test_cmyk_jpeg_becomes_rgb(tmp_path):
+    Image.new("CMYK", (4, 4), (0, 0, 0, 0)).save(tmp_path / "c.jpg", quality=95)
+    out = read_image(tmp_path / "c.jpg")
+    assert out.shape == (4, 4, 3) and out.min() >= 250  # no ink: white
+
+
+def test_32bit_integer_and_float_tiffs(tmp_path):
+    i32 = np.array([[0, 65535], [257 * 10, 257 * 250]], np.int32)
+    Image.fromarray(i32, mode="I").save(tmp_path / "i.tif")
+    assert read_image(tmp_path / "i.tif")[..., 0].tolist() == [[0, 255], [10, 250]]
+    f = np.array([[0.0, 1.0], [0.5, 0.25]], np.float32)
+    Image.fromarray(f, mode="F").save(tmp_path / "f.tif")
+    assert read_image(tmp_path / "f.tif")[..., 0].tolist() == [[0, 255], [128, 64]]
+
+
+def test_format_only_opencv_reads_falls_back_to_it(tmp_path):
+    import cv2
+
+    bgr = np.zeros((3, 5, 3), np.float32)
+    bgr[..., 2] = 1.0  # red, in OpenCV's BGR order
+    p = tmp_path / "r.hdr"  # Radiance HDR: OpenCV reads it, Pillow does not
+    assert cv2.imwrite(str(p), bgr)
+    out = read_image(p)
+    assert out.shape == (3, 5, 3) and out[0, 0].tolist() == [255, 0, 0]
