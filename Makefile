@@ -36,6 +36,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_feature_mask.py
 	$(BIN)/python benchmarks/bench_false_alarms.py
 	$(BIN)/python benchmarks/bench_headlights.py
+	$(BIN)/python benchmarks/bench_camera_range.py
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache .ruff_cache .mypy_cache

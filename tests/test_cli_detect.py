@@ -219,5 +219,16 @@ def test_detect_decision_overrides(tmp_path, monkeypatch):
     Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(img)
     args = ["detect", str(img), "--out", str(tmp_path / "o")]
     flags = ["--p-min", "0.4", "--min-area", "0.03", "--max-surround", "256"]
-    assert main([*args, *flags]) == 0
+    assert main([*args, *flags, "--white-level", "235"]) == 0
     assert (seen[0].p_min, seen[0].min_area, seen[0].max_surround) == (0.4, 0.03, 256)
+    assert seen[0].white_level == 235
+
+
+def test_white_level_out_of_range_is_a_usage_error(tmp_path, capsys):
+    img = tmp_path / "a.png"
+    Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(img)
+    out = tmp_path / "o"
+    assert main(["detect", str(img), "--out", str(out), "--white-level", "100"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "white_level must be in [128, 255]" in err[0]
+    assert not out.exists()

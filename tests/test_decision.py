@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -13,6 +15,7 @@ from glaredet.decision import (
     feature_mask,
     otsu_threshold,
     regions,
+    rescale_white,
     standout_regions,
 )
 from glaredet.metrics import Counts, counts, scores, summarize
@@ -233,3 +236,43 @@ def test_fast_histogram_equals_numpys(p):
         _histogram01(p, 100),
         np.histogram(np.clip(p.astype(np.float64), 0, 1), bins=100, range=(0.0, 1.0))[0],
     )
+
+
+@pytest.mark.parametrize("level", [128, 200, 235, 254])
+def test_rescale_white_matches_a_float_reference(level):
+    img = np.random.default_rng(level).integers(0, 256, (9, 7, 3), dtype=np.uint8)
+    ref = np.clip(np.rint(img.astype(np.float64) * 255 / level), 0, 255).astype(np.uint8)
+    np.testing.assert_array_equal(rescale_white(img, level), ref)
+    assert rescale_white(img, 255) is img
+
+
+@given(
+    arrays(np.uint8, st.tuples(st.integers(1, 6), st.integers(1, 6), st.just(3))),
+    st.integers(128, 255),
+)
+def test_rescale_white_keeps_order_and_never_darkens(img, level):
+    out = rescale_white(img, level)
+    assert out.shape == img.shape and out.dtype == np.uint8
+    assert np.all(out >= img)
+    a, b = img.ravel().astype(int), out.ravel().astype(int)
+    assert np.all(np.sign(a[:, None] - a[None, :]) * (b[:, None] - b[None, :]) >= 0)
+
+
+def test_white_level_must_be_a_clipping_level():
+    with pytest.raises(ValueError, match="white_level"):
+        DecisionConfig(white_level=100)
+    with pytest.raises(ValueError, match="white_level"):
+        DecisionConfig(white_level=256)
+
+
+def test_white_level_lets_a_camera_that_clips_low_pass_the_checks():
+    # a bright disc that clips at 235 (limited-range white) on a dark frame
+    yy, xx = np.mgrid[:40, :40]
+    disc = (yy - 20) ** 2 + (xx - 20) ** 2 < 8**2
+    prob = np.where(disc, 0.95, 0.02).astype(np.float32)
+    rule = DecisionConfig(p_min=0.5, min_area=0.01, min_saturated=0.5, max_surround=240)
+    for top, found_at_235 in ((235, True), (200, False)):
+        img = np.full((40, 40, 3), 40, np.uint8)
+        img[disc] = top
+        assert not decide(prob, rule, image=img).has_glare  # nothing reaches 245
+        assert decide(prob, replace(rule, white_level=235), image=img).has_glare is found_at_235

@@ -128,3 +128,24 @@ def test_shipped_finds_the_sun_in_the_example(shipped):
     assert r.mask[int(ys.mean()), int(xs.mean())]
     assert not r.mask[-5:, :].any()
     assert r.regions and r.regions[0].area > 0.005 * truth.size
+
+
+@pytest.mark.parametrize("camera, level", [("limited", 235), ("tinted", 230)])
+def test_a_camera_that_clips_below_255_needs_its_white_level(shipped, camera, level):
+    from dataclasses import replace
+
+    from glaredet.synthetic import (
+        GLARE_FREE_KINDS,
+        glare_free_scene,
+        limited_range,
+        tinted_highlights,
+    )
+
+    cam = limited_range if camera == "limited" else tinted_highlights
+    image, truth = example_scene()
+    assert not shipped.detect(cam(image)).has_glare  # no pixel reaches the clipping checks
+    det = GlareDetector.from_pretrained()
+    det.decision = replace(det.decision, white_level=level)
+    r = det.detect(cam(image))
+    assert r.has_glare and r.mask[truth].mean() > 0.5
+    assert not any(det.detect(cam(glare_free_scene(k))).has_glare for k in GLARE_FREE_KINDS)

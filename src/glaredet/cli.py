@@ -10,6 +10,7 @@ import argparse
 import json
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -90,8 +91,15 @@ def _detector(args: argparse.Namespace) -> Any:
     model = args.model or "default"
     kw = {"backend": args.backend, "threads": args.threads}
     if model in PRETRAINED and not Path(model).exists():
-        return GlareDetector.from_pretrained(model, **kw)
-    return GlareDetector.load(model, **kw)
+        det = GlareDetector.from_pretrained(model, **kw)
+    else:
+        det = GlareDetector.load(model, **kw)
+    if getattr(args, "white_level", None) is not None:
+        try:
+            det.decision = replace(det.decision, white_level=args.white_level)
+        except ValueError as exc:
+            raise _Usage(f"--white-level: {exc}") from exc
+    return det
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -125,7 +133,6 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------- detect
 def _cmd_detect(args: argparse.Namespace) -> int:
-    from dataclasses import replace
 
     from glaredet.batch import plan_jobs, run_jobs
     from glaredet.io import atomic_open
@@ -222,8 +229,6 @@ def _cmd_set_decision(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------- train
 def _cmd_train(args: argparse.Namespace) -> int:
-    from dataclasses import replace
-
     from glaredet.dataset import dataset_version
     from glaredet.training import recipe, train
 
@@ -364,6 +369,12 @@ def _model_args(sp: argparse.ArgumentParser) -> None:
         help="inference backend (auto: onnxruntime when installed)",
     )
     sp.add_argument("--threads", type=int, default=None, help="CPU threads for inference")
+    sp.add_argument(
+        "--white-level",
+        type=int,
+        default=None,
+        help="the level the camera clips at, if below 255 (235 for limited-range video)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,6 +14,12 @@ blue sky saturates one channel only) or ``max(R, G, B) >= saturation_level``
 surroundings (``max_surround``): a light source is far brighter than what lies around it,
 while a blown-out sky, snow field or white wall of an over-exposed frame is surrounded by
 more of the same.
+
+Both checks assume that the camera clips at 255. One that clips lower — limited-range
+video (white at 235), highlights tinted by white balance, a scaled output — has no pixel
+that counts as washed out, so nothing would ever be reported; ``white_level`` says where
+it clips, and :func:`rescale_white` maps that level to 255 before the checks. (It is not
+guessed from the frame: a flat white cloud or car looks just like a clipped plateau.)
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ __all__ = [
     "feature_mask",
     "otsu_threshold",
     "regions",
+    "rescale_white",
     "saturated_regions",
     "standout_regions",
     "washed_out_map",
@@ -59,6 +66,8 @@ class DecisionConfig:
             brighter than what lies around it; a blown-out sky, snow field or wall is
             surrounded by more clipped white (``otsu+floor`` only, and only with the
             image).
+        white_level: the level the camera clips at (128..255; 235 for limited-range video):
+            the checks read the image rescaled so that it becomes 255.
     """
 
     method: str = "otsu+floor"
@@ -68,6 +77,7 @@ class DecisionConfig:
     min_saturated: float = 0.005
     saturation_channel: str = "min"
     max_surround: int = 256
+    white_level: int = 255
 
     def __post_init__(self) -> None:
         if self.method not in ("otsu+floor", "otsu", "fixed"):
@@ -80,6 +90,11 @@ class DecisionConfig:
             raise ValueError(f"min_area must be in [0, 1], got {self.min_area}")
         if not 0.0 <= self.min_saturated <= 1.0:
             raise ValueError(f"min_saturated must be in [0, 1], got {self.min_saturated}")
+        if not 128 <= self.white_level <= 255:
+            raise ValueError(
+                f"white_level must be in [128, 255] (the level the camera clips at), "
+                f"got {self.white_level}"
+            )
         if not 0 <= self.max_surround <= 256:
             raise ValueError(f"max_surround must be in [0, 256], got {self.max_surround}")
         if self.saturation_channel not in ("min", "max"):
@@ -250,6 +265,19 @@ def washed_out_map(image: np.ndarray, channel: str = "min") -> np.ndarray:
     return np.asarray(cv2.max(cv2.max(r, g), b))
 
 
+def rescale_white(image: np.ndarray, level: int) -> np.ndarray:
+    """``image (h, w, 3) uint8`` scaled so that ``level`` (the camera's clipping level)
+    becomes 255, brighter values clipped: ``-> (h, w, 3) uint8``; ``image`` itself for 255.
+
+    >>> rescale_white(np.array([[[235, 117, 0]]], np.uint8), 235).tolist()
+    [[[255, 127, 0]]]
+    """
+    if level >= 255:
+        return image
+    lut = np.clip(np.rint(np.arange(256) * 255.0 / level), 0, 255).astype(np.uint8)
+    return np.asarray(cv2.LUT(image, lut))
+
+
 # (inner, outer) distance in px at network scale of the ring a region's surround is read on
 SURROUND_RING = (2, 6)
 
@@ -310,6 +338,7 @@ def decide(
     if config.method == "otsu+floor" and image is not None and checks:
         small = (p >= t) & (p > t_otsu)
         kept = small
+        image = rescale_white(image, config.white_level)
         if config.min_saturated > 0:
             value = washed_out_map(image, config.saturation_channel)
             kept = saturated_regions(kept, value, config.saturation_level, config.min_saturated)

@@ -6,6 +6,8 @@
 - :func:`glare_free_scene`: bright scenes that contain no glare (overcast sky, blue sky
   with white clouds, white car and wall, snow), for false-alarm checks.
 - :func:`night_scene`: a dark road at night with the headlights of an oncoming car.
+- :func:`limited_range`, :func:`tinted_highlights`: what a camera that clips below 255
+  delivers (limited-range video, white-balance gains applied after clipping).
 
 All return ``(H, W, 3) uint8`` RGB and are deterministic in ``seed``.
 """
@@ -19,6 +21,7 @@ __all__ = [
     "GLARE_FREE_KINDS",
     "example_scene",
     "glare_free_scene",
+    "limited_range",
     "night_scene",
     "overexposed",
     "sun_video",
@@ -146,6 +149,32 @@ def overexposed(image: np.ndarray, gain: float) -> np.ndarray:
     if gain <= 0:
         raise ValueError(f"exposure gain must be > 0, got {gain}")
     return np.asarray(np.clip(image.astype(np.float32) * gain, 0, 255).round(), np.uint8)
+
+
+def limited_range(image: np.ndarray) -> np.ndarray:
+    """``image (h, w, 3) uint8`` squeezed into video's limited range, 16..235, as a camera
+    or decoder that leaves limited-range video unexpanded delivers it (white is 235).
+
+    >>> limited_range(np.array([[[0, 128, 255]]], np.uint8)).tolist()
+    [[[16, 126, 235]]]
+    """
+    return np.asarray(np.rint(16 + image.astype(np.float32) * (219 / 255)), np.uint8)
+
+
+def tinted_highlights(
+    image: np.ndarray, gains: tuple[float, float, float] = (1.0, 0.95, 0.9)
+) -> np.ndarray:
+    """``image (h, w, 3) uint8`` with per-channel ``gains`` <= 1 applied after clipping, as
+    white balance applied to clipped highlights leaves them tinted (by default a clipped
+    white becomes (255, 242, 230)).
+
+    >>> tinted_highlights(np.full((1, 1, 3), 255, np.uint8)).tolist()
+    [[[255, 242, 230]]]
+    """
+    g = np.asarray(gains, np.float32)
+    if g.shape != (3,) or np.any(g <= 0) or np.any(g > 1):
+        raise ValueError(f"gains must be three values in (0, 1], got {gains}")
+    return np.asarray(np.rint(image.astype(np.float32) * g), np.uint8)
 
 
 def glare_free_scene(
