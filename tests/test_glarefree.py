@@ -76,3 +76,17 @@ def test_real_glare_free_crops_of_held_out_images(detector, dataset_dir):
     assert len(crops) >= 10
     rate, alarms, n = false_alarm_rate(detector, crops)
     assert rate <= MAX_FALSE_ALARMS_REAL_CROPS, f"{alarms}/{n} glare-free crops flagged"
+
+
+def test_cameras_that_clip_below_255():
+    from glaredet.synthetic import limited_range, tinted_highlights
+
+    img = np.random.default_rng(0).integers(0, 256, (5, 6, 3), dtype=np.uint8)
+    lim = limited_range(img)
+    assert lim.dtype == np.uint8 and lim.min() >= 16 and lim.max() <= 235
+    assert limited_range(np.full((1, 1, 3), 255, np.uint8)).max() == 235
+    tint = tinted_highlights(np.full((2, 2, 3), 255, np.uint8), (1.0, 0.9, 0.8))
+    assert tint[0, 0].tolist() == [255, 230, 204]
+    for bad in ((1.0, 1.0), (1.0, 0.0, 1.0), (1.2, 1.0, 1.0)):
+        with pytest.raises(ValueError, match="gains"):
+            tinted_highlights(img, bad)
