@@ -1,4 +1,5 @@
-"""Cameras that clip below 255: what the shipped models report, and what ``white_level`` fixes.
+"""Other cameras' output: clipping below 255 (and what ``white_level`` fixes), compression,
+blur, noise.
 
 The washed-out and surround checks of the shipped decision rule read clipping as 255. A
 camera whose output clips lower never reaches it: limited-range video left unexpanded
@@ -6,7 +7,9 @@ camera whose output clips lower never reaches it: limited-range video left unexp
 clipping (a clipped white becomes (255, 242, 230), ``tinted_highlights``). Each image is
 run as it is, through each of those two, with the shipped ``white_level`` of 255 and with
 the camera's clipping level (``DecisionConfig.white_level``, ``--white-level``; for tinted
-highlights the lowest channel's, 230). For each shipped model this prints and stores:
+highlights the lowest channel's, 230); and, as other cameras degrade an image, re-encoded
+as JPEG at quality 20, blurred (Gaussian, sigma 1.5 px) and with noise (Gaussian, sigma
+6 levels). For each shipped model this prints and stores:
 
 - **held-out flagged / F1**: the share of the 20 dataset images the model never trained
   on that are flagged, and their mean per-image F1 at native size (needs the dataset);
@@ -30,6 +33,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,6 +52,21 @@ from glaredet.synthetic import (  # noqa: E402
     tinted_highlights,
 )
 
+
+def _jpeg(image: np.ndarray, quality: int = 20) -> np.ndarray:
+    _, buf = cv2.imencode(".jpg", image[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
+    return np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])
+
+
+def _blur(image: np.ndarray) -> np.ndarray:
+    return np.asarray(cv2.GaussianBlur(image, (0, 0), 1.5))
+
+
+def _noise(image: np.ndarray) -> np.ndarray:
+    n = np.random.default_rng(0).normal(0.0, 6.0, image.shape)
+    return np.asarray(np.clip(image + n, 0, 255).round(), np.uint8)
+
+
 # (row name, camera transform, white_level)
 CONDITIONS: tuple[tuple[str, Callable[[np.ndarray], np.ndarray], int], ...] = (
     ("full range", lambda x: x, 255),
@@ -55,6 +74,9 @@ CONDITIONS: tuple[tuple[str, Callable[[np.ndarray], np.ndarray], int], ...] = (
     ("limited range, white_level 235", limited_range, 235),
     ("tinted highlights, white_level 255", tinted_highlights, 255),
     ("tinted highlights, white_level 230", tinted_highlights, 230),
+    ("JPEG quality 20", _jpeg, 255),
+    ("blur, sigma 1.5 px", _blur, 255),
+    ("noise, sigma 6", _noise, 255),
 )
 
 
