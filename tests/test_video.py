@@ -215,3 +215,23 @@ def test_cli_video_unsupported_output_extension(tmp_path, capsys):
     assert main(["video", str(src), "--out", str(tmp_path / "o.gif")]) == 1
     assert "unsupported video extension" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.avi"]
+
+
+def test_video_that_never_clips_at_255_suggests_white_level(tmp_path, capsys):
+    from glaredet.synthetic import limited_range
+
+    frames = [limited_range(f) for f in sun_video(8, {2, 3, 4, 5, 6, 7}, width=160, height=120)]
+    src = write_video(tmp_path / "in.avi", frames)
+    assert main(["video", str(src), "--jsonl", str(tmp_path / "a.jsonl")]) == 0
+    err = capsys.readouterr().err
+    assert "glare in 0" in err and "pass --white-level" in err
+    args = ["video", str(src), "--jsonl", str(tmp_path / "b.jsonl"), "--white-level", "235"]
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    assert "--white-level" not in err and "glare in 0" not in err
+    # a full-range video gets no such hint
+    src = write_video(
+        tmp_path / "full.avi", sun_video(8, {2, 3, 4, 5, 6, 7}, width=160, height=120)
+    )
+    assert main(["video", str(src), "--jsonl", str(tmp_path / "c.jsonl")]) == 0
+    assert "--white-level" not in capsys.readouterr().err

@@ -117,15 +117,24 @@ class FrameReader:
                 return
 
 
+# a video whose brightest value stays in this range (at white_level 255) looks like a
+# camera that clips below 255 (limited-range video: 235), whose glare never reaches the
+# shipped clipping checks (min(R, G, B) >= 245): the summary suggests --white-level
+CLIPPED_HINT = (192, 245)
+
+
 @dataclass
 class VideoSummary:
-    """What a :func:`run_video` call did."""
+    """What a :func:`run_video` call did (``peak``: the brightest value of any channel in
+    any frame; ``white_level``: the detector's, see ``DecisionConfig``)."""
 
     frames: int = 0
     skipped: int = 0
     ended_early: bool = False
     interrupted: bool = False
     glare_frames: int = 0
+    peak: int = 0
+    white_level: int = 255
     fps: float = 0.0
     seconds: float = 0.0
     outputs: list[str] = field(default_factory=list)
@@ -141,6 +150,12 @@ class VideoSummary:
             bits.append("the input ended early (truncated or lost)")
         if self.interrupted:
             bits.append("stopped by the user")
+        low, high = (v * self.white_level / 255 for v in CLIPPED_HINT)
+        if self.frames and low <= self.peak < high:
+            bits.append(
+                f"no pixel brighter than {self.peak}: if this camera clips below "
+                f"{self.white_level} (limited-range video clips at 235), pass --white-level"
+            )
         return ", ".join(bits)
 
 
@@ -252,7 +267,7 @@ def run_video(
             video.close(keep=False)
         raise
     fdir = Path(feature_dir) if feature_dir is not None else None
-    summary = VideoSummary()
+    summary = VideoSummary(white_level=detector.decision.white_level)
     total = reader.expected or None
     if max_frames is not None and total is not None:
         total = min(total, max_frames)
@@ -272,6 +287,7 @@ def run_video(
                     write_image(fdir / f"frame_{r.frame:06d}.png", r.feature_mask(margin))
                 summary.frames += 1
                 summary.glare_frames += int(r.has_glare)
+                summary.peak = max(summary.peak, int(r.image.max()))
                 bar.update(1)
                 bar.set_postfix(glare=summary.glare_frames)
         except KeyboardInterrupt:
