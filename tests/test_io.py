@@ -174,3 +174,20 @@ def test_format_only_opencv_reads_falls_back_to_it(tmp_path):
     assert cv2.imwrite(str(p), bgr)
     out = read_image(p)
     assert out.shape == (3, 5, 3) and out[0, 0].tolist() == [255, 0, 0]
+
+
+@pytest.mark.parametrize("bits", [10, 12, 14])
+def test_right_aligned_camera_bit_depths_in_16bit_files(tmp_path, bits):
+    top = 2**bits - 1
+    g = np.array([[0, top], [top // 2, top // 4]], np.uint16)
+    Image.fromarray(g).save(tmp_path / "g.png")
+    out = read_image(tmp_path / "g.png")[..., 0]
+    assert out[0].tolist() == [0, 255]  # clipped highlights stay clipped
+    assert abs(int(out[1, 0]) - 128) <= 1 and abs(int(out[1, 1]) - 64) <= 1
+
+
+def test_bit_depth_follows_the_maximum():
+    # a 16-bit maximum keeps the 16-bit scale; 8-bit data in a wide integer stays 8-bit
+    assert to_rgb8(np.array([[65535, 4095]], np.uint16))[0, :, 0].tolist() == [255, 16]
+    assert to_rgb8(np.array([[255, 128]], np.int32))[0, :, 0].tolist() == [255, 128]
+    assert to_rgb8(np.array([[256, 1023]], np.uint16))[0, :, 0].tolist() == [64, 255]

@@ -5,7 +5,10 @@
 
 - EXIF orientation is applied, so the array is upright as a viewer shows it;
 - grayscale is replicated to three channels; palette images are expanded;
-- 16-bit and 32-bit integer images are scaled to 8 bits (``v / 257`` for 16-bit);
+- 16-bit and 32-bit integer images are scaled to 8 bits by the smallest bit depth of 8,
+  10, 12, 14 or 16 that holds their maximum (``v / 257`` for data that uses 16 bits):
+  cameras store 10-, 12- and 14-bit data right-aligned in 16-bit files, and read as
+  16-bit such an image would be almost black, its clipped highlights at 16/255;
   float images are taken as [0, 1] when their maximum is <= 1, else as 0..255;
 - an alpha channel is composited **over black**: transparent pixels become dark, so they
   are never mistaken for glare;
@@ -44,6 +47,9 @@ IMAGE_EXTENSIONS = frozenset(
     {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".gif", ".ppm", ".pgm", ".pnm"}
 )
 
+# the bit depths an integer image's maximum is matched against (see to_rgb8)
+BIT_DEPTHS = (8, 10, 12, 14, 16)
+
 # Camera images can be large (5184x3456 is in the dataset); allow up to ~200 MP.
 Image.MAX_IMAGE_PIXELS = 200_000_000
 
@@ -52,11 +58,14 @@ def to_rgb8(array: np.ndarray) -> np.ndarray:
     """Convert a grayscale, RGB or RGBA array of any common dtype to ``(H, W, 3) uint8`` RGB.
 
     Accepts ``(H, W)``, ``(H, W, 1)``, ``(H, W, 3)`` or ``(H, W, 4)`` (alpha composited over
-    black) of dtype bool, uint8, uint16, other integers (scaled by their maximum bit depth
-    used: > 255 means 16-bit) or float (``[0, 1]`` if max <= 1, else 0..255).
+    black) of dtype bool, uint8, uint16, other integers (scaled by the smallest bit depth
+    of 8, 10, 12, 14 or 16 that holds their maximum) or float (``[0, 1]`` if max <= 1,
+    else 0..255).
 
     >>> to_rgb8(np.full((2, 2), 65535, np.uint16))[0, 0].tolist()
     [255, 255, 255]
+    >>> to_rgb8(np.array([[4095, 2048]], np.uint16))[0, :, 0].tolist()  # 12-bit data
+    [255, 128]
     """
     a = np.asarray(array)
     if a.ndim == 2:
@@ -81,12 +90,10 @@ def _to_unit_float(a: np.ndarray) -> np.ndarray:
         return a.astype(np.float32) / 255.0
     if a.dtype == np.bool_:
         return a.astype(np.float32)
-    if a.dtype == np.uint16:
-        return a.astype(np.float32) / 65535.0
     if np.issubdtype(a.dtype, np.integer):
         top = float(a.max()) if a.size else 0.0
-        scale = 65535.0 if top > 255 else 255.0
-        return np.clip(a.astype(np.float32) / scale, 0.0, 1.0)
+        bits = next((b for b in BIT_DEPTHS if top <= 2**b - 1), BIT_DEPTHS[-1])
+        return np.clip(a.astype(np.float32) / float(2**bits - 1), 0.0, 1.0)
     if np.issubdtype(a.dtype, np.floating):
         f = np.nan_to_num(a.astype(np.float32), nan=0.0, posinf=1.0, neginf=0.0)
         top = float(f.max()) if f.size else 0.0
