@@ -149,3 +149,16 @@ def test_a_camera_that_clips_below_255_needs_its_white_level(shipped, camera, le
     r = det.detect(cam(image))
     assert r.has_glare and r.mask[truth].mean() > 0.5
     assert not any(det.detect(cam(glare_free_scene(k))).has_glare for k in GLARE_FREE_KINDS)
+
+
+def test_a_12bit_mono_camera_file_is_read_and_its_glare_found(shipped, tmp_path):
+    import cv2
+    from PIL import Image
+
+    from glaredet.io import read_image
+
+    image, truth = example_scene()
+    mono12 = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.uint32) * 4095 // 255
+    Image.fromarray(mono12.astype(np.uint16)).save(tmp_path / "mono12.png")
+    r = shipped.detect(read_image(tmp_path / "mono12.png"))
+    assert r.has_glare and r.mask[truth].mean() > 0.5
