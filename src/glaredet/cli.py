@@ -133,7 +133,6 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------- detect
 def _cmd_detect(args: argparse.Namespace) -> int:
-
     from glaredet.batch import plan_jobs, run_jobs
     from glaredet.io import atomic_open
 
