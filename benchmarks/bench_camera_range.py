@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import warnings
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -41,6 +40,7 @@ DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
 
 from glaredet import GlareDetector  # noqa: E402
 from glaredet.detector import PRETRAINED  # noqa: E402
+from glaredet.glarefree import held_out_pairs  # noqa: E402
 from glaredet.io import atomic_open  # noqa: E402
 from glaredet.metrics import counts, scores  # noqa: E402
 from glaredet.synthetic import (  # noqa: E402
@@ -80,14 +80,6 @@ CONDITIONS: tuple[tuple[str, Callable[[np.ndarray], np.ndarray], int], ...] = (
 )
 
 
-def _held_out(data: Path, ids: list[str]) -> list[tuple[np.ndarray, np.ndarray]]:
-    from glaredet.dataset import find_samples, load_sample
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the dataset's known quirks (a mis-sized mask)
-        return [load_sample(s) for s in find_samples(data) if s.id in set(ids) and s.complete]
-
-
 def main(data: Path, threads: int, progress: bool = True) -> dict[str, Any]:
     from tqdm import tqdm
 
@@ -97,7 +89,7 @@ def main(data: Path, threads: int, progress: bool = True) -> dict[str, Any]:
     for name in PRETRAINED:
         det = GlareDetector.from_pretrained(name, threads=threads)
         shipped = det.decision
-        held = _held_out(data, det.info.get("val_ids", [])) if data.is_dir() else []
+        held = held_out_pairs(data, det.info.get("val_ids", [])) if data.is_dir() else []
         rows: dict[str, Any] = {}
         for row, camera, level in tqdm(CONDITIONS, desc=name, disable=not progress):
             det.decision = replace(shipped, white_level=level)

@@ -17,7 +17,7 @@ import numpy as np
 
 from glaredet.detector import GlareDetector
 
-__all__ = ["false_alarm_rate", "glare_free_crops", "held_out_crops"]
+__all__ = ["false_alarm_rate", "glare_free_crops", "held_out_crops", "held_out_pairs"]
 
 
 def glare_free_crops(
@@ -70,17 +70,22 @@ def false_alarm_rate(
     return (alarms / n if n else 0.0), alarms, n
 
 
-def held_out_crops(data_dir: str | os.PathLike[str], ids: Iterable[str]) -> list[np.ndarray]:
-    """The glare-free crops (:func:`glare_free_crops`) of the dataset images ``ids``, e.g. the
-    ``val_ids`` a model held out from training (``detector.info["val_ids"]``)."""
+def held_out_pairs(
+    data_dir: str | os.PathLike[str], ids: Iterable[str]
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``(image (H, W, 3) uint8, mask (H, W) bool)`` of the complete dataset samples ``ids``,
+    e.g. the ``val_ids`` a model held out from training (``detector.info["val_ids"]``)."""
     from glaredet.dataset import find_samples, load_sample
 
     wanted = set(ids)
-    crops: list[np.ndarray] = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the dataset's known quirks (a mis-sized mask)
-        for s in find_samples(data_dir):
-            if s.id in wanted and s.complete:
-                image, mask = load_sample(s)
-                crops += list(glare_free_crops(image, mask))
-    return crops
+        return [load_sample(s) for s in find_samples(data_dir) if s.id in wanted and s.complete]
+
+
+def held_out_crops(data_dir: str | os.PathLike[str], ids: Iterable[str]) -> list[np.ndarray]:
+    """The glare-free crops (:func:`glare_free_crops`) of the dataset images ``ids`` (see
+    :func:`held_out_pairs`)."""
+    return [
+        c for image, mask in held_out_pairs(data_dir, ids) for c in glare_free_crops(image, mask)
+    ]
