@@ -25,6 +25,7 @@ __all__ = [
     "night_scene",
     "overexposed",
     "sun_video",
+    "tinted_highlights",
 ]
 
 GLARE_FREE_KINDS: tuple[str, ...] = ("overcast", "clouds", "white_car", "snow")
