@@ -220,8 +220,8 @@ def test_cli_video_unsupported_output_extension(tmp_path, capsys):
 def test_video_that_never_clips_at_255_suggests_white_level(tmp_path, capsys):
     from glaredet.synthetic import limited_range
 
-    frames = [limited_range(f) for f in sun_video(8, {2, 3, 4, 5, 6, 7}, width=160, height=120)]
-    src = write_video(tmp_path / "in.avi", frames)
+    full = sun_video(8, {2, 3, 4, 5, 6, 7}, width=160, height=120)
+    src = write_video(tmp_path / "in.avi", [limited_range(f) for f in full])
     assert main(["video", str(src), "--jsonl", str(tmp_path / "a.jsonl")]) == 0
     err = capsys.readouterr().err
     assert "glare in 0" in err and "pass --white-level" in err
@@ -230,8 +230,6 @@ def test_video_that_never_clips_at_255_suggests_white_level(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--white-level" not in err and "glare in 0" not in err
     # a full-range video gets no such hint
-    src = write_video(
-        tmp_path / "full.avi", sun_video(8, {2, 3, 4, 5, 6, 7}, width=160, height=120)
-    )
+    src = write_video(tmp_path / "full.avi", full)
     assert main(["video", str(src), "--jsonl", str(tmp_path / "c.jsonl")]) == 0
     assert "--white-level" not in capsys.readouterr().err
