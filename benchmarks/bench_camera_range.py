@@ -25,7 +25,6 @@ Run: ``python benchmarks/bench_camera_range.py [--data DIR]``. Writes
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Callable
 from dataclasses import replace
@@ -41,7 +40,7 @@ DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
 from glaredet import GlareDetector  # noqa: E402
 from glaredet.detector import PRETRAINED  # noqa: E402
 from glaredet.glarefree import held_out_pairs  # noqa: E402
-from glaredet.io import atomic_open  # noqa: E402
+from glaredet.io import write_json  # noqa: E402
 from glaredet.metrics import counts, scores  # noqa: E402
 from glaredet.synthetic import (  # noqa: E402
     GLARE_FREE_KINDS,
@@ -141,6 +140,5 @@ if __name__ == "__main__":
     a = ap.parse_args()
     res = main(a.data, a.threads)
     print(table(res))
-    with atomic_open(a.out, "w") as fh:
-        fh.write(json.dumps(res, indent=1) + "\n")
+    write_json(a.out, res)
     print(f"wrote {a.out}", file=sys.stderr)

@@ -25,7 +25,6 @@ washed-out check, chosen by the nested CV), so that recipes are compared under o
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -37,6 +36,7 @@ DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
 from glaredet import GlareDetector  # noqa: E402
 from glaredet.detector import PRETRAINED, pretrained_dir  # noqa: E402
 from glaredet.glarefree import false_alarm_rate, held_out_crops  # noqa: E402
+from glaredet.io import write_json  # noqa: E402
 from glaredet.modelio import read_model_files  # noqa: E402
 from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene, overexposed  # noqa: E402
 
@@ -86,5 +86,5 @@ if __name__ == "__main__":
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench_false_alarms.json")
     args = ap.parse_args()
     doc = main(args.data, args.threads, args.models)
-    args.out.write_text(json.dumps(doc, indent=1) + "\n")
+    write_json(args.out, doc)
     print(f"wrote {args.out}")

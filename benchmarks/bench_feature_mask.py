@@ -15,7 +15,6 @@ Writes ``results/bench_feature_mask.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -29,6 +28,7 @@ DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
 from glaredet import GlareDetector  # noqa: E402
 from glaredet.dataset import find_samples, load_sample  # noqa: E402
 from glaredet.decision import feature_mask  # noqa: E402
+from glaredet.io import write_json  # noqa: E402
 
 
 def count(keypoints: list[Any], zone: np.ndarray) -> int:
@@ -84,7 +84,7 @@ def main() -> None:
         "all 199 (seen in training)": measure(det, samples, a.margin, True),
     }
     res = {"margin_px": a.margin, "detector": "default", "orb_nfeatures": 2000, "rows": rows}
-    Path(a.out).write_text(json.dumps(res, indent=1) + "\n")
+    write_json(a.out, res)
     print(f"ORB keypoints, feature-mask margin {a.margin} px (default model)")
     print(
         "| images | keypoints without / with mask | on glare: without | with | "

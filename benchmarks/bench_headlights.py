@@ -18,7 +18,6 @@ Run: ``python benchmarks/bench_headlights.py``. Writes ``results/bench_headlight
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -30,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from glaredet import GlareDetector  # noqa: E402
 from glaredet.detector import PRETRAINED  # noqa: E402
-from glaredet.io import atomic_open  # noqa: E402
+from glaredet.io import write_json  # noqa: E402
 from glaredet.synthetic import night_scene  # noqa: E402
 
 RADII = (0.006, 0.008, 0.012, 0.018, 0.025, 0.04)
@@ -103,6 +102,5 @@ if __name__ == "__main__":
     a = ap.parse_args()
     res = main(a.threads)
     print(table(res))
-    with atomic_open(a.out, "w") as fh:
-        fh.write(json.dumps(res, indent=1) + "\n")
+    write_json(a.out, res)
     print(f"wrote {a.out}", file=sys.stderr)

@@ -7,7 +7,6 @@ pixel) and (b) the paper's stride-4 approximation. Run: ``make bench``.
 
 from __future__ import annotations
 
-import json
 import statistics
 import sys
 import time
@@ -21,6 +20,7 @@ sys.path.insert(0, str(ROOT))
 from tests.reference import ref_contrast_raw  # noqa: E402
 
 from glaredet import representations as reps  # noqa: E402
+from glaredet.io import write_json  # noqa: E402
 from glaredet.synthetic import example_scene  # noqa: E402
 
 
@@ -70,5 +70,5 @@ def main() -> dict:
 if __name__ == "__main__":
     res = main()
     out = ROOT / "results" / "bench_representations.json"
-    out.write_text(json.dumps(res, indent=1) + "\n")
+    write_json(out, res)
     print(f"wrote {out.relative_to(ROOT)}")

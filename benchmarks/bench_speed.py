@@ -13,7 +13,6 @@ Writes ``results/bench.json`` and ``results/bench.md``, the Markdown table the R
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
@@ -31,6 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from glaredet import GlareDetector  # noqa: E402
 from glaredet.decision import decide  # noqa: E402
+from glaredet.io import atomic_open, write_json  # noqa: E402
 from glaredet.preprocess import network_input, resize_long_side  # noqa: E402
 from glaredet.representations import value_channel  # noqa: E402
 from glaredet.synthetic import example_scene  # noqa: E402
@@ -255,8 +255,9 @@ if __name__ == "__main__":
     ap.add_argument("--out", default=str(ROOT / "results" / "bench.json"))
     a = ap.parse_args()
     result = main(a.repeats, a.threads)
-    Path(a.out).write_text(json.dumps(result, indent=1) + "\n")
+    write_json(a.out, result)
     table = markdown(result)
-    Path(a.out).with_suffix(".md").write_text(table + "\n")
+    with atomic_open(Path(a.out).with_suffix(".md"), "w") as fh:
+        fh.write(table + "\n")
     print(table)
     print(f"wrote {a.out}", file=sys.stderr)

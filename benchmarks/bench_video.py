@@ -9,7 +9,6 @@ is made first. Prints frames/s for the shipped models on onnxruntime; writes
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tempfile
 from pathlib import Path
@@ -20,6 +19,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 from glaredet import GlareDetector  # noqa: E402
+from glaredet.io import write_json  # noqa: E402
 from glaredet.synthetic import sun_video  # noqa: E402
 from glaredet.video import run_video  # noqa: E402
 
@@ -51,7 +51,7 @@ def main() -> None:
             rows[name] = {"frames": s.frames, "seconds": s.seconds, "fps": s.fps}
             print(f"glaredet video, 640x480, {name} on onnxruntime: {s.fps:.1f} frames/s")
     res = {"frame": [640, 480], "threads": a.threads, "backend": "onnxruntime", "rows": rows}
-    Path(a.out).write_text(json.dumps(res, indent=1) + "\n")
+    write_json(a.out, res)
     print(f"wrote {a.out}", file=sys.stderr)
 
 

@@ -1,11 +1,13 @@
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from PIL import Image
 
 from glaredet.errors import GlareDetError, ImageReadError, InvalidImageError
-from glaredet.io import atomic_open, read_image, to_rgb8, write_image
+from glaredet.io import atomic_open, read_image, to_rgb8, write_image, write_json
 
 
 def _save(path, arr, mode=None, **kw):
@@ -191,3 +193,14 @@ def test_bit_depth_follows_the_maximum():
     assert to_rgb8(np.array([[65535, 4095]], np.uint16))[0, :, 0].tolist() == [255, 16]
     assert to_rgb8(np.array([[255, 128]], np.int32))[0, :, 0].tolist() == [255, 128]
     assert to_rgb8(np.array([[256, 1023]], np.uint16))[0, :, 0].tolist() == [64, 255]
+
+
+def test_write_json_is_atomic_and_keeps_the_old_file_on_failure(tmp_path):
+    p = tmp_path / "sub" / "r.json"
+    doc = {"f1": 0.5, "ids": ["try_001"], "nested": {"a": [1, 2]}}
+    write_json(p, doc)
+    assert p.read_text() == json.dumps(doc, indent=1) + "\n"
+    with pytest.raises(TypeError):
+        write_json(p, {"bad": object()})  # not serializable, fails half-way
+    assert p.read_text() == json.dumps(doc, indent=1) + "\n"
+    assert [q.name for q in p.parent.iterdir()] == ["r.json"]  # no temporary file left

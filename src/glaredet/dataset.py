@@ -25,7 +25,7 @@ import numpy as np
 from PIL import Image
 
 from glaredet.errors import DatasetError, ImageReadError
-from glaredet.io import IMAGE_EXTENSIONS, atomic_open, read_image
+from glaredet.io import IMAGE_EXTENSIONS, read_image, write_json
 
 __all__ = [
     "DatasetReport",
@@ -308,9 +308,7 @@ def make_folds(ids: list[str], k: int = 8, seed: int = 0) -> list[list[str]]:
 def save_folds(path: str | os.PathLike[str], folds: list[list[str]], **meta: Any) -> None:
     """Write folds as JSON (atomically) with any extra metadata."""
     doc = {**meta, "k": len(folds), "folds": folds}
-    with atomic_open(path, "w") as fh:
-        json.dump(doc, fh, indent=1)
-        fh.write("\n")
+    write_json(path, doc)
 
 
 def load_folds(path: str | os.PathLike[str]) -> list[list[str]]:

@@ -27,7 +27,7 @@ from glaredet import selection
 from glaredet.dataset import find_samples, load_folds, load_sample
 from glaredet.decision import DecisionConfig, otsu_threshold
 from glaredet.errors import DatasetError, GlareDetError
-from glaredet.io import atomic_open
+from glaredet.io import write_json
 from glaredet.metrics import counts, scores, summarize
 from glaredet.modelconfig import ModelConfig
 from glaredet.modelio import read_model_files
@@ -63,12 +63,6 @@ PROTOCOL = "8-fold CV over results/folds.json; per-image metrics at native mask 
 def combo_name(names: Sequence[str] | str) -> str:
     """``("photometric", "rgb") -> "rgb+photometric"`` (canonical order)."""
     return "+".join(reps.canonical(names))
-
-
-def _write_json(path: Path, doc: Any) -> None:
-    with atomic_open(path, "w") as fh:
-        json.dump(doc, fh, indent=1)
-        fh.write("\n")
 
 
 def _image_record(
@@ -111,7 +105,7 @@ def _assemble(
         },
         "images": images,
     }
-    _write_json(out / f"{combo}.json", doc)
+    write_json(out / f"{combo}.json", doc)
     return doc
 
 
@@ -186,7 +180,7 @@ def run_cv(
             "seconds": round(time.perf_counter() - t0, 1),
             "images": images,
         }
-        _write_json(parts_dir / f"fold_{k}.json", part)
+        write_json(parts_dir / f"fold_{k}.json", part)
         f1 = float(np.mean([r["f1"] for r in images]))
         say(f"{combo} fold {k} done: mean F1 {f1:.4f}, false alarms {fa}/{n} ({part['seconds']} s)")
     done = sorted(parts_dir.glob("fold_*.json")) if parts_dir.exists() else []
@@ -290,7 +284,7 @@ def _assemble_cv(
         "summary": {"default": summarize(images), **{r: summarize(images, key=r) for r in others}},
         "images": images,
     }
-    _write_json(out / f"{combo}.json", doc)
+    write_json(out / f"{combo}.json", doc)
     return doc
 
 

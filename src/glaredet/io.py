@@ -21,6 +21,7 @@ Outputs are written atomically: to a temporary file in the target folder, then r
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import tempfile
 import warnings
@@ -41,6 +42,7 @@ __all__ = [
     "to_rgb8",
     "usual_permissions",
     "write_image",
+    "write_json",
 ]
 
 IMAGE_EXTENSIONS = frozenset(
@@ -221,6 +223,13 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO[A
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def write_json(path: str | os.PathLike[str], doc: Any) -> None:
+    """Write ``doc`` as indented JSON with a final newline, atomically (:func:`atomic_open`)."""
+    with atomic_open(path, "w") as fh:
+        json.dump(doc, fh, indent=1)
+        fh.write("\n")
 
 
 def write_image(path: str | os.PathLike[str], image: np.ndarray, quality: int = 92) -> None:

@@ -17,7 +17,7 @@ from typing import Any
 
 from glaredet.decision import DecisionConfig
 from glaredet.errors import ModelFileError
-from glaredet.io import atomic_open
+from glaredet.io import atomic_open, write_json
 from glaredet.modelconfig import ModelConfig
 
 __all__ = [
@@ -68,9 +68,7 @@ def save_model(
         "decision": decision.to_dict(),
         "training": training or {},
     }
-    with atomic_open(out / CONFIG_NAME, "w") as fh:
-        json.dump(doc, fh, indent=1)
-        fh.write("\n")
+    write_json(out / CONFIG_NAME, doc)
     return out
 
 
@@ -84,9 +82,7 @@ def set_decision(model_dir: str | os.PathLike[str], decision: DecisionConfig) ->
     cfg_path = files.path / CONFIG_NAME
     doc = json.loads(cfg_path.read_text(encoding="utf-8"))
     doc["decision"] = decision.to_dict()
-    with atomic_open(cfg_path, "w") as fh:
-        json.dump(doc, fh, indent=1)
-        fh.write("\n")
+    write_json(cfg_path, doc)
     return cfg_path
 
 
