@@ -198,3 +198,50 @@ def test_paper_comparison_counts_combinations_at_or_above_the_paper():
     assert (beat, beat_floor, n) == (1, 2, 2)
     assert "| `hsv` | r | 0.5000 | 0.4500 | -0.0500 | 0.5500 | +0.0500 |" in table
     assert "contrast+photometric" not in table
+
+
+def test_ensemble_cv_of_one_model_twice_is_that_model(setup, tmp_path):
+    root, data = setup
+    doc = _run_tiny_cv(root, data, train=_tiny_train())  # reused if the tests above ran it
+    ens = ex.run_ensemble_cv(
+        data,
+        [("tiny", "rgb"), ("tiny", ["rgb"])],
+        root / "folds.json",
+        tmp_path,
+        root / "work",
+        progress=False,
+    )
+    assert ens["combo"] == "ensemble-tiny.rgb-tiny.rgb"
+    assert (tmp_path / "ensemble-tiny.rgb-tiny.rgb.json").exists()
+    assert [m["combo"] for m in ens["members"]] == ["rgb", "rgb"]
+    assert ens["images"] == doc["images"] and ens["summary"] == doc["summary"]
+    # the report lists it beside the combinations
+    assert "ensemble-tiny.rgb-tiny.rgb" in load_results(tmp_path)
+    with pytest.raises(ex.GlareDetError, match="glaredet cv"):
+        ex.run_ensemble_cv(
+            data,
+            [("tiny", "rgb"), ("tiny", "hsv")],
+            root / "folds.json",
+            tmp_path,
+            root / "work",
+            progress=False,
+        )
+
+
+def test_cli_cv_ensemble(setup, tmp_path, capsys):
+    from glaredet.cli import main
+
+    root, data = setup
+    _run_tiny_cv(root, data, train=_tiny_train())
+    common = ["cv-ensemble", "--data", str(data), "--folds-file", str(root / "folds.json")]
+    common += ["--work", str(root / "work"), "--out", str(tmp_path)]
+    assert main([*common, "--members", "tiny"]) == 2
+    assert "RECIPE:REPRESENTATIONS" in capsys.readouterr().err
+    assert main([*common, "--members", "tiny:rgb", "--name", "one"]) == 0
+    assert "one: per-image F1" in capsys.readouterr().out
+    assert (tmp_path / "one.json").exists()
+    assert main([*common, "--members", "tiny:photometric"]) == 1
+    assert (
+        "no fold model" in capsys.readouterr().err
+        and not (tmp_path / "ensemble-tiny.photometric.json").exists()
+    )

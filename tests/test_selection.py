@@ -4,7 +4,15 @@ import numpy as np
 import pytest
 
 from glaredet.decision import DecisionConfig
-from glaredet.selection import GATE_GRID, OutOfFold, choose_gate, evaluate, nested, with_gate
+from glaredet.selection import (
+    GATE_GRID,
+    OutOfFold,
+    average,
+    choose_gate,
+    evaluate,
+    nested,
+    with_gate,
+)
 
 
 def _rgb(v: np.ndarray) -> np.ndarray:
@@ -67,3 +75,27 @@ def test_with_gate_and_rules():
     assert with_gate(d, (0.01, 0.0)).saturation_channel == "max"  # a 2-tuple keeps it
     with pytest.raises(ValueError, match="selection rule"):
         choose_gate([_item(0, 0)], rule="best")
+
+
+def test_average_means_probabilities_and_floors():
+    from dataclasses import replace
+
+    a = [_item(0, 0), _item(1, 1)]
+    b = [replace(it, prob=np.full_like(it.prob, 0.4), base=DecisionConfig(p_min=0.3)) for it in a]
+    b = [replace(it, crops=[(np.zeros_like(c[0]), c[1], c[2]) for c in it.crops]) for it in b]
+    ens = average([a, b])
+    assert [it.id for it in ens] == ["s0", "s1"]
+    truth = a[0].truth
+    assert np.allclose(ens[0].prob[truth], 0.65) and np.allclose(ens[0].prob[~truth], 0.21)
+    assert ens[0].prob.dtype == np.float32 and ens[0].base.p_min == 0.4
+    assert np.allclose(ens[0].crops[0][0].max(), 0.45) and ens[0].crops[0][1] is a[0].crops[0][1]
+    # one member alone is itself; members that disagree are refused
+    assert np.array_equal(average([a])[1].prob, a[1].prob)
+    with pytest.raises(ValueError, match="input_size"):
+        average([a, [replace(it, prob=it.prob[:20]) for it in a]])
+    with pytest.raises(ValueError, match="disagree"):
+        average([a, a[::-1]])
+    with pytest.raises(ValueError):
+        average([a, a[:1]])
+    with pytest.raises(ValueError, match="at least one"):
+        average([])

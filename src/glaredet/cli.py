@@ -325,6 +325,28 @@ def _cmd_ablation(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_cv_ensemble(args: argparse.Namespace) -> int:
+    from glaredet.experiments import run_ensemble_cv
+
+    members = []
+    for m in args.members:
+        recipe_name, sep, reps = m.partition(":")
+        if not sep or not recipe_name or not reps:
+            raise _Usage(f"member {m!r}: expected RECIPE:REPRESENTATIONS, e.g. default:rgb,hsv")
+        members.append((recipe_name, reps))
+    doc = run_ensemble_cv(
+        args.data,
+        members,
+        args.folds_file,
+        args.out,
+        args.work,
+        name=args.name,
+        log=_logger(args.log, echo=True),
+    )
+    _print_cv(doc, doc["combo"])
+    return 0
+
+
 def _cmd_baseline(args: argparse.Namespace) -> int:
     from glaredet.experiments import BASELINES, run_baseline
 
@@ -511,6 +533,23 @@ def build_parser() -> argparse.ArgumentParser:
     ab.add_argument("--only", default=None, help="only these combos, ';'-separated")
     ab.set_defaults(func=_cmd_ablation)
 
+    en = sub.add_parser(
+        "cv-ensemble", help="score an ensemble of cross-validated models (no training)"
+    )
+    en.add_argument("--data", required=True, help="dataset folder")
+    en.add_argument(
+        "--members",
+        nargs="+",
+        required=True,
+        help="RECIPE:REPRESENTATIONS of each member, e.g. default:rgb,photometric default:rgb,hsv",
+    )
+    en.add_argument("--folds-file", default="results/folds.json")
+    en.add_argument("--out", default="results/cv_ensemble", help="results folder")
+    en.add_argument("--work", default="runs/cv", help="where `glaredet cv` left the fold models")
+    en.add_argument("--name", default=None, help="result name (default: from the members)")
+    en.add_argument("--log", default=None, help="append progress lines to this file")
+    en.set_defaults(func=_cmd_cv_ensemble)
+
     bl = sub.add_parser("baseline", help="learning-free baselines under the CV protocol")
     bl.add_argument("--data", required=True)
     bl.add_argument("--names", default=None, help="baseline-photometric-otsu,baseline-v240")
@@ -529,6 +568,7 @@ def build_parser() -> argparse.ArgumentParser:
             "results/cv_fast_hn",
             "results/cv_default_hn",
             "results/cv_ablation",
+            "results/cv_ensemble",
             "results/cv",
         ],
     )

@@ -48,6 +48,7 @@ __all__ = [
     "recipe_doc",
     "run_baseline",
     "run_cv",
+    "run_ensemble_cv",
 ]
 
 ALL_COMBOS: tuple[tuple[str, ...], ...] = tuple(
@@ -198,6 +199,55 @@ def run_cv(
         "decisions": DECISIONS,
     }
     return _assemble_cv(out, combo, parts, items, meta)
+
+
+def run_ensemble_cv(
+    data_dir: str | os.PathLike[str],
+    members: Sequence[tuple[str, Sequence[str] | str]],
+    folds_path: str | os.PathLike[str] = "results/folds.json",
+    out_dir: str | os.PathLike[str] = "results/cv_ensemble",
+    work_dir: str | os.PathLike[str] = "runs/cv",
+    name: str | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Score an ensemble of cross-validated models without training: each ``(recipe,
+    representations)`` member's fold models (``work_dir/<recipe>/<combo>/fold_<k>``, left
+    by :func:`run_cv` with the same ``work_dir``) predict their fold's test images, the
+    probabilities are averaged (:func:`glaredet.selection.average`) and scored like
+    :func:`run_cv`'s (nested choice of the checks). Writes ``out_dir/<name>.json``."""
+    say = log or (lambda s: None)
+    folds = load_folds(folds_path)
+    samples = {s.id: s for s in find_samples(data_dir) if s.complete}
+    found: list[tuple[str, str, dict[str, Any], list[Path]]] = []  # recipe, combo, model, dirs
+    for recipe_name, representations in members:
+        model, _ = recipe(recipe_name, representations)
+        combo = combo_name(model.representations)
+        dirs = [Path(work_dir) / recipe_name / combo / f"fold_{k}" for k in range(len(folds))]
+        absent = [str(d) for d in dirs if not d.is_dir()]
+        if absent:
+            raise GlareDetError(
+                f"no fold model at {absent[0]}: run `glaredet cv --recipe {recipe_name} "
+                f"--representations {','.join(model.representations)} --work {work_dir}` first"
+            )
+        found.append((recipe_name, combo, model.to_dict(), dirs))
+    name = name or "ensemble-" + "-".join(f"{r}.{c}" for r, c, _, _ in found)
+    outs = []
+    for r, c, _, dirs in found:
+        say(f"{name}: predicting out of fold with {r} {c}")
+        outs.append(selection.collect(samples, folds, dirs, progress=progress))
+    items = selection.average(outs)
+    say(f"{name}: scoring out of fold and choosing the decision's gate")
+    meta = {
+        "recipe_name": "+".join(sorted({r for r, _, _, _ in found})),
+        "members": [{"recipe": r, "combo": c, "model": m} for r, c, m, _ in found],
+        "protocol": PROTOCOL,
+        "decisions": {
+            **DECISIONS,
+            "ensemble": "the mean of the members' probabilities; p_min the mean of theirs",
+        },
+    }
+    return _assemble_cv(Path(out_dir), name, [], items, meta)
 
 
 def recipe_doc(recipe_name: str, representations: Sequence[str] | str) -> dict[str, Any]:

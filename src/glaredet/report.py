@@ -73,8 +73,8 @@ def load_results(results_dir: str | os.PathLike[str]) -> dict[str, dict[str, Any
 
 
 def _order(combo: str) -> tuple[int, int, str]:
-    if combo.startswith("baseline"):
-        return (9, 0, combo)
+    if combo.startswith(("baseline", "ensemble")):
+        return (9 if combo.startswith("baseline") else 8, 0, combo)
     parts = combo.split("+")
     return (len(parts), sum(reps.NAMES.index(p) for p in parts), combo)
 

@@ -40,6 +40,7 @@ __all__ = [
     "RULES",
     "Gate",
     "OutOfFold",
+    "average",
     "choose_gate",
     "collect",
     "evaluate",
@@ -110,6 +111,40 @@ def collect(
             for c, s, p in zip(crops, smalls[1:], probs[1:], strict=True):
                 item.crops.append((p, s, (c.shape[1], c.shape[0])))
             out.append(item)
+    return out
+
+
+def average(members: Sequence[Sequence[OutOfFold]]) -> list[OutOfFold]:
+    """The out-of-fold predictions of an ensemble: for each image, the mean of the members'
+    probabilities (image and crops) and of their ``p_min``; the rest of the decision is the
+    first member's. Members must hold the same images in the same order, predicted at the
+    same network scale (the same ``input_size``)."""
+    if not members:
+        raise ValueError("an ensemble needs at least one member")
+    out = []
+    for its in zip(*members, strict=True):
+        first = its[0]
+        for it in its[1:]:
+            if (it.id, it.fold, len(it.crops)) != (first.id, first.fold, len(first.crops)):
+                raise ValueError(f"ensemble members disagree on image {first.id} or its fold")
+            if it.prob.shape != first.prob.shape:
+                raise ValueError(
+                    f"ensemble members predict {first.id} at {first.prob.shape} and "
+                    f"{it.prob.shape}: members need the same input_size"
+                )
+        crops = [
+            (np.mean([it.crops[j][0] for it in its], axis=0).astype(np.float32), c[1], c[2])
+            for j, c in enumerate(first.crops)
+        ]
+        p_min = round(float(np.mean([it.base.p_min for it in its])), 2)
+        out.append(
+            replace(
+                first,
+                prob=np.mean([it.prob for it in its], axis=0).astype(np.float32),
+                crops=crops,
+                base=replace(first.base, p_min=p_min),
+            )
+        )
     return out
 
 
