@@ -207,6 +207,20 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_ensemble(args: argparse.Namespace) -> int:
+    from glaredet.ensemble import build_ensemble
+
+    out = Path(args.out)
+    _refuse_existing([out / "config.json", out / "model.safetensors"], args.force)
+    path = build_ensemble(args.models, out)
+    print(
+        f"ensemble of {len(args.models)} models written to {path}/; set its checks with "
+        f"glaredet set-decision {path} --from-cv results/cv_ensemble/<name>.json, then "
+        f"glaredet export {path} --force"
+    )
+    return 0
+
+
 def _cmd_set_decision(args: argparse.Namespace) -> int:
     from glaredet.modelio import read_model_files, set_decision
     from glaredet.selection import with_gate
@@ -493,6 +507,14 @@ def build_parser() -> argparse.ArgumentParser:
     sd.add_argument("--from-cv", required=True, help="an assembled results/<dir>/<combo>.json")
     sd.set_defaults(func=_cmd_set_decision)
 
+    en = sub.add_parser("ensemble", help="join trained models into one, probabilities averaged")
+    en.add_argument(
+        "models", nargs="+", help="model directories (same input_size, window and depth)"
+    )
+    en.add_argument("--out", required=True, help="model directory to write")
+    en.add_argument("--force", action="store_true", help="replace an existing model")
+    en.set_defaults(func=_cmd_ensemble)
+
     tr = sub.add_parser("train", help="train a model on the dataset")
     tr.add_argument("--data", required=True, help="dataset folder")
     tr.add_argument(
@@ -533,22 +555,22 @@ def build_parser() -> argparse.ArgumentParser:
     ab.add_argument("--only", default=None, help="only these combos, ';'-separated")
     ab.set_defaults(func=_cmd_ablation)
 
-    en = sub.add_parser(
+    ce = sub.add_parser(
         "cv-ensemble", help="score an ensemble of cross-validated models (no training)"
     )
-    en.add_argument("--data", required=True, help="dataset folder")
-    en.add_argument(
+    ce.add_argument("--data", required=True, help="dataset folder")
+    ce.add_argument(
         "--members",
         nargs="+",
         required=True,
         help="RECIPE:REPRESENTATIONS of each member, e.g. default:rgb,photometric default:rgb,hsv",
     )
-    en.add_argument("--folds-file", default="results/folds.json")
-    en.add_argument("--out", default="results/cv_ensemble", help="results folder")
-    en.add_argument("--work", default="runs/cv", help="where `glaredet cv` left the fold models")
-    en.add_argument("--name", default=None, help="result name (default: from the members)")
-    en.add_argument("--log", default=None, help="append progress lines to this file")
-    en.set_defaults(func=_cmd_cv_ensemble)
+    ce.add_argument("--folds-file", default="results/folds.json")
+    ce.add_argument("--out", default="results/cv_ensemble", help="results folder")
+    ce.add_argument("--work", default="runs/cv", help="where `glaredet cv` left the fold models")
+    ce.add_argument("--name", default=None, help="result name (default: from the members)")
+    ce.add_argument("--log", default=None, help="append progress lines to this file")
+    ce.set_defaults(func=_cmd_cv_ensemble)
 
     bl = sub.add_parser("baseline", help="learning-free baselines under the CV protocol")
     bl.add_argument("--data", required=True)

@@ -14,13 +14,15 @@ A model is its :class:`ModelConfig` (JSON) plus its weights (safetensors); see
 
 from __future__ import annotations
 
+from typing import cast
+
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from glaredet.modelconfig import ModelConfig
 
-__all__ = ["ModelConfig", "MultiBranchUNet", "build_model"]
+__all__ = ["EnsembleNet", "ModelConfig", "MultiBranchUNet", "build_model"]
 
 
 def _conv(cin: int, cout: int, separable: bool) -> nn.Module:
@@ -115,6 +117,50 @@ class MultiBranchUNet(nn.Module):
         return self.head(y)
 
 
-def build_model(config: ModelConfig) -> MultiBranchUNet:
-    """A freshly initialised network for ``config``."""
-    return MultiBranchUNet(config)
+class EnsembleNet(nn.Module):
+    """``(N, sum(C_i), H, W) float32 -> (N, 1, H, W)`` logits of the **mean probability**
+    of the member networks of ``config.members`` (:class:`MultiBranchUNet` each).
+
+    The input is the union of the members' representations stacked in canonical order;
+    each member reads its own channels. The output is ``logit(mean_i sigmoid(member_i))``
+    (probabilities clipped to [1e-6, 1 - 1e-6] first), so ``sigmoid`` of it is the members'
+    mean probability, like any network's output here.
+    """
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        if not config.members:
+            raise ValueError("EnsembleNet needs a config with members (ModelConfig.ensemble)")
+        self.config = config
+        self.members = nn.ModuleList([MultiBranchUNet(m) for m in config.members])
+        start, at = 0, {}
+        for name, c in zip(config.representations, config.in_channels, strict=True):
+            at[name] = list(range(start, start + c))
+            start += c
+        for i, m in enumerate(config.members):
+            idx = torch.tensor([j for n in m.representations for j in at[n]], dtype=torch.long)
+            self.register_buffer(f"channels_{i}", idx, persistent=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h, w = x.shape[-2:]
+        m = 2**self.config.depth
+        ph, pw = (-h) % m, (-w) % m
+        if ph or pw:
+            mode = "reflect" if h > ph and w > pw else "replicate"
+            x = F.pad(x, (0, pw, 0, ph), mode=mode)
+        return self.core(x)[..., :h, :w]
+
+    def core(self, x: torch.Tensor) -> torch.Tensor:
+        """The ensemble without padding: H and W must be multiples of ``2 ** depth``."""
+        probs = []
+        for i, net in enumerate(self.members):
+            part = torch.index_select(x, 1, getattr(self, f"channels_{i}"))
+            probs.append(torch.sigmoid(cast(MultiBranchUNet, net).core(part)))
+        p = torch.stack(probs).mean(0).clamp(1e-6, 1 - 1e-6)
+        return torch.log(p) - torch.log1p(-p)
+
+
+def build_model(config: ModelConfig) -> MultiBranchUNet | EnsembleNet:
+    """A freshly initialised network for ``config`` (an :class:`EnsembleNet` if it has
+    members)."""
+    return EnsembleNet(config) if config.members else MultiBranchUNet(config)

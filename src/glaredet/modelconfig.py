@@ -6,6 +6,7 @@ config without importing torch.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -26,6 +27,12 @@ class ModelConfig:
         input_size: long side, in pixels, the image is resized to before the network.
         window: contrast window of the representations.
         separable: depthwise-separable 3x3 convolutions (cheaper) instead of full ones.
+        members: empty for one network; for an ensemble (:meth:`ensemble`) the member
+            networks' configs, whose probabilities are averaged. The ensemble's
+            representations are then the union of theirs, ``input_size``, ``window`` and
+            ``depth`` theirs (which they must share, so that every member sees the input
+            resized and padded as it would alone); ``width`` and ``separable`` are the
+            first member's and unused.
     """
 
     representations: tuple[str, ...] = ("rgb", "photometric")
@@ -34,15 +41,41 @@ class ModelConfig:
     input_size: int = 320
     window: int = reps.DEFAULT_WINDOW
     separable: bool = False
+    members: tuple[ModelConfig, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "representations", reps.canonical(self.representations))
+        if self.members:
+            self._check_members()
         if self.width < 1:
             raise ValueError(f"width must be >= 1, got {self.width}")
         if not 1 <= self.depth <= 6:
             raise ValueError(f"depth must be in 1..6, got {self.depth}")
         if self.input_size < 2**self.depth:
             raise ValueError(f"input_size must be >= {2**self.depth}, got {self.input_size}")
+
+    def _check_members(self) -> None:
+        ms = tuple(
+            m if isinstance(m, ModelConfig) else ModelConfig.from_dict(m) for m in self.members
+        )
+        object.__setattr__(self, "members", ms)
+        for f, v in _ensemble_fields(ms).items():
+            if getattr(self, f) != v:
+                raise ValueError(
+                    f"an ensemble's {f} must be {v!r} (from its members), got {getattr(self, f)!r}"
+                )
+
+    @classmethod
+    def ensemble(cls, members: Sequence[ModelConfig]) -> ModelConfig:
+        """The config of the ensemble of ``members`` (at least one, sharing ``input_size``,
+        ``window`` and ``depth``; see the class docstring)."""
+        first = members[0] if members else None
+        return cls(
+            **_ensemble_fields(members),
+            width=first.width if first else 1,
+            separable=first.separable if first else False,
+            members=tuple(members),
+        )
 
     @property
     def in_channels(self) -> tuple[int, ...]:
@@ -51,6 +84,10 @@ class ModelConfig:
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["representations"] = list(self.representations)
+        if self.members:
+            d["members"] = [m.to_dict() for m in self.members]
+        else:
+            del d["members"]  # one network: the config as before ensembles existed
         return d
 
     @classmethod
@@ -62,4 +99,29 @@ class ModelConfig:
         kw = dict(d)
         if "representations" in kw:
             kw["representations"] = tuple(kw["representations"])
+        if "members" in kw:
+            if not isinstance(kw["members"], list):
+                raise ValueError("an ensemble's members must be a list of model configs")
+            kw["members"] = tuple(cls.from_dict(m) for m in kw["members"])
         return cls(**kw)
+
+
+def _ensemble_fields(members: Sequence[ModelConfig]) -> dict[str, Any]:
+    """What an ensemble's config takes from its members (checked: not empty, no nested
+    ensembles, one ``input_size``, ``window`` and ``depth``)."""
+    if not members:
+        raise ValueError("an ensemble needs at least one member")
+    if any(m.members for m in members):
+        raise ValueError("an ensemble member cannot itself be an ensemble")
+    shared = sorted({(m.input_size, m.window, m.depth) for m in members})
+    if len(shared) != 1:
+        raise ValueError(
+            "ensemble members must share input_size, window and depth, got "
+            f"(input_size, window, depth) {shared}"
+        )
+    return {
+        "representations": reps.canonical([n for m in members for n in m.representations]),
+        "input_size": shared[0][0],
+        "window": shared[0][1],
+        "depth": shared[0][2],
+    }
