@@ -1,11 +1,12 @@
 """Frames per second of glaredet, side by side in one run: ``make bench``.
 
 For 640x480 and 1280x720 frames: median end-to-end latency of ``GlareDetector.detect``
-(representations + network + decision; the frame is already decoded) for the shipped
-``default`` and ``fast`` models on both backends, for a paper-sized U-Net (width 64, one RGB
-branch, 31 M parameters, random weights, default's input size) on both backends, and for
-the learning-free V >= 240 threshold. Also each shipped model's latency split into stages,
-and the peak memory (max RSS of a fresh process) of detecting a 5184x3456 image.
+(representations + network + decision; the frame is already decoded) for each shipped
+model (``glaredet.detector.PRETRAINED``) on both backends, for a paper-sized U-Net (width
+64, one RGB branch, 31 M parameters, random weights, default's input size) on both
+backends, and for the learning-free V >= 240 threshold. Also each shipped model's latency
+split into stages, and the peak memory (max RSS of a fresh process) of detecting a
+5184x3456 image.
 
 Writes ``results/bench.json`` and ``results/bench.md``, the Markdown table the README shows.
 """
@@ -30,6 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from glaredet import GlareDetector  # noqa: E402
 from glaredet.decision import decide  # noqa: E402
+from glaredet.detector import PRETRAINED  # noqa: E402
 from glaredet.io import atomic_open, write_json  # noqa: E402
 from glaredet.preprocess import network_input, resize_long_side  # noqa: E402
 from glaredet.representations import value_channel  # noqa: E402
@@ -141,8 +143,8 @@ def main(repeats: int, threads: int, rounds: int = 40) -> dict[str, Any]:
         paper_dir = paper_sized_model(Path(tmp), GlareDetector.from_pretrained().config.input_size)
         dets: dict[tuple[str, str], Any] = {}
         for backend in BACKENDS:
-            dets[("default", backend)] = GlareDetector.from_pretrained("default", backend, threads)
-            dets[("fast", backend)] = GlareDetector.from_pretrained("fast", backend, threads)
+            for m in PRETRAINED:
+                dets[(m, backend)] = GlareDetector.from_pretrained(m, backend, threads)
             dets[("paper-sized U-Net", backend)] = GlareDetector.load(paper_dir, backend, threads)
         for r in range(rounds):
             for (name, backend), det in dets.items():
@@ -157,8 +159,7 @@ def main(repeats: int, threads: int, rounds: int = 40) -> dict[str, Any]:
                 times.setdefault(("V >= 240 threshold", "numpy", size), []).extend(ts)
             print(f"  round {r + 1}/{rounds} done", flush=True)
         split = {
-            m: stages(dets[(m, "onnxruntime")], frames["640x480"], repeats)
-            for m in ("default", "fast")
+            m: stages(dets[(m, "onnxruntime")], frames["640x480"], repeats) for m in PRETRAINED
         }
     rows: list[dict[str, Any]] = []
     for (name, backend, size), ts in times.items():
@@ -179,18 +180,18 @@ def main(repeats: int, threads: int, rounds: int = 40) -> dict[str, Any]:
 
     ratios = {
         f"{m} / paper-sized U-Net, {b}, {s}": fps(m, b, s) / fps("paper-sized U-Net", b, s)
-        for m in ("default", "fast")
+        for m in PRETRAINED
         for b in BACKENDS
         for s in frames
     }
     ratios.update(
         {
             f"onnxruntime / torch, {m}, {s}": fps(m, "onnxruntime", s) / fps(m, "torch", s)
-            for m in ("default", "fast")
+            for m in PRETRAINED
             for s in frames
         }
     )
-    memory = {f"{n}, onnxruntime": peak_memory(n, "onnxruntime") for n in ("default", "fast")}
+    memory = {f"{n}, onnxruntime": peak_memory(n, "onnxruntime") for n in PRETRAINED}
     return {
         "cpu": cpu_model(),
         "cores": os.cpu_count(),

@@ -13,6 +13,7 @@ import torch
 from glaredet import GlareDetector
 from glaredet import backends as bk
 from glaredet.decision import DecisionConfig
+from glaredet.detector import PRETRAINED
 from glaredet.errors import ModelFileError, UnknownNameError
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import save_model
@@ -146,7 +147,7 @@ def test_pad_to_multiple_follows_the_network_rule():
     assert tiny.shape == (2, 4, 4) and np.all(tiny[0] == x[0, 0, 0])
 
 
-@pytest.mark.parametrize("name", ["default", "fast"])
+@pytest.mark.parametrize("name", PRETRAINED)
 def test_shipped_models_run_without_torch(name):
     """The shipped ONNX files detect with torch made unimportable (inference-only install)."""
     code = (
@@ -162,7 +163,7 @@ def test_shipped_models_run_without_torch(name):
     assert out.stdout.split() == ["onnxruntime", "True", "(480,", "640)"]
 
 
-@pytest.mark.parametrize("name", ["default", "fast"])
+@pytest.mark.parametrize("name", PRETRAINED)
 def test_shipped_onnx_is_current(name):
     from glaredet.detector import pretrained_dir
 

@@ -162,3 +162,28 @@ def test_a_12bit_mono_camera_file_is_read_and_its_glare_found(shipped, tmp_path)
     Image.fromarray(mono12.astype(np.uint16)).save(tmp_path / "mono12.png")
     r = shipped.detect(read_image(tmp_path / "mono12.png"))
     assert r.has_glare and r.mask[truth].mean() > 0.5
+
+
+def test_accurate_is_the_cross_validated_ensemble():
+    """The shipped ``accurate`` model is the ensemble scored in results/cv_ensemble: the
+    same three recipe-``default`` members (the shipped default first) and the checks that
+    cross-validation chose for it."""
+    cfg = json.loads((pretrained_dir("accurate") / "config.json").read_text())
+    members = [m["representations"] for m in cfg["model"]["members"]]
+    assert members == [
+        ["rgb", "photometric"],
+        ["rgb", "hsv"],
+        ["rgb", "hsv", "contrast", "photometric"],
+    ]
+    assert (
+        cfg["model"]["members"][0]
+        == json.loads((pretrained_dir("default") / "config.json").read_text())["model"]
+    )
+    assert all(m["recipe_name"] == "default" for m in cfg["training"]["ensemble_of"])
+    name = "ensemble-" + "-".join("default." + "+".join(m) for m in members)
+    cv = json.loads(
+        (Path(__file__).parents[1] / "results" / "cv_ensemble" / f"{name}.json").read_text()
+    )
+    gate = dict(zip(cv["gate"]["fields"], cv["gate"]["chosen_on_all_folds"], strict=True))
+    assert {k: cfg["decision"][k] for k in gate} == gate
+    assert len(cfg["training"]["val_ids"]) == 20  # every member held out the same images

@@ -2,26 +2,24 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 
 from glaredet import GlareDetector
-from glaredet.detector import pretrained_dir
 from glaredet.glarefree import false_alarm_rate, glare_free_crops, held_out_crops
 from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene
 
 # Synthetic bright scenes (overcast, clouds, a white car and wall, snow): the 5% target.
 MAX_FALSE_ALARMS = 0.05
 # Real glare-free crops cut from glare photos: the 8-fold CV measured 4.0% for the default
-# recipe and 4.6% for the fast one (173 crops, results/cv_default, results/cv_fast); the
-# shipped weights flag 0 of the 17 crops of their held-out images. This bound guards against
+# recipe, 4.6% for the fast one and 5.8% for the accurate ensemble (173 crops,
+# results/cv_default, results/cv_fast, results/cv_ensemble); the shipped weights flag 0 of
+# the 17 crops of their held-out images. This bound guards against
 # regressions (see the README's results).
 MAX_FALSE_ALARMS_REAL_CROPS = 0.10
 
 
-@pytest.fixture(scope="module", params=["default", "fast"])
+@pytest.fixture(scope="module", params=["default", "fast", "accurate"])
 def detector(request):
     return GlareDetector.from_pretrained(request.param)
 
@@ -69,8 +67,7 @@ def test_overexposed_glare_free_scenes(detector):
 
 def test_real_glare_free_crops_of_held_out_images(detector, dataset_dir):
     """Crops with no glare (and a margin) from the images the shipped model held out."""
-    cfg = pretrained_dir(detector.info["recipe_name"]) / "config.json"
-    val_ids = set(json.loads(cfg.read_text())["training"]["val_ids"])
+    val_ids = set(detector.info["val_ids"])  # the training record of its config.json
     assert val_ids, "the shipped model records its held-out validation images"
     crops = held_out_crops(dataset_dir, val_ids)
     assert len(crops) >= 10

@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 __all__ = ["PRETRAINED", "GlareDetector", "pretrained_dir"]
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
-PRETRAINED = ("default", "fast")
+PRETRAINED = ("default", "fast", "accurate")
 
 
 def pretrained_dir(name: str = "default") -> Path:
@@ -128,7 +128,9 @@ class GlareDetector:
     def from_pretrained(
         cls, name: str = "default", backend: str = "auto", threads: int | None = None
     ) -> GlareDetector:
-        """Load a model shipped with the package: ``"default"`` or ``"fast"``."""
+        """Load a model shipped with the package: ``"default"``, ``"fast"`` or ``"accurate"``
+        (the three `default`-recipe networks of RGB + G, RGB + HSV and all four
+        representations, averaged: more accurate, slower)."""
         return cls.load(pretrained_dir(name), backend=backend, threads=threads)
 
     @property
