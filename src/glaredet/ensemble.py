@@ -33,10 +33,10 @@ def build_ensemble(
     """Write the ensemble of the models in ``model_dirs`` to ``out_dir``.
 
     The members must share ``input_size``, ``window`` and ``depth`` and not be ensembles
-    themselves (ValueError otherwise). The decision is the first member's with ``p_min`` the mean of
-    the members' (as ``glaredet cv-ensemble`` scores it); ``glaredet set-decision`` can then
-    set the checks chosen for the ensemble. ``val_ids`` are the images that every member
-    held out of its training.
+    themselves (ValueError otherwise). The decision is the first member's with ``p_min``
+    the mean of the members' (as ``glaredet cv-ensemble`` scores it); ``glaredet
+    set-decision`` can then set the checks chosen for the ensemble. ``val_ids`` are the
+    images that every member held out of its training.
     """
     if not model_dirs:
         raise ValueError("an ensemble needs at least one model directory")

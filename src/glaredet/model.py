@@ -14,6 +14,7 @@ A model is its :class:`ModelConfig` (JSON) plus its weights (safetensors); see
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import cast
 
 import torch
@@ -71,6 +72,17 @@ class Encoder(nn.Module):
         return feats
 
 
+def _padded(core: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, m: int) -> torch.Tensor:
+    """``core`` on ``x`` padded at the bottom and right to multiples of ``m`` (reflect, or
+    replicate when a side is not longer than its padding), cropped back to ``x``'s size."""
+    h, w = x.shape[-2:]
+    ph, pw = (-h) % m, (-w) % m
+    if ph or pw:
+        mode = "reflect" if h > ph and w > pw else "replicate"
+        x = F.pad(x, (0, pw, 0, ph), mode=mode)
+    return core(x)[..., :h, :w]
+
+
 class MultiBranchUNet(nn.Module):
     """``(N, sum(C_i), H, W) float32 -> (N, 1, H, W)`` glare logits, any H, W >= 1.
 
@@ -97,13 +109,7 @@ class MultiBranchUNet(nn.Module):
         self.head = nn.Conv2d(cur, 1, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        h, w = x.shape[-2:]
-        m = 2**self.config.depth
-        ph, pw = (-h) % m, (-w) % m
-        if ph or pw:
-            mode = "reflect" if h > ph and w > pw else "replicate"
-            x = F.pad(x, (0, pw, 0, ph), mode=mode)
-        return self.core(x)[..., :h, :w]
+        return _padded(self.core, x, 2**self.config.depth)
 
     def core(self, x: torch.Tensor) -> torch.Tensor:
         """The network without padding: H and W must be multiples of ``2 ** depth``."""
@@ -142,13 +148,7 @@ class EnsembleNet(nn.Module):
             self.register_buffer(f"channels_{i}", idx, persistent=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        h, w = x.shape[-2:]
-        m = 2**self.config.depth
-        ph, pw = (-h) % m, (-w) % m
-        if ph or pw:
-            mode = "reflect" if h > ph and w > pw else "replicate"
-            x = F.pad(x, (0, pw, 0, ph), mode=mode)
-        return self.core(x)[..., :h, :w]
+        return _padded(self.core, x, 2**self.config.depth)
 
     def core(self, x: torch.Tensor) -> torch.Tensor:
         """The ensemble without padding: H and W must be multiples of ``2 ** depth``."""
