@@ -200,6 +200,15 @@ def test_set_decision_from_cv(tmp_path):
     cv.write_text(_json.dumps({"gate": {"chosen_on_all_folds": gate}}))
     assert main(["set-decision", str(d), "--from-cv", str(cv)]) == 0
     assert read_model_files(d).decision.max_surround == 240
+    budget = [0.01, 0.005, "max", 250, 250]
+    cv.write_text(
+        _json.dumps(
+            {"gate": {"chosen_on_all_folds": gate, "budget_5pct_chosen_on_all_folds": budget}}
+        )
+    )
+    assert main(["set-decision", str(d), "--from-cv", str(cv), "--rule", "budget"]) == 0
+    got = read_model_files(d).decision
+    assert (got.min_area, got.saturation_channel, got.max_surround) == (0.01, "max", 250)
     cv.write_text("{}")
     assert main(["set-decision", str(d), "--from-cv", str(cv)]) == 2
 

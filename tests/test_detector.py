@@ -167,7 +167,7 @@ def test_a_12bit_mono_camera_file_is_read_and_its_glare_found(shipped, tmp_path)
 def test_accurate_is_the_cross_validated_ensemble():
     """The shipped ``accurate`` model is the ensemble scored in results/cv_ensemble: the
     same three recipe-``default`` members (the shipped default first) and the checks that
-    cross-validation chose for it."""
+    cross-validation chose for it within the 5% false-alarm budget."""
     cfg = json.loads((pretrained_dir("accurate") / "config.json").read_text())
     members = [m["representations"] for m in cfg["model"]["members"]]
     assert members == [
@@ -184,6 +184,8 @@ def test_accurate_is_the_cross_validated_ensemble():
     cv = json.loads(
         (Path(__file__).parents[1] / "results" / "cv_ensemble" / f"{name}.json").read_text()
     )
-    gate = dict(zip(cv["gate"]["fields"], cv["gate"]["chosen_on_all_folds"], strict=True))
+    # the checks of the 5% budget rule (set-decision --rule budget)
+    chosen = cv["gate"]["budget_5pct_chosen_on_all_folds"]
+    gate = dict(zip(cv["gate"]["fields"], chosen, strict=True))
     assert {k: cfg["decision"][k] for k in gate} == gate
     assert len(cfg["training"]["val_ids"]) == 20  # every member held out the same images

@@ -226,8 +226,9 @@ def _cmd_set_decision(args: argparse.Namespace) -> int:
     from glaredet.selection import with_gate
 
     doc = json.loads(Path(args.from_cv).read_text(encoding="utf-8"))
+    key = "chosen_on_all_folds" if args.rule == "default" else "budget_5pct_chosen_on_all_folds"
     try:
-        gate = tuple(doc["gate"]["chosen_on_all_folds"])
+        gate = tuple(doc["gate"][key])
     except (KeyError, TypeError) as exc:
         raise _Usage(f"{args.from_cv}: not an assembled cross-validation result") from exc
     files = read_model_files(args.model)
@@ -505,6 +506,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sd.add_argument("model", help="model directory")
     sd.add_argument("--from-cv", required=True, help="an assembled results/<dir>/<combo>.json")
+    sd.add_argument(
+        "--rule",
+        choices=("default", "budget"),
+        default="default",
+        help="the checks the CV chose for the best F1 minus false alarms (default) or for the "
+        "best F1 within 5%% false alarms (budget)",
+    )
     sd.set_defaults(func=_cmd_set_decision)
 
     en = sub.add_parser("ensemble", help="join trained models into one, probabilities averaged")
