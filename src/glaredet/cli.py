@@ -209,9 +209,10 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 def _cmd_ensemble(args: argparse.Namespace) -> int:
     from glaredet.ensemble import build_ensemble
+    from glaredet.modelio import CONFIG_NAME, WEIGHTS_NAME
 
     out = Path(args.out)
-    _refuse_existing([out / "config.json", out / "model.safetensors"], args.force)
+    _refuse_existing([out / CONFIG_NAME, out / WEIGHTS_NAME], args.force)
     path = build_ensemble(args.models, out)
     print(
         f"ensemble of {len(args.models)} models written to {path}/; set its checks with "

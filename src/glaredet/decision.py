@@ -24,7 +24,8 @@ guessed from the frame: a flat white cloud or car looks just like a clipped plat
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import cv2
@@ -35,6 +36,7 @@ __all__ = [
     "GlareResult",
     "Region",
     "decide",
+    "ensemble_decision",
     "feature_mask",
     "otsu_threshold",
     "regions",
@@ -244,6 +246,16 @@ class GlareResult:
             "threshold": round(float(self.threshold), 6),
             "regions": [r.to_dict() for r in self.regions],
         }
+
+
+def ensemble_decision(decisions: Sequence[DecisionConfig]) -> DecisionConfig:
+    """The decision of an ensemble of models: the first member's, with ``p_min`` the mean
+    of the members' (rounded to 0.01, the step the floor is tuned on). Used both when an
+    ensemble is scored out of fold and when it is built, so the two agree."""
+    if not decisions:
+        raise ValueError("an ensemble needs at least one member")
+    p_min = round(float(np.mean([d.p_min for d in decisions])), 2)
+    return replace(decisions[0], p_min=p_min)
 
 
 def threshold_for(prob: np.ndarray, config: DecisionConfig) -> tuple[float, float]:

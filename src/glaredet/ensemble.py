@@ -12,12 +12,10 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from glaredet.decision import ensemble_decision
 from glaredet.modelconfig import ModelConfig
 from glaredet.modelio import load_network, read_model_files, save_model
 
@@ -33,9 +31,10 @@ def build_ensemble(
     """Write the ensemble of the models in ``model_dirs`` to ``out_dir``.
 
     The members must share ``input_size``, ``window`` and ``depth`` and not be ensembles
-    themselves (ValueError otherwise). The decision is the first member's with ``p_min``
-    the mean of the members' (as ``glaredet cv-ensemble`` scores it); ``glaredet
-    set-decision`` can then set the checks chosen for the ensemble. ``val_ids`` are the
+    themselves (ValueError otherwise). The decision is
+    :func:`glaredet.decision.ensemble_decision` of the members' (as ``glaredet
+    cv-ensemble`` scores it); ``glaredet set-decision`` can then set the checks chosen for
+    the ensemble. ``val_ids`` are the
     images that every member held out of its training.
     """
     if not model_dirs:
@@ -47,8 +46,7 @@ def build_ensemble(
     net = EnsembleNet(config)
     for member, f in zip(net.members, files, strict=True):
         member.load_state_dict(load_network(f).state_dict(), strict=True)
-    p_min = round(float(np.mean([f.decision.p_min for f in files])), 2)
-    decision = replace(files[0].decision, p_min=p_min)
+    decision = ensemble_decision([f.decision for f in files])
     held_out = set.intersection(*(set(f.training.get("val_ids", [])) for f in files))
     training: dict[str, Any] = {
         "ensemble_of": [

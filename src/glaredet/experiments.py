@@ -45,6 +45,7 @@ __all__ = [
     "BASELINES",
     "check_same_recipe",
     "combo_name",
+    "fold_dir",
     "recipe_doc",
     "run_baseline",
     "run_cv",
@@ -78,6 +79,12 @@ def _image_record(
         else:
             rec[rule] = entry
     return rec
+
+
+def fold_dir(work_dir: str | os.PathLike[str], recipe_name: str, combo: str, k: int) -> Path:
+    """Where :func:`run_cv` keeps fold ``k``'s model of ``combo`` under ``recipe_name`` (and
+    where :func:`run_ensemble_cv` reads it)."""
+    return Path(work_dir) / recipe_name / combo / f"fold_{k}"
 
 
 def _fold_summaries(parts: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -161,7 +168,7 @@ def run_cv(
             [by_id[i] for i in train_ids],
             model,
             tcfg,
-            Path(work_dir) / recipe_name / combo / f"fold_{k}",
+            fold_dir(work_dir, recipe_name, combo, k),
             resume=True,
             progress=progress,
             log=say,
@@ -188,7 +195,7 @@ def run_cv(
     if len(done) < len(folds):
         return None
     parts = [json.loads(p.read_text()) for p in done]
-    fold_dirs = [Path(work_dir) / recipe_name / combo / f"fold_{k}" for k in range(len(folds))]
+    fold_dirs = [fold_dir(work_dir, recipe_name, combo, k) for k in range(len(folds))]
     say(f"{combo}: all folds trained; scoring out of fold and choosing the decision's gate")
     items = selection.collect(samples, folds, fold_dirs, progress=progress)
     meta = {
@@ -223,7 +230,7 @@ def run_ensemble_cv(
     for recipe_name, representations in members:
         model, _ = recipe(recipe_name, representations)
         combo = combo_name(model.representations)
-        dirs = [Path(work_dir) / recipe_name / combo / f"fold_{k}" for k in range(len(folds))]
+        dirs = [fold_dir(work_dir, recipe_name, combo, k) for k in range(len(folds))]
         absent = [str(d) for d in dirs if not d.is_dir()]
         if absent:
             raise GlareDetError(

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from glaredet.dataset import Sample, load_sample
-from glaredet.decision import DecisionConfig, decide
+from glaredet.decision import DecisionConfig, decide, ensemble_decision
 from glaredet.glarefree import glare_free_crops
 from glaredet.metrics import counts, scores
 from glaredet.modelio import load_network, read_model_files
@@ -136,13 +136,12 @@ def average(members: Sequence[Sequence[OutOfFold]]) -> list[OutOfFold]:
             (np.mean([it.crops[j][0] for it in its], axis=0).astype(np.float32), c[1], c[2])
             for j, c in enumerate(first.crops)
         ]
-        p_min = round(float(np.mean([it.base.p_min for it in its])), 2)
         out.append(
             replace(
                 first,
                 prob=np.mean([it.prob for it in its], axis=0).astype(np.float32),
                 crops=crops,
-                base=replace(first.base, p_min=p_min),
+                base=ensemble_decision([it.base for it in its]),
             )
         )
     return out
