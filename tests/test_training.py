@@ -214,3 +214,59 @@ def test_lookalike_is_white_clipped_and_never_touches_the_glare():
         assert out.shape == img.shape and out.dtype == np.uint8
         assert np.array_equal(out[mask], img[mask])  # glare (and 4 px around it) untouched
         assert (out.min(axis=2) >= 245).any()  # a clipped white shape was painted
+
+
+def test_weight_average_follows_the_decay_rule():
+    """avg = d * avg + (1 - d) * current for float tensors; integer buffers are copied."""
+    import torch
+
+    from glaredet.training import WeightAverage
+
+    net = torch.nn.Sequential(torch.nn.Conv2d(1, 2, 1), torch.nn.BatchNorm2d(2))
+    start = {k: v.clone() for k, v in net.state_dict().items()}
+    avg = WeightAverage(net, 0.75)
+    with torch.no_grad():
+        for p in net.parameters():
+            p.add_(1.0)
+        net[1].num_batches_tracked.fill_(5)
+    avg.update(net)
+    got = avg.network.state_dict()
+    now = net.state_dict()
+    for k, v in start.items():
+        if v.is_floating_point():
+            assert torch.allclose(got[k], 0.75 * v + 0.25 * now[k])
+        else:
+            assert int(got[k]) == 5
+    assert not any(p.requires_grad for p in avg.network.parameters())
+    with pytest.raises(ValueError, match="decay"):
+        WeightAverage(net, 1.0)
+
+
+def test_weight_average_is_saved_and_resumed(tiny_data, tmp_path):
+    """With ``ema`` the saved model holds the averaged weights (not the raw ones), and an
+    interrupted run resumes to the same raw and averaged weights as an uninterrupted one."""
+    model, tc = _tiny(2)
+    tc = replace(tc, ema=0.5, val_fraction=0.0)  # no validation: every epoch is saved
+    train(tiny_data, model, tc, tmp_path / "a", progress=False)
+
+    def stop_after_first_epoch(msg: str) -> None:
+        if '"epoch": 1' in msg:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny_data, model, tc, tmp_path / "b", progress=False, log=stop_after_first_epoch)
+    train(tiny_data, model, tc, tmp_path / "b", resume=True, progress=False)
+    a, b = _weights(tmp_path / "a"), _weights(tmp_path / "b")
+    assert any(k.startswith("ema.") for k in a)
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    saved = load_file(str(tmp_path / "a" / "model.safetensors"))
+    ema = {k[4:]: v for k, v in a.items() if k.startswith("ema.")}
+    raw = {k[6:]: v for k, v in a.items() if k.startswith("model.")}
+    assert saved.keys() <= ema.keys()
+    assert all(np.array_equal(saved[k], ema[k]) for k in saved)
+    assert not all(np.array_equal(saved[k], raw[k]) for k in saved)
+
+
+def test_ema_is_validated():
+    with pytest.raises(ValueError, match="ema"):
+        TrainConfig(ema=1.0)

@@ -239,10 +239,8 @@ def run_ensemble_cv(
             )
         found.append((recipe_name, combo, model.to_dict(), dirs))
     name = name or "ensemble-" + "-".join(f"{r}.{c}" for r, c, _, _ in found)
-    outs = []
-    for r, c, _, dirs in found:
-        say(f"{name}: predicting out of fold with {r} {c}")
-        outs.append(selection.collect(samples, folds, dirs, progress=progress))
+    say(f"{name}: predicting out of fold with " + ", ".join(f"{r} {c}" for r, c, _, _ in found))
+    outs = selection.collect_members(samples, folds, [d for *_, d in found], progress=progress)
     items = selection.average(outs)
     say(f"{name}: scoring out of fold and choosing the decision's gate")
     meta = {

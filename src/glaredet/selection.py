@@ -92,26 +92,38 @@ def collect(
     progress: bool = True,
 ) -> list[OutOfFold]:
     """Predict every fold's test images and their glare-free crops with that fold's model."""
+    return collect_members(samples, folds, [fold_dirs], progress)[0]
+
+
+def collect_members(
+    samples: dict[str, Sample],
+    folds: Sequence[Sequence[str]],
+    members: Sequence[Sequence[Path]],
+    progress: bool = True,
+) -> list[list[OutOfFold]]:
+    """:func:`collect` for several models at once (``members[m][k]``: member ``m``'s model
+    of fold ``k``): each test image is decoded and its glare-free crops are cut once, then
+    every member predicts them. Returns one list per member, in the order of ``members``."""
     from tqdm import tqdm
 
-    out = []
-    for k, (ids, d) in enumerate(zip(folds, fold_dirs, strict=True)):
-        files = read_model_files(d)
-        net = load_network(files)
-        cfg = files.model
+    outs: list[list[OutOfFold]] = [[] for _ in members]
+    for k, ids in enumerate(folds):
+        files = [read_model_files(dirs[k]) for dirs in members]
+        nets = [load_network(f) for f in files]
         for i in tqdm(sorted(ids), desc=f"out-of-fold {k}", disable=not progress, leave=False):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 image, truth = load_sample(samples[i])
-            smalls = [resize_long_side(image, cfg.input_size)]
             crops = list(glare_free_crops(image, truth))
-            smalls += [resize_long_side(c, cfg.input_size) for c in crops]
-            probs = predict_probabilities(net, smalls, cfg)
-            item = OutOfFold(i, k, files.decision, probs[0], smalls[0], truth)
-            for c, s, p in zip(crops, smalls[1:], probs[1:], strict=True):
-                item.crops.append((p, s, (c.shape[1], c.shape[0])))
-            out.append(item)
-    return out
+            for out, f, net in zip(outs, files, nets, strict=True):
+                size = f.model.input_size
+                smalls = [resize_long_side(x, size) for x in (image, *crops)]
+                probs = predict_probabilities(net, smalls, f.model)
+                item = OutOfFold(i, k, f.decision, probs[0], smalls[0], truth)
+                for c, s, p in zip(crops, smalls[1:], probs[1:], strict=True):
+                    item.crops.append((p, s, (c.shape[1], c.shape[0])))
+                out.append(item)
+    return outs
 
 
 def average(members: Sequence[Sequence[OutOfFold]]) -> list[OutOfFold]:

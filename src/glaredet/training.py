@@ -79,6 +79,10 @@ class TrainConfig:
             ``OVEREXPOSE_GAIN`` and clipped at 255, as an over-exposed camera records
             them: white clouds, snow and white cars clip, and stay "not glare" in the
             mask, so that the network cannot take clipping alone for glare.
+        ema: decay per step of an exponential moving average of the weights (and batch-norm
+            statistics); 0 turns it off. When on, validation, checkpoint selection and the
+            saved model use the averaged weights, which vary less from epoch to epoch than
+            the raw ones (a validation set of about 18 images picks among them).
         val_fraction: share of the training images held out for checkpoint selection and
             the decision floor (never the test images).
         seed: seeds the split, the shuffling, the augmentation and the initial weights.
@@ -97,6 +101,7 @@ class TrainConfig:
     hard_negatives: float = 0.0
     overexpose: float = 0.0
     lookalikes: float = 0.0
+    ema: float = 0.0
     val_fraction: float = 0.1
     seed: int = 0
     threads: int | None = None
@@ -111,6 +116,8 @@ class TrainConfig:
             raise ValueError(
                 "negative_crops, hard_negatives, overexpose and lookalikes must be in [0, 1]"
             )
+        if not 0.0 <= self.ema < 1.0:
+            raise ValueError(f"ema must be in [0, 1), got {self.ema}")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
 
@@ -128,7 +135,7 @@ class TrainConfig:
 
 
 # Fields added after results were stored, with the value that means "as before".
-_NEUTRAL = {"hard_negatives": 0.0, "overexpose": 0.0, "lookalikes": 0.0}
+_NEUTRAL = {"hard_negatives": 0.0, "overexpose": 0.0, "lookalikes": 0.0, "ema": 0.0}
 
 
 def recipe_identity(train: dict[str, Any]) -> dict[str, Any]:
@@ -174,6 +181,9 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # a third of the crops carry a painted clipped look-alike (not glare); fold 0 only
     # (results/cv_default_la/parts): fewer over-exposed false alarms, lower F1 (README)
     "default-la": (_SEPARABLE_16, replace(_DEFAULT_TRAIN, lookalikes=0.3)),
+    # the default with an exponential moving average of the weights (decay 0.99 a step,
+    # about 5 epochs) judged and saved instead of the raw weights
+    "default-ema": (_SEPARABLE_16, replace(_DEFAULT_TRAIN, ema=0.99)),
     # the first default
     "plain256": (_PLAIN_8, TrainConfig(epochs=40, batch_size=8, crop=192)),
     "ablation": (_PLAIN_8, TrainConfig(epochs=12, batch_size=8, crop=192)),
@@ -435,11 +445,50 @@ def tune_decision(
     return replace(base, p_min=best), table
 
 
+# ------------------------------------------------------------------ weight averaging
+class WeightAverage:
+    """An exponential moving average of a network's state: ``avg = decay * avg + (1 -
+    decay) * current`` after every optimiser step, for every floating-point tensor
+    (weights and batch-norm running statistics); integer buffers (batch-norm step
+    counters) are copied. :attr:`network` is a second network holding the average."""
+
+    def __init__(self, network: Any, decay: float) -> None:
+        import copy
+
+        if not 0.0 < decay < 1.0:
+            raise ValueError(f"decay must be in (0, 1), got {decay}")
+        self.decay = decay
+        self.network = copy.deepcopy(network)
+        self.network.eval()
+        for p in self.network.parameters():
+            p.requires_grad_(False)
+
+    def update(self, network: Any) -> None:
+        import torch
+
+        with torch.no_grad():
+            current = network.state_dict()
+            for k, avg in self.network.state_dict().items():
+                if avg.is_floating_point():
+                    avg.mul_(self.decay).add_(current[k], alpha=1.0 - self.decay)
+                else:
+                    avg.copy_(current[k])
+
+
 # ------------------------------------------------------------------ checkpoints
-def _save_checkpoint(path: Path, network: Any, optimizer: Any, state: dict[str, Any]) -> None:
+def _save_checkpoint(
+    path: Path,
+    network: Any,
+    optimizer: Any,
+    state: dict[str, Any],
+    average: WeightAverage | None = None,
+) -> None:
     from safetensors.torch import save
 
     tensors = {f"model.{k}": v.detach().contiguous() for k, v in network.state_dict().items()}
+    if average is not None:
+        for k, v in average.network.state_dict().items():
+            tensors[f"ema.{k}"] = v.detach().contiguous()
     opt = optimizer.state_dict()
     for idx, st in opt["state"].items():
         for k, v in st.items():
@@ -450,7 +499,9 @@ def _save_checkpoint(path: Path, network: Any, optimizer: Any, state: dict[str, 
         fh.write(blob)
 
 
-def _load_checkpoint(path: Path, network: Any, optimizer: Any) -> dict[str, Any]:
+def _load_checkpoint(
+    path: Path, network: Any, optimizer: Any, average: WeightAverage | None = None
+) -> dict[str, Any]:
     from safetensors import SafetensorError, safe_open
 
     try:
@@ -462,6 +513,11 @@ def _load_checkpoint(path: Path, network: Any, optimizer: Any) -> dict[str, Any]
             f"{path}: unreadable checkpoint ({exc}); delete it to start over"
         ) from exc
     network.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
+    if average is not None:
+        ema = {k[4:]: v for k, v in tensors.items() if k.startswith("ema.")}
+        if not ema:
+            raise GlareDetError(f"{path}: checkpoint without weight average; use another --out")
+        average.network.load_state_dict(ema)
     opt_state: dict[int, dict[str, Any]] = {}
     for k, v in tensors.items():
         if k.startswith("opt."):
@@ -504,6 +560,7 @@ def _one_epoch(
     epoch: int,
     aug: Any,
     progress: bool,
+    average: WeightAverage | None = None,
 ) -> float:
     import torch
     from tqdm import tqdm
@@ -534,6 +591,8 @@ def _one_epoch(
         loss = _loss(network(torch.from_numpy(x)), torch.from_numpy(y), train)
         loss.backward()
         optimizer.step()
+        if average is not None:
+            average.update(network)
         losses.append(float(loss.detach()))
         bar.set_postfix(loss=f"{np.mean(losses):.4f}")
     return float(np.mean(losses))
@@ -588,8 +647,9 @@ def train_prepared(
         "model_config": model.to_dict(),
         "val_ids": val_ids,
     }
+    average = WeightAverage(network, train.ema) if train.ema > 0 else None
     if resume and ckpt.exists():
-        state = _load_checkpoint(ckpt, network, optimizer)
+        state = _load_checkpoint(ckpt, network, optimizer, average)
         if (
             recipe_identity(state["train_config"]) != train.identity()
             or state["model_config"] != model.to_dict()
@@ -606,11 +666,12 @@ def train_prepared(
     )
     for epoch in range(state["epoch"], train.epochs):
         t0 = time.perf_counter()
-        loss = _one_epoch(network, optimizer, tr, model, train, epoch, aug, progress)
+        loss = _one_epoch(network, optimizer, tr, model, train, epoch, aug, progress, average)
+        judged = average.network if average is not None else network
         val_f1, decision = float("nan"), TRAIN_DECISION
         table: dict[str, float] = {}
         if va:
-            probs = predict_probabilities(network, [s.image for s in va], model)
+            probs = predict_probabilities(judged, [s.image for s in va], model)
             decision, table = tune_decision(
                 probs, [s.mask for s in va], images=[s.image for s in va]
             )
@@ -637,9 +698,9 @@ def train_prepared(
                 "val_ids": val_ids,
                 **(extra_info or {}),
             }
-            save_model(out, network, decision, info)
+            save_model(out, judged, decision, info)
         state["epoch"] = epoch + 1
-        _save_checkpoint(ckpt, network, optimizer, state)
+        _save_checkpoint(ckpt, network, optimizer, state, average)
         say(json.dumps(rec))
         bar.update(1)
         bar.set_postfix(
