@@ -153,11 +153,13 @@ def test_hard_negative_windows_are_the_washed_out_ones():
 def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_path):
     from glaredet.training import recipe_identity
 
-    new_fields = ("hard_negatives", "overexpose")
+    new_fields = ("hard_negatives", "overexpose", "lookalikes", "ema", "channels_last")
     old = {k: v for k, v in TrainConfig(threads=2).to_dict().items() if k not in new_fields}
     assert recipe_identity(old) == TrainConfig().identity()  # stored before the field existed
     assert TrainConfig(hard_negatives=0.5).identity() != TrainConfig().identity()
     assert TrainConfig(overexpose=0.3).identity() != TrainConfig().identity()
+    assert TrainConfig(ema=0.99).identity() != TrainConfig().identity()
+    assert TrainConfig(channels_last=True).identity() != TrainConfig().identity()
     model, tc = _tiny(1)
     tc = replace(tc, hard_negatives=0.5, negative_crops=0.5)
     train(tiny_data, model, tc, tmp_path / "m", progress=False)
@@ -270,3 +272,26 @@ def test_weight_average_is_saved_and_resumed(tiny_data, tmp_path):
 def test_ema_is_validated():
     with pytest.raises(ValueError, match="ema"):
         TrainConfig(ema=1.0)
+
+
+def test_channels_last_trains_the_same_network_to_rounding(tiny_data, tmp_path):
+    """Channels-last is a memory layout: after an epoch the two runs' weights differ on
+    average far less than the epoch moved them (Adam's first steps are about lr * sign of
+    the gradient, so the few weights whose gradient is near zero may step either way);
+    not bit for bit, hence a recipe field."""
+    import torch
+
+    from glaredet.model import build_model
+
+    model, tc = _tiny(1)
+    torch.manual_seed(tc.seed)
+    init = {f"model.{k}": v.numpy() for k, v in build_model(model).state_dict().items()}
+    train(tiny_data, model, tc, tmp_path / "a", progress=False)
+    train(tiny_data, model, replace(tc, channels_last=True), tmp_path / "b", progress=False)
+    a, b = _weights(tmp_path / "a"), _weights(tmp_path / "b")
+    assert a.keys() == b.keys()
+    keys = [k for k in init if k.endswith("weight")]
+    moved = float(np.mean(np.concatenate([np.abs(a[k] - init[k]).ravel() for k in keys])))
+    apart = float(np.mean(np.concatenate([np.abs(a[k] - b[k]).ravel() for k in keys])))
+    assert moved > 1e-4
+    assert apart < 0.1 * moved, (apart, moved)

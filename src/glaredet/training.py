@@ -85,6 +85,11 @@ class TrainConfig:
             the raw ones (a validation set of about 18 images picks among them).
         val_fraction: share of the training images held out for checkpoint selection and
             the decision floor (never the test images).
+        channels_last: train with channels-last tensors (1.4-1.5x faster steps for the
+            separable networks on CPU, ``benchmarks/bench_training.py``). The outputs agree
+            with channels-first to float rounding, but rounding compounds over a training
+            run, so it is part of the recipe: the recipes whose results were stored
+            before it existed keep channels-first and reproduce them.
         seed: seeds the split, the shuffling, the augmentation and the initial weights.
         threads: torch CPU threads (None: torch's default).
     """
@@ -103,6 +108,7 @@ class TrainConfig:
     lookalikes: float = 0.0
     ema: float = 0.0
     val_fraction: float = 0.1
+    channels_last: bool = False
     seed: int = 0
     threads: int | None = None
 
@@ -135,7 +141,13 @@ class TrainConfig:
 
 
 # Fields added after results were stored, with the value that means "as before".
-_NEUTRAL = {"hard_negatives": 0.0, "overexpose": 0.0, "lookalikes": 0.0, "ema": 0.0}
+_NEUTRAL = {
+    "hard_negatives": 0.0,
+    "overexpose": 0.0,
+    "lookalikes": 0.0,
+    "ema": 0.0,
+    "channels_last": False,
+}
 
 
 def recipe_identity(train: dict[str, Any]) -> dict[str, Any]:
@@ -184,6 +196,11 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # the default with an exponential moving average of the weights (decay 0.99 a step,
     # about 5 epochs) judged and saved instead of the raw weights
     "default-ema": (_SEPARABLE_16, replace(_DEFAULT_TRAIN, ema=0.99)),
+    # the default at width 24 (2.2x the parameters): does capacity limit it?
+    "default-w24": (
+        replace(_SEPARABLE_16, width=24),
+        replace(_DEFAULT_TRAIN, channels_last=True),
+    ),
     # the first default
     "plain256": (_PLAIN_8, TrainConfig(epochs=40, batch_size=8, crop=192)),
     "ablation": (_PLAIN_8, TrainConfig(epochs=12, batch_size=8, crop=192)),
@@ -588,7 +605,10 @@ def _one_epoch(
         for g in optimizer.param_groups:
             g["lr"] = lr_at(epoch * steps + b, total, train)
         optimizer.zero_grad(set_to_none=True)
-        loss = _loss(network(torch.from_numpy(x)), torch.from_numpy(y), train)
+        xt = torch.from_numpy(x)
+        if train.channels_last:
+            xt = xt.contiguous(memory_format=torch.channels_last)
+        loss = _loss(network(xt), torch.from_numpy(y), train)
         loss.backward()
         optimizer.step()
         if average is not None:
@@ -634,6 +654,8 @@ def train_prepared(
     va = [by_id[i] for i in val_ids]
     torch.manual_seed(train.seed)
     network = build_model(model)
+    if train.channels_last:
+        network = network.to(memory_format=torch.channels_last)
     optimizer = torch.optim.AdamW(
         network.parameters(), lr=train.lr, weight_decay=train.weight_decay
     )
