@@ -196,6 +196,9 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # the default with an exponential moving average of the weights (decay 0.99 a step,
     # about 5 epochs) judged and saved instead of the raw weights
     "default-ema": (_SEPARABLE_16, replace(_DEFAULT_TRAIN, ema=0.99)),
+    # the default trained again with another seed (and channels-last): how far apart two
+    # trainings of one recipe land (results/cv_default_s1)
+    "default-s1": (_SEPARABLE_16, replace(_DEFAULT_TRAIN, seed=1, channels_last=True)),
     # the default at width 24 (2.2x the parameters): does capacity limit it?
     "default-w24": (
         replace(_SEPARABLE_16, width=24),
