@@ -90,6 +90,10 @@ def test_cv_end_to_end_resume_and_no_leak(setup, monkeypatch):
     # a third run does nothing new
     _run_tiny_cv(root, data, train=_tiny_train())
     assert len(seen_train) == 2
+    # each fold record's images carry that fold, as the assembled file's do
+    for k in (0, 1):
+        part = json.loads((root / "results" / "parts" / "rgb" / f"fold_{k}.json").read_text())
+        assert part["fold"] == k and {r["fold"] for r in part["images"]} == {k}
 
 
 def test_report_reproduces_summary(setup, tmp_path):

@@ -372,6 +372,13 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from glaredet.compare import compare, markdown
+
+    print(markdown(compare(args.a, args.b, args.metric), args.a, args.b))
+    return 0
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from glaredet.report import write_report
 
@@ -587,6 +594,14 @@ def build_parser() -> argparse.ArgumentParser:
     bl.add_argument("--folds-file", default="results/folds.json")
     bl.add_argument("--out", default="results/cv")
     bl.set_defaults(func=_cmd_baseline)
+
+    cm = sub.add_parser(
+        "compare", help="two CV results image by image: paired difference, wins, per fold"
+    )
+    cm.add_argument("a", help="CV file (results/<dir>/<combo>.json) or fold-records folder")
+    cm.add_argument("b", help="the same kind as A; differences are B - A")
+    cm.add_argument("--metric", default="f1", help="f1, precision, recall, iou or accuracy")
+    cm.set_defaults(func=_cmd_compare)
 
     rp = sub.add_parser("report", help="tables and figures from stored results")
     rp.add_argument(

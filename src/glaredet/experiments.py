@@ -177,6 +177,7 @@ def run_cv(
         val_ids = set(files.training.get("val_ids", []))
         assert not val_ids & set(test_ids), "a test image was used for validation"
         items = selection.collect(samples, [test_ids], [res.out_dir], progress=progress)
+        items = [replace(it, fold=k) for it in items]  # collect numbers its folds from 0
         images, fa, n = selection.evaluate(items, None)
         part = {
             "fold": k,
