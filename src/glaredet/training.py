@@ -658,7 +658,7 @@ def train_prepared(
     torch.manual_seed(train.seed)
     network = build_model(model)
     if train.channels_last:
-        network = network.to(memory_format=torch.channels_last)
+        network = network.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
     optimizer = torch.optim.AdamW(
         network.parameters(), lr=train.lr, weight_decay=train.weight_decay
     )
