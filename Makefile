@@ -32,7 +32,7 @@ test: lint typecheck pytest
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_representations.py
 	$(BIN)/python benchmarks/bench_speed.py
-	$(BIN)/python benchmarks/bench_training.py
+	$(BIN)/python benchmarks/bench_layout.py
 	$(BIN)/python benchmarks/bench_video.py
 	$(BIN)/python benchmarks/bench_feature_mask.py
 	$(BIN)/python benchmarks/bench_false_alarms.py

@@ -210,3 +210,27 @@ def test_cli_backends_agree(model_dir, tmp_path):
         assert main([*args, "--threads", "1"]) == 0
         masks[b] = read_image(out / "scene_mask.png")
     assert np.array_equal(masks["torch"], masks["onnxruntime"])
+
+
+@pytest.mark.parametrize("separable", [True, False])
+def test_torch_backend_layouts_agree(separable):
+    """Channels-last (the default) is a memory layout: the same probabilities as
+    channels-first to float rounding, at odd sizes (padding) and a frame-like one."""
+    cfg = ModelConfig(
+        representations=("rgb", "photometric"),
+        width=8,
+        depth=3,
+        input_size=64,
+        separable=separable,
+    )
+    torch.manual_seed(0)
+    first = bk.TorchBackend(build_model(cfg), channels_last=False)
+    torch.manual_seed(0)
+    last = bk.TorchBackend(build_model(cfg))
+    assert last.channels_last and not first.channels_last
+    rng = np.random.default_rng(0)
+    for h, w in ((1, 1), (7, 5), (37, 53), (48, 64)):
+        x = rng.random((6, h, w), dtype=np.float32)
+        a, b = first.probability(x), last.probability(x)
+        assert a.shape == b.shape == (h, w) and a.dtype == b.dtype == np.float32
+        np.testing.assert_allclose(a, b, atol=1e-5)

@@ -118,14 +118,22 @@ class Backend(Protocol):
 
 
 class TorchBackend:
-    """The network in PyTorch. ``threads`` sets torch's (process-wide) CPU threads."""
+    """The network in PyTorch. ``threads`` sets torch's (process-wide) CPU threads.
+
+    ``channels_last`` (default) runs it on channels-last tensors, about 1.4-1.5x faster on
+    CPU for the separable networks (``benchmarks/bench_layout.py``), the probabilities
+    equal to float rounding; it puts ``network``'s own parameters in that layout (their
+    values do not change)."""
 
     name = "torch"
 
-    def __init__(self, network: Any, threads: int | None = None) -> None:
+    def __init__(self, network: Any, threads: int | None = None, channels_last: bool = True):
         import torch
 
         self.network = network.eval()
+        self.channels_last = channels_last
+        if channels_last:
+            self.network.to(memory_format=torch.channels_last)
         self.threads = threads
         if threads is not None:
             torch.set_num_threads(max(1, int(threads)))
@@ -133,8 +141,11 @@ class TorchBackend:
     def probability(self, x: np.ndarray) -> np.ndarray:
         import torch
 
+        t = torch.from_numpy(np.ascontiguousarray(x))[None]
+        if self.channels_last:
+            t = t.contiguous(memory_format=torch.channels_last)
         with torch.inference_mode():
-            logits = self.network(torch.from_numpy(np.ascontiguousarray(x))[None])
+            logits = self.network(t)
         return torch.sigmoid(logits)[0, 0].numpy().astype(np.float32)
 
 

@@ -86,7 +86,7 @@ class TrainConfig:
         val_fraction: share of the training images held out for checkpoint selection and
             the decision floor (never the test images).
         channels_last: train with channels-last tensors (1.4-1.5x faster steps for the
-            separable networks on CPU, ``benchmarks/bench_training.py``). The outputs agree
+            separable networks on CPU, ``benchmarks/bench_layout.py``). The outputs agree
             with channels-first to float rounding, but rounding compounds over a training
             run, so it is part of the recipe: the recipes whose results were stored
             before it existed keep channels-first and reproduce them.

@@ -1,11 +1,16 @@
-"""Training-step time with channels-first (NCHW) against channels-last (NHWC) tensors.
+"""Channels-first (NCHW) against channels-last (NHWC) tensors, side by side in one run.
 
-For the networks of the ``default``, ``fast`` (= ``ablation-sep160``) and ``plain256``
+Training: for the networks of the ``default``, ``fast`` (= ``ablation-sep160``) and ``plain256``
 recipes: one training step (forward, weighted cross-entropy + Dice, backward, AdamW step)
 on a batch of the recipe's size and crop, 2 threads, the two memory layouts measured in
 interleaved rounds from the same initial weights. Prints the median step times, their
 ratio and how far the two layouts' outputs and gradients differ (float rounding only).
-``TrainConfig.channels_last`` turns it on for a recipe. Run: ``make bench``.
+``TrainConfig.channels_last`` turns it on for a recipe.
+
+Inference: the torch backend (``glaredet.backends.TorchBackend``, channels-last by
+default) on each shipped model, the network alone on a 640x480 frame's network input,
+both layouts in interleaved rounds, and the largest difference of their probabilities.
+Run: ``make bench``.
 """
 
 from __future__ import annotations
@@ -21,8 +26,15 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import numpy as np  # noqa: E402
+
+from glaredet.backends import TorchBackend  # noqa: E402
+from glaredet.detector import PRETRAINED  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
 from glaredet.model import build_model  # noqa: E402
+from glaredet.modelio import load_network, read_model_files  # noqa: E402
+from glaredet.preprocess import network_input  # noqa: E402
+from glaredet.synthetic import example_scene  # noqa: E402
 from glaredet.training import _loss, recipe  # noqa: E402
 
 RECIPES = ("default", "fast", "plain256")
@@ -98,11 +110,51 @@ def main() -> dict:
             f"{r['speedup_channels_last']:.2f}x | {r['max_output_difference']:.1e} | "
             f"{r['relative_gradient_difference']:.1e} |"
         )
-    return {"threads": 2, "rounds": ROUNDS, "recipes": rows}
+    infer = inference()
+    print(f"torch backend, network on a 640x480 frame, 2 threads, median of {INFER_ROUNDS}")
+    print("| model | NCHW ms | channels-last ms | speed-up | max probability diff |")
+    print("|---|---:|---:|---:|---:|")
+    for name, r in infer.items():
+        print(
+            f"| {name} | {r['ms']['nchw']:.1f} | {r['ms']['nhwc']:.1f} | "
+            f"{r['speedup_channels_last']:.2f}x | {r['max_probability_difference']:.1e} |"
+        )
+    return {"threads": 2, "rounds": ROUNDS, "recipes": rows, "inference_640x480": infer}
+
+
+INFER_ROUNDS = 30
+
+
+def inference() -> dict[str, dict]:
+    """Each shipped model's network in the torch backend, both layouts interleaved."""
+    frame, _ = example_scene(640, 480, seed=1)
+    rows = {}
+    for name in PRETRAINED:
+        files = read_model_files(ROOT / "src" / "glaredet" / "weights" / name)
+        x = network_input(frame, files.model)
+        backends = {
+            "nchw": TorchBackend(load_network(files), channels_last=False),
+            "nhwc": TorchBackend(load_network(files), channels_last=True),
+        }
+        probs = {k: b.probability(x) for k, b in backends.items()}  # also the warm-up
+        times: dict[str, list[float]] = {k: [] for k in backends}
+        for _ in range(INFER_ROUNDS):
+            for k, b in backends.items():
+                t0 = time.perf_counter()
+                b.probability(x)
+                times[k].append(time.perf_counter() - t0)
+        ms = {k: statistics.median(v) * 1000 for k, v in times.items()}
+        rows[name] = {
+            "input": list(x.shape),
+            "ms": ms,
+            "speedup_channels_last": ms["nchw"] / ms["nhwc"],
+            "max_probability_difference": float(np.max(np.abs(probs["nchw"] - probs["nhwc"]))),
+        }
+    return rows
 
 
 if __name__ == "__main__":
     res = main()
-    out = ROOT / "results" / "bench_training.json"
+    out = ROOT / "results" / "bench_layout.json"
     write_json(out, res)
     print(f"wrote {out.relative_to(ROOT)}")
