@@ -194,12 +194,14 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # (results/cv_default_la/parts): fewer over-exposed false alarms, lower F1 (README)
     "default-la": (_SEPARABLE_16, replace(_DEFAULT_TRAIN, lookalikes=0.3)),
     # the default with an exponential moving average of the weights (decay 0.99 a step,
-    # about 5 epochs) judged and saved instead of the raw weights
+    # about 5 epochs) judged and saved instead of the raw weights; fold 0 only
+    # (results/cv_default_ema/parts): no better (README)
     "default-ema": (_SEPARABLE_16, replace(_DEFAULT_TRAIN, ema=0.99)),
     # the default trained again with another seed (and channels-last): how far apart two
     # trainings of one recipe land (results/cv_default_s1)
     "default-s1": (_SEPARABLE_16, replace(_DEFAULT_TRAIN, seed=1, channels_last=True)),
-    # the default at width 24 (2.2x the parameters): does capacity limit it?
+    # the default at width 24 (2.2x the parameters): does capacity limit it? Folds 0-1
+    # only (results/cv_default_w24/parts): within seed noise (README)
     "default-w24": (
         replace(_SEPARABLE_16, width=24),
         replace(_DEFAULT_TRAIN, channels_last=True),
