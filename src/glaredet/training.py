@@ -200,6 +200,9 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # the default trained again with another seed (and channels-last): how far apart two
     # trainings of one recipe land (results/cv_default_s1)
     "default-s1": (_SEPARABLE_16, replace(_DEFAULT_TRAIN, seed=1, channels_last=True)),
+    # and a third (results/cv_default_s2); with default-s1, a two-seed ensemble of one
+    # recipe (results/cv_ensemble)
+    "default-s2": (_SEPARABLE_16, replace(_DEFAULT_TRAIN, seed=2, channels_last=True)),
     # the default at width 24 (2.2x the parameters): does capacity limit it? Folds 0-1
     # only (results/cv_default_w24/parts): within seed noise (README)
     "default-w24": (
