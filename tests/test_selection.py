@@ -99,3 +99,12 @@ def test_average_means_probabilities_and_floors():
         average([a, a[:1]])
     with pytest.raises(ValueError, match="at least one"):
         average([])
+
+
+def test_collect_members_needs_one_model_per_fold():
+    from pathlib import Path
+
+    from glaredet.selection import collect_members
+
+    with pytest.raises(ValueError, match="2 folds but 1 fold models"):
+        collect_members({}, [["try_001"], ["try_002"]], [[Path("m0"), Path("m1")], [Path("m0")]])

@@ -120,8 +120,8 @@ class Backend(Protocol):
 class TorchBackend:
     """The network in PyTorch. ``threads`` sets torch's (process-wide) CPU threads.
 
-    ``channels_last`` (default) runs it on channels-last tensors, about 1.4-1.5x faster on
-    CPU for the separable networks (``benchmarks/bench_layout.py``), the probabilities
+    ``channels_last`` (default) runs it on channels-last tensors, about 1.6x faster on
+    CPU for the shipped networks (``benchmarks/bench_layout.py``), the probabilities
     equal to float rounding; it puts ``network``'s own parameters in that layout (their
     values do not change)."""
 

@@ -613,6 +613,8 @@ def build_parser() -> argparse.ArgumentParser:
             "results/cv_plain256",
             "results/cv_fast_hn",
             "results/cv_default_hn",
+            "results/cv_default_s1",
+            "results/cv_default_s2",
             "results/cv_ablation",
             "results/cv_ensemble",
             "results/cv",

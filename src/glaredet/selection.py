@@ -43,6 +43,7 @@ __all__ = [
     "average",
     "choose_gate",
     "collect",
+    "collect_members",
     "evaluate",
     "nested",
     "with_gate",
@@ -106,6 +107,9 @@ def collect_members(
     every member predicts them. Returns one list per member, in the order of ``members``."""
     from tqdm import tqdm
 
+    for dirs in members:
+        if len(dirs) != len(folds):
+            raise ValueError(f"{len(folds)} folds but {len(dirs)} fold models: {list(dirs)[:2]}")
     outs: list[list[OutOfFold]] = [[] for _ in members]
     for k, ids in enumerate(folds):
         files = [read_model_files(dirs[k]) for dirs in members]
