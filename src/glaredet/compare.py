@@ -23,12 +23,13 @@ from pathlib import Path
 from typing import Any
 
 from glaredet.errors import GlareDetError
+from glaredet.report import RULES
 
 __all__ = ["METRICS", "Comparison", "compare", "load_records", "markdown"]
 
 METRICS = ("f1", "precision", "recall", "iou", "accuracy")
 # The rules a CV file's records may hold besides the shipped one (top level, "default").
-_NESTED_RULES = ("budget_5pct", "floor_only", "otsu", "fixed_0.5")
+_NESTED_RULES = RULES[1:]
 
 
 def load_records(path: str | os.PathLike[str]) -> dict[str, dict[str, dict[str, Any]]]:
