@@ -119,9 +119,12 @@ def collect_members(
                 warnings.simplefilter("ignore")
                 image, truth = load_sample(samples[i])
             crops = list(glare_free_crops(image, truth))
+            scaled: dict[int, list[np.ndarray]] = {}  # by input_size, shared by members
             for out, f, net in zip(outs, files, nets, strict=True):
                 size = f.model.input_size
-                smalls = [resize_long_side(x, size) for x in (image, *crops)]
+                if size not in scaled:
+                    scaled[size] = [resize_long_side(x, size) for x in (image, *crops)]
+                smalls = scaled[size]
                 probs = predict_probabilities(net, smalls, f.model)
                 item = OutOfFold(i, k, f.decision, probs[0], smalls[0], truth)
                 for c, s, p in zip(crops, smalls[1:], probs[1:], strict=True):
