@@ -162,6 +162,49 @@ def test_baselines(setup, tmp_path):
         ex.baseline_mask(img, "nope")
 
 
+def test_cv_retrains_fold_models_lost_with_a_fresh_checkout(setup, tmp_path, monkeypatch):
+    """The fold records are committed, the fold models (runs/) are not: scoring a CV in a
+    fresh checkout retrains the models that are missing, and (training being deterministic
+    on one machine) gets the same records back."""
+    import shutil
+
+    root, data = setup
+
+    def run(work, **kw):
+        return ex.run_cv(
+            data,
+            "rgb",
+            "tiny",
+            root / "folds.json",
+            tmp_path / "results",
+            work,
+            progress=False,
+            train_override=_tiny_train(),
+            **kw,
+        )
+
+    first = run(tmp_path / "work")
+    assert first is not None
+    trained: list[int] = []
+    real_train = ex.train_prepared
+    monkeypatch.setattr(
+        ex, "train_prepared", lambda p, *a, **kw: trained.append(len(p)) or real_train(p, *a, **kw)
+    )
+    # a fresh checkout: the records and the assembled file, but fold 1's model gone
+    (tmp_path / "results" / "rgb.json").unlink()
+    shutil.rmtree(ex.fold_dir(tmp_path / "work", "tiny", "rgb", 1))
+    lines: list[str] = []
+    again = run(tmp_path / "work", log=lines.append)
+    assert len(trained) == 1 and any(
+        "fold 1: its record is stored but its model" in s for s in lines
+    )
+    assert again is not None and again["images"] == first["images"]
+    assert (ex.fold_dir(tmp_path / "work", "tiny", "rgb", 1) / "config.json").is_file()
+    # nothing lost: nothing retrained
+    (tmp_path / "results" / "rgb.json").unlink()
+    assert run(tmp_path / "work") is not None and len(trained) == 1
+
+
 def test_results_of_another_recipe_are_not_reused(setup):
     root, data = setup
     _run_tiny_cv(root, data, train=_tiny_train())

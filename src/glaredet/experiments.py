@@ -30,7 +30,7 @@ from glaredet.errors import DatasetError, GlareDetError
 from glaredet.io import write_json
 from glaredet.metrics import counts, scores, summarize
 from glaredet.modelconfig import ModelConfig
-from glaredet.modelio import read_model_files
+from glaredet.modelio import CONFIG_NAME, WEIGHTS_NAME, read_model_files
 from glaredet.training import (
     Prepared,
     TrainConfig,
@@ -85,6 +85,11 @@ def fold_dir(work_dir: str | os.PathLike[str], recipe_name: str, combo: str, k: 
     """Where :func:`run_cv` keeps fold ``k``'s model of ``combo`` under ``recipe_name`` (and
     where :func:`run_ensemble_cv` reads it)."""
     return Path(work_dir) / recipe_name / combo / f"fold_{k}"
+
+
+def _has_model(path: Path) -> bool:
+    """Whether a fold's training finished there (its model's config and weights exist)."""
+    return (path / CONFIG_NAME).is_file() and (path / WEIGHTS_NAME).is_file()
 
 
 def _fold_summaries(parts: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -154,11 +159,26 @@ def run_cv(
     for stored in sorted(parts_dir.glob("fold_*.json")) if parts_dir.exists() else []:
         check_same_recipe(stored, identity)
     pending = [k for k in todo if not (parts_dir / f"fold_{k}.json").exists()]
-    if pending and prepared is None:
+    recorded = {int(p.stem.split("_")[1]) for p in parts_dir.glob("fold_*.json")}
+    if len(recorded | set(pending)) == len(folds):
+        # every fold will have its record: the out-of-fold scoring needs every fold's model,
+        # and a fresh checkout has the records (committed) but not the models (runs/)
+        lost = [
+            k for k in sorted(recorded) if not _has_model(fold_dir(work_dir, recipe_name, combo, k))
+        ]
+    else:
+        lost = []
+    if (pending or lost) and prepared is None:
         ids = sorted(set().union(*folds))
         prepared = prepare([samples[i] for i in ids], model.input_size, progress=progress)
     by_id = {p.id: p for p in prepared or []}
-    for k in pending:
+    for k in lost:
+        say(
+            f"{combo} fold {k}: its record is stored but its model is not under {work_dir} "
+            "(a fresh checkout?); retraining it for the out-of-fold scoring, and its record "
+            "is rewritten from the new model"
+        )
+    for k in sorted(set(pending) | set(lost)):
         t0 = time.perf_counter()
         test_ids = sorted(folds[k])
         train_ids = sorted(i for j, f in enumerate(folds) if j != k for i in f)

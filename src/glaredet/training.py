@@ -209,6 +209,12 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_SEPARABLE_16, width=24),
         replace(_DEFAULT_TRAIN, channels_last=True),
     ),
+    # default-s1 trained twice as long (80 epochs): its training loss still falls at epoch
+    # 40 (results/cv_default_e80/parts, first folds)
+    "default-e80": (
+        _SEPARABLE_16,
+        replace(_DEFAULT_TRAIN, epochs=80, seed=1, channels_last=True),
+    ),
     # the first default
     "plain256": (_PLAIN_8, TrainConfig(epochs=40, batch_size=8, crop=192)),
     "ablation": (_PLAIN_8, TrainConfig(epochs=12, batch_size=8, crop=192)),

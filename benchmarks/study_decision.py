@@ -1,0 +1,276 @@
+"""Is the gap to F1 0.60 in the decision or in the network? Decision-side variants scored
+on the out-of-fold predictions of a cross-validation's fold models.
+
+Needs the fold models that ``glaredet cv --work DIR`` leaves under
+``DIR/<recipe>/<combo>/fold_<k>`` (they are not committed). Every image is predicted by
+the model of the fold that did not train on it, as in the CV, and scored at the mask's
+native resolution. Variants, each against the CV's own rule on the same images (paired
+mean difference and its standard error):
+
+- **p_min by nested CV**: the floor chosen on the other folds' out-of-fold images (about
+  175) instead of each fold model's own 18 validation images; with Otsu + floor alone and
+  with the checks of the ``default`` and ``budget`` rules chosen for it (nested likewise).
+- **test-time augmentation**: the probabilities averaged with those of the mirrored image
+  (``flip``), of the image at a 224 or 256-px network scale (``scale224``, ``scale256``),
+  or both (``flip+scale256``); scored with Otsu + floor (each fold's p_min) and plain Otsu.
+- **the best threshold per image** (chosen with the image's own mask, from 0.05 to 0.95
+  in steps of 0.05, minimum area 0.2% as Otsu + floor): not a rule, an upper bound on what
+  any rule that thresholds the network's map with one value per image could reach.
+
+Run (after ``glaredet cv --recipe default-s1 --work runs/cv_default``):
+``python benchmarks/study_decision.py --work runs/cv_default --recipe default-s1``.
+Writes ``results/study_decision_<recipe>.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
+
+from glaredet import selection  # noqa: E402
+from glaredet.dataset import find_samples, load_folds, load_sample  # noqa: E402
+from glaredet.decision import DecisionConfig  # noqa: E402
+from glaredet.experiments import combo_name, fold_dir  # noqa: E402
+from glaredet.io import write_json  # noqa: E402
+from glaredet.metrics import counts, scores  # noqa: E402
+from glaredet.modelio import load_network, read_model_files  # noqa: E402
+from glaredet.preprocess import resize_long_side  # noqa: E402
+from glaredet.training import P_MIN_GRID, predict_probabilities, recipe  # noqa: E402
+
+# Otsu + floor alone, as the CV files' "floor_only": minimum area 0.2%, no checks
+FLOOR: selection.Gate = (0.002, 0.0, "min", 245, 256)
+THRESHOLDS = np.round(np.arange(0.05, 0.951, 0.05), 2)
+TTA = ("flip", "scale224", "scale256", "flip+scale256")
+
+
+def _f1s(recs: Sequence[dict[str, Any]]) -> np.ndarray:
+    return np.array([r["f1"] for r in sorted(recs, key=lambda r: r["id"])])
+
+
+def _paired(new: np.ndarray, ref: np.ndarray) -> dict[str, float]:
+    d = new - ref
+    return {
+        "f1": round(float(new.mean()), 4),
+        "minus_reference": round(float(d.mean()), 4),
+        "standard_error": round(float(d.std(ddof=1) / np.sqrt(d.size)), 4),
+        "higher": int((d > 1e-9).sum()),
+        "lower": int((d < -1e-9).sum()),
+    }
+
+
+def _with_p(items: Sequence[selection.OutOfFold], gate: selection.Gate, p: float) -> list[Any]:
+    """The items with their decision set to ``gate`` and floor ``p``."""
+    return [replace(it, base=replace(selection.with_gate(it.base, gate), p_min=p)) for it in items]
+
+
+def _mean(recs: Sequence[dict[str, Any]]) -> float:
+    return float(np.mean([r["f1"] for r in recs])) if recs else 0.0
+
+
+def _choose(
+    items: Sequence[selection.OutOfFold], rule: str, p: float, cache: selection.Cache
+) -> selection.Gate:
+    """The checks ``rule`` picks at floor ``p`` (as :func:`selection.choose_gate`)."""
+    scored = []
+    for g in selection.GATE_GRID:
+        recs, fa, n = selection.evaluate(_with_p(items, g, p), None, cache)
+        scored.append((g, _mean(recs), fa / n if n else 0.0))
+    if rule == "default":
+        return max(scored, key=lambda t: t[1] - t[2])[0]
+    ok = [t for t in scored if t[2] <= selection.MAX_FALSE_ALARMS]
+    if ok:
+        return max(ok, key=lambda t: t[1])[0]
+    return min(scored, key=lambda t: (t[2], -t[1]))[0]
+
+
+def nested_floor(items: Sequence[selection.OutOfFold]) -> dict[str, Any]:
+    """Each fold's own p_min against p_min chosen on the other folds (Otsu + floor, and
+    the two rules' checks chosen at that floor)."""
+    cache: selection.Cache = {}
+    folds = sorted({it.fold for it in items})
+    floor_recs: list[dict[str, Any]] = []
+    rule_recs: dict[str, list[dict[str, Any]]] = {"default": [], "budget": []}
+    alarms = {"default": [0, 0], "budget": [0, 0]}
+    chosen = {}
+    for k in folds:
+        train = [it for it in items if it.fold != k]
+        test = [it for it in items if it.fold == k]
+        p = max(
+            P_MIN_GRID,
+            key=lambda q: (
+                _mean(selection.evaluate(_with_p(train, FLOOR, q), None, cache)[0]),
+                -abs(q - 0.5),
+            ),
+        )
+        chosen[str(k)] = {"nested": p, "own": test[0].base.p_min}
+        floor_recs += selection.evaluate(_with_p(test, FLOOR, p), None, cache)[0]
+        for rule in rule_recs:
+            g = _choose(train, rule, p, cache)
+            recs, fa, n = selection.evaluate(_with_p(test, g, p), None, cache)
+            rule_recs[rule] += recs
+            alarms[rule][0] += fa
+            alarms[rule][1] += n
+    own_floor = _f1s(selection.evaluate(items, (0.002, 0.0), cache)[0])
+    out: dict[str, Any] = {"p_min": chosen, "floor": _paired(_f1s(floor_recs), own_floor)}
+    for rule in rule_recs:
+        recs, _, fa, n = selection.nested(items, cache, rule=rule)
+        out[rule] = {
+            **_paired(_f1s(rule_recs[rule]), _f1s(recs)),
+            "reference_f1": round(_mean(recs), 4),
+            "false_alarm_rate": round(alarms[rule][0] / alarms[rule][1], 4),
+            "reference_false_alarm_rate": round(fa / n, 4),
+        }
+    return out
+
+
+def best_threshold(items: Sequence[selection.OutOfFold]) -> dict[str, Any]:
+    """Per image, the F1 of the best single threshold (chosen with the mask: a bound)."""
+    best = []
+    for it in items:
+        size = (it.truth.shape[1], it.truth.shape[0])
+        p = np.clip(cv2.resize(it.prob, size, interpolation=cv2.INTER_LINEAR), 0.0, 1.0)
+        f1 = 0.0
+        for t in THRESHOLDS:
+            m = p >= t
+            if np.count_nonzero(m) < 0.002 * m.size:
+                m = np.zeros_like(m)
+            f1 = max(f1, scores(counts(m, it.truth))["f1"])
+        best.append((it.id, f1))
+    ref = _f1s(selection.evaluate(items, (0.002, 0.0))[0])
+    return _paired(np.array([f for _, f in sorted(best)]), ref)
+
+
+def tta(
+    items: Sequence[selection.OutOfFold],
+    samples: dict[str, Any],
+    fold_dirs: Sequence[Path],
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Otsu + floor and plain Otsu with each test-time augmentation against without."""
+    from tqdm import tqdm
+
+    by_fold: dict[int, list[selection.OutOfFold]] = {}
+    for it in items:
+        by_fold.setdefault(it.fold, []).append(it)
+    variants: dict[str, list[selection.OutOfFold]] = {v: [] for v in TTA}
+    for k, its in sorted(by_fold.items()):
+        f = read_model_files(fold_dirs[k])
+        net = load_network(f)
+        for it in tqdm(its, desc=f"augmented {k}", disable=not progress, leave=False):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                image, _ = load_sample(samples[it.id])
+            h, w = it.small.shape[:2]
+            mirrored = np.ascontiguousarray(it.small[:, ::-1])
+            bigger = [resize_long_side(image, s) for s in (224, 256)]
+            pf, p224, p256 = predict_probabilities(net, [mirrored, *bigger], f.model)
+            pf = pf[:, ::-1]
+            p224, p256 = (cv2.resize(p, (w, h), interpolation=cv2.INTER_AREA) for p in (p224, p256))
+            maps = {
+                "flip": (it.prob + pf) / 2,
+                "scale224": (it.prob + p224) / 2,
+                "scale256": (it.prob + p256) / 2,
+                "flip+scale256": (it.prob + pf + p256) / 3,
+            }
+            for v, p in maps.items():
+                variants[v].append(replace(it, prob=np.ascontiguousarray(p, np.float32), crops=[]))
+    ref_floor = _f1s(selection.evaluate(items, (0.002, 0.0))[0])
+    ref_otsu = _f1s(selection.evaluate(items, DecisionConfig("otsu"))[0])
+    out: dict[str, Any] = {
+        "none": {
+            "floor": round(float(ref_floor.mean()), 4),
+            "otsu": round(float(ref_otsu.mean()), 4),
+        }
+    }
+    for v, its in variants.items():
+        out[v] = {
+            "floor": _paired(_f1s(selection.evaluate(its, (0.002, 0.0))[0]), ref_floor),
+            "otsu": _paired(_f1s(selection.evaluate(its, DecisionConfig("otsu"))[0]), ref_otsu),
+        }
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", default=str(DEFAULT_DATA))
+    ap.add_argument("--work", default="runs/cv_default", help="the CV's --work folder")
+    ap.add_argument("--recipe", default="default-s1")
+    ap.add_argument("--representations", default="rgb,photometric")
+    ap.add_argument("--folds", default=None, help="only these folds, e.g. 0,1 (default all)")
+    ap.add_argument("--out", default=None, help="default results/study_decision_<recipe>.json")
+    args = ap.parse_args(argv)
+    model, _ = recipe(args.recipe, args.representations.split(","))
+    combo = combo_name(model.representations)
+    folds = load_folds(ROOT / "results" / "folds.json")
+    ks = [int(k) for k in args.folds.split(",")] if args.folds else list(range(len(folds)))
+    dirs = [fold_dir(args.work, args.recipe, combo, k) for k in range(len(folds))]
+    absent = [str(dirs[k]) for k in ks if not (dirs[k] / "config.json").is_file()]
+    if absent:
+        sys.exit(
+            f"no fold model at {absent[0]}: run `glaredet cv --recipe {args.recipe} "
+            f"--representations {args.representations} --work {args.work}` first"
+        )
+    samples = {s.id: s for s in find_samples(args.data) if s.complete}
+    items = selection.collect(samples, [folds[k] for k in ks], [dirs[k] for k in ks])
+    for it in items:  # collect numbers the folds it was given from 0
+        it.fold = ks[it.fold]
+    res = {
+        "recipe": args.recipe,
+        "combo": combo,
+        "folds": ks,
+        "images": len(items),
+        "p_min_by_nested_cv": nested_floor(items),
+        "test_time_augmentation": tta(items, samples, dirs),
+        "best_threshold_per_image": best_threshold(items),
+    }
+    out = Path(args.out) if args.out else ROOT / "results" / f"study_decision_{args.recipe}.json"
+    write_json(out, res)
+    for line in summary(res):
+        print(line)
+    print(f"wrote {out}")
+    return res
+
+
+def summary(res: dict[str, Any]) -> list[str]:
+    """One line per variant: mean F1, the paired difference and its standard error."""
+
+    def row(name: str, r: dict[str, Any]) -> str:
+        return (
+            f"{name:34s} F1 {r['f1']:.4f}  {r['minus_reference']:+.4f} "
+            f"(se {r['standard_error']:.4f}; higher {r['higher']}, lower {r['lower']})"
+        )
+
+    n = res["p_min_by_nested_cv"]
+    lines = [f"{res['recipe']} {res['combo']}, {res['images']} images out of fold"]
+    lines.append(row("p_min nested, Otsu + floor", n["floor"]))
+    for rule in ("default", "budget"):
+        r = n[rule]
+        lines.append(
+            row(f"p_min nested, {rule} rule", r)
+            + f" false alarms {r['false_alarm_rate']:.3f} vs {r['reference_false_alarm_rate']:.3f}"
+        )
+    for v in TTA:
+        for rule in ("floor", "otsu"):
+            lines.append(
+                row(
+                    f"{v}, {'Otsu + floor' if rule == 'floor' else 'plain Otsu'}",
+                    res["test_time_augmentation"][v][rule],
+                )
+            )
+    lines.append(row("best threshold per image (bound)", res["best_threshold_per_image"]))
+    return lines
+
+
+if __name__ == "__main__":
+    main()
