@@ -209,8 +209,9 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_SEPARABLE_16, width=24),
         replace(_DEFAULT_TRAIN, channels_last=True),
     ),
-    # default-s1 trained twice as long (80 epochs): its training loss still falls at epoch
-    # 40 (results/cv_default_e80/parts, first folds)
+    # default-s1 trained twice as long (80 epochs; its training loss still falls at epoch
+    # 40); folds 0-3 only (results/cv_default_e80/parts): lower training loss, no better
+    # test F1 (README)
     "default-e80": (
         _SEPARABLE_16,
         replace(_DEFAULT_TRAIN, epochs=80, seed=1, channels_last=True),
