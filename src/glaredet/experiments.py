@@ -158,8 +158,8 @@ def run_cv(
     check_same_recipe(out / f"{combo}.json", identity)
     for stored in sorted(parts_dir.glob("fold_*.json")) if parts_dir.exists() else []:
         check_same_recipe(stored, identity)
-    pending = [k for k in todo if not (parts_dir / f"fold_{k}.json").exists()]
-    recorded = {int(p.stem.split("_")[1]) for p in parts_dir.glob("fold_*.json")}
+    recorded = {k for k in range(len(folds)) if (parts_dir / f"fold_{k}.json").exists()}
+    pending = [k for k in todo if k not in recorded]
     if len(recorded | set(pending)) == len(folds):
         # every fold will have its record: the out-of-fold scoring needs every fold's model,
         # and a fresh checkout has the records (committed) but not the models (runs/)
