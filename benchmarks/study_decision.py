@@ -48,8 +48,8 @@ from glaredet.modelio import load_network, read_model_files  # noqa: E402
 from glaredet.preprocess import resize_long_side  # noqa: E402
 from glaredet.training import P_MIN_GRID, predict_probabilities, recipe  # noqa: E402
 
-# Otsu + floor alone, as the CV files' "floor_only": minimum area 0.2%, no checks
-FLOOR: selection.Gate = (0.002, 0.0, "min", 245, 256)
+# Otsu + floor alone, the CV files' "floor_only" gate: minimum area 0.2%, no checks
+FLOOR_ONLY = (0.002, 0.0)
 THRESHOLDS = np.round(np.arange(0.05, 0.951, 0.05), 2)
 TTA = ("flip", "scale224", "scale256", "flip+scale256")
 
@@ -69,39 +69,25 @@ def _paired(new: np.ndarray, ref: np.ndarray) -> dict[str, float]:
     }
 
 
-def _with_p(items: Sequence[selection.OutOfFold], gate: selection.Gate, p: float) -> list[Any]:
-    """The items with their decision set to ``gate`` and floor ``p``."""
-    return [replace(it, base=replace(selection.with_gate(it.base, gate), p_min=p)) for it in items]
+def _at_floor(items: Sequence[selection.OutOfFold], p: float) -> list[selection.OutOfFold]:
+    """The items with floor ``p`` in their decision instead of their fold model's own
+    (the gates of :mod:`glaredet.selection` keep a decision's ``p_min``)."""
+    return [replace(it, base=replace(it.base, p_min=p)) for it in items]
 
 
 def _mean(recs: Sequence[dict[str, Any]]) -> float:
     return float(np.mean([r["f1"] for r in recs])) if recs else 0.0
 
 
-def _choose(
-    items: Sequence[selection.OutOfFold], rule: str, p: float, cache: selection.Cache
-) -> selection.Gate:
-    """The checks ``rule`` picks at floor ``p`` (as :func:`selection.choose_gate`)."""
-    scored = []
-    for g in selection.GATE_GRID:
-        recs, fa, n = selection.evaluate(_with_p(items, g, p), None, cache)
-        scored.append((g, _mean(recs), fa / n if n else 0.0))
-    if rule == "default":
-        return max(scored, key=lambda t: t[1] - t[2])[0]
-    ok = [t for t in scored if t[2] <= selection.MAX_FALSE_ALARMS]
-    if ok:
-        return max(ok, key=lambda t: t[1])[0]
-    return min(scored, key=lambda t: (t[2], -t[1]))[0]
-
-
-def nested_floor(items: Sequence[selection.OutOfFold]) -> dict[str, Any]:
+def nested_floor(items: Sequence[selection.OutOfFold], reference: np.ndarray) -> dict[str, Any]:
     """Each fold's own p_min against p_min chosen on the other folds (Otsu + floor, and
-    the two rules' checks chosen at that floor)."""
+    the two rules' checks chosen at that floor by :func:`selection.choose_gate`);
+    ``reference``: the per-image F1 of Otsu + floor with each fold's own p_min."""
     cache: selection.Cache = {}
     folds = sorted({it.fold for it in items})
     floor_recs: list[dict[str, Any]] = []
-    rule_recs: dict[str, list[dict[str, Any]]] = {"default": [], "budget": []}
-    alarms = {"default": [0, 0], "budget": [0, 0]}
+    rule_recs: dict[str, list[dict[str, Any]]] = {r: [] for r in selection.RULES}
+    alarms = {r: [0, 0] for r in selection.RULES}
     chosen = {}
     for k in folds:
         train = [it for it in items if it.fold != k]
@@ -109,20 +95,19 @@ def nested_floor(items: Sequence[selection.OutOfFold]) -> dict[str, Any]:
         p = max(
             P_MIN_GRID,
             key=lambda q: (
-                _mean(selection.evaluate(_with_p(train, FLOOR, q), None, cache)[0]),
+                _mean(selection.evaluate(_at_floor(train, q), FLOOR_ONLY, cache)[0]),
                 -abs(q - 0.5),
             ),
         )
         chosen[str(k)] = {"nested": p, "own": test[0].base.p_min}
-        floor_recs += selection.evaluate(_with_p(test, FLOOR, p), None, cache)[0]
+        floor_recs += selection.evaluate(_at_floor(test, p), FLOOR_ONLY, cache)[0]
         for rule in rule_recs:
-            g = _choose(train, rule, p, cache)
-            recs, fa, n = selection.evaluate(_with_p(test, g, p), None, cache)
+            g, _ = selection.choose_gate(_at_floor(train, p), cache, rule)
+            recs, fa, n = selection.evaluate(_at_floor(test, p), g, cache)
             rule_recs[rule] += recs
             alarms[rule][0] += fa
             alarms[rule][1] += n
-    own_floor = _f1s(selection.evaluate(items, (0.002, 0.0), cache)[0])
-    out: dict[str, Any] = {"p_min": chosen, "floor": _paired(_f1s(floor_recs), own_floor)}
+    out: dict[str, Any] = {"p_min": chosen, "floor": _paired(_f1s(floor_recs), reference)}
     for rule in rule_recs:
         recs, _, fa, n = selection.nested(items, cache, rule=rule)
         out[rule] = {
@@ -134,8 +119,9 @@ def nested_floor(items: Sequence[selection.OutOfFold]) -> dict[str, Any]:
     return out
 
 
-def best_threshold(items: Sequence[selection.OutOfFold]) -> dict[str, Any]:
-    """Per image, the F1 of the best single threshold (chosen with the mask: a bound)."""
+def best_threshold(items: Sequence[selection.OutOfFold], reference: np.ndarray) -> dict[str, Any]:
+    """Per image, the F1 of the best single threshold (chosen with the mask: a bound),
+    against ``reference`` (Otsu + floor's per-image F1)."""
     best = []
     for it in items:
         size = (it.truth.shape[1], it.truth.shape[0])
@@ -147,17 +133,18 @@ def best_threshold(items: Sequence[selection.OutOfFold]) -> dict[str, Any]:
                 m = np.zeros_like(m)
             f1 = max(f1, scores(counts(m, it.truth))["f1"])
         best.append((it.id, f1))
-    ref = _f1s(selection.evaluate(items, (0.002, 0.0))[0])
-    return _paired(np.array([f for _, f in sorted(best)]), ref)
+    return _paired(np.array([f for _, f in sorted(best)]), reference)
 
 
 def tta(
     items: Sequence[selection.OutOfFold],
     samples: dict[str, Any],
     fold_dirs: Sequence[Path],
+    reference: np.ndarray,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Otsu + floor and plain Otsu with each test-time augmentation against without."""
+    """Otsu + floor and plain Otsu with each test-time augmentation against without
+    (``reference``: Otsu + floor's per-image F1 without)."""
     from tqdm import tqdm
 
     by_fold: dict[int, list[selection.OutOfFold]] = {}
@@ -185,7 +172,7 @@ def tta(
             }
             for v, p in maps.items():
                 variants[v].append(replace(it, prob=np.ascontiguousarray(p, np.float32), crops=[]))
-    ref_floor = _f1s(selection.evaluate(items, (0.002, 0.0))[0])
+    ref_floor = reference
     ref_otsu = _f1s(selection.evaluate(items, DecisionConfig("otsu"))[0])
     out: dict[str, Any] = {
         "none": {
@@ -195,7 +182,7 @@ def tta(
     }
     for v, its in variants.items():
         out[v] = {
-            "floor": _paired(_f1s(selection.evaluate(its, (0.002, 0.0))[0]), ref_floor),
+            "floor": _paired(_f1s(selection.evaluate(its, FLOOR_ONLY)[0]), ref_floor),
             "otsu": _paired(_f1s(selection.evaluate(its, DecisionConfig("otsu"))[0]), ref_otsu),
         }
     return out
@@ -225,14 +212,15 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     items = selection.collect(samples, [folds[k] for k in ks], [dirs[k] for k in ks])
     for it in items:  # collect numbers the folds it was given from 0
         it.fold = ks[it.fold]
+    reference = _f1s(selection.evaluate(items, FLOOR_ONLY)[0])  # the CV's Otsu + floor
     res = {
         "recipe": args.recipe,
         "combo": combo,
         "folds": ks,
         "images": len(items),
-        "p_min_by_nested_cv": nested_floor(items),
-        "test_time_augmentation": tta(items, samples, dirs),
-        "best_threshold_per_image": best_threshold(items),
+        "p_min_by_nested_cv": nested_floor(items, reference),
+        "test_time_augmentation": tta(items, samples, dirs, reference),
+        "best_threshold_per_image": best_threshold(items, reference),
     }
     out = Path(args.out) if args.out else ROOT / "results" / f"study_decision_{args.recipe}.json"
     write_json(out, res)
