@@ -295,3 +295,9 @@ def test_channels_last_trains_the_same_network_to_rounding(tiny_data, tmp_path):
     apart = float(np.mean(np.concatenate([np.abs(a[k] - b[k]).ravel() for k in keys])))
     assert moved > 1e-4
     assert apart < 0.1 * moved, (apart, moved)
+
+
+def test_tiny_run_with_the_lovasz_loss(tiny_data, tmp_path):
+    model, tc = _tiny(1)
+    res = train(tiny_data, model, replace(tc, loss="wce+lovasz"), tmp_path / "m", progress=False)
+    assert len(res.history) == 1 and np.isfinite(res.history[0]["loss"])

@@ -26,6 +26,7 @@ from glaredet.dataset import Sample, find_samples, load_sample
 from glaredet.decision import DecisionConfig, decide, washed_out_map
 from glaredet.errors import DatasetError, GlareDetError, UnknownNameError
 from glaredet.io import atomic_open
+from glaredet.losses import LOSSES, training_loss
 from glaredet.metrics import counts, scores
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import save_model
@@ -63,8 +64,10 @@ class TrainConfig:
         crop: side of the square training crops, in network-scale pixels.
         lr, weight_decay: AdamW; the learning rate follows a cosine schedule with a short
             linear warm-up.
-        loss: ``"wce"`` (the paper's weighted cross-entropy) or ``"wce+dice"`` (plus a soft
-            Dice term with weight ``dice_weight``).
+        loss: ``"wce"`` (the paper's weighted cross-entropy), ``"wce+dice"`` (plus a soft
+            Dice term) or ``"wce+lovasz"`` (plus a Lovasz hinge term), the added term with
+            weight ``dice_weight`` (named before the Lovasz term existed); see
+            :mod:`glaredet.losses`.
         pos_weight: weight of the glare class in the cross-entropy.
         negative_crops: share of crops drawn to contain no glare (the released images all
             contain glare; these teach the network that bright is not glare).
@@ -113,8 +116,8 @@ class TrainConfig:
     threads: int | None = None
 
     def __post_init__(self) -> None:
-        if self.loss not in ("wce", "wce+dice"):
-            raise UnknownNameError("loss", self.loss, ("wce", "wce+dice"))
+        if self.loss not in LOSSES:
+            raise UnknownNameError("loss", self.loss, tuple(LOSSES))
         if self.epochs < 1 or self.batch_size < 1 or self.crop < 16:
             raise ValueError("epochs and batch_size must be >= 1 and crop >= 16")
         shares = (self.negative_crops, self.hard_negatives, self.overexpose, self.lookalikes)
@@ -215,6 +218,13 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     "default-e80": (
         _SEPARABLE_16,
         replace(_DEFAULT_TRAIN, epochs=80, seed=1, channels_last=True),
+    ),
+    # default-s1 with the Lovasz hinge (per crop, on the thresholded mask) in place of the
+    # soft Dice term: does a loss that scores the cut mask per crop close the gap between
+    # Otsu's cut and the best cut per image (results/study_decision_default-s1.json)?
+    "default-lovasz": (
+        _SEPARABLE_16,
+        replace(_DEFAULT_TRAIN, loss="wce+lovasz", seed=1, channels_last=True),
     ),
     # the first default
     "plain256": (_PLAIN_8, TrainConfig(epochs=40, batch_size=8, crop=192)),
@@ -397,18 +407,7 @@ def _batch(
 
 # ------------------------------------------------------------------ loss, schedule
 def _loss(logits: Any, target: Any, train: TrainConfig) -> Any:
-    import torch
-    import torch.nn.functional as F
-
-    pw = torch.tensor(train.pos_weight, dtype=logits.dtype)
-    loss = F.binary_cross_entropy_with_logits(logits, target, pos_weight=pw)
-    if train.loss == "wce+dice":
-        p = torch.sigmoid(logits)
-        inter = (p * target).sum(dim=(1, 2, 3))
-        denom = p.sum(dim=(1, 2, 3)) + target.sum(dim=(1, 2, 3))
-        dice = 1 - (2 * inter + 1.0) / (denom + 1.0)
-        loss = loss + train.dice_weight * dice.mean()
-    return loss
+    return training_loss(logits, target, train.loss, train.pos_weight, train.dice_weight)
 
 
 def lr_at(step: int, total: int, train: TrainConfig) -> float:

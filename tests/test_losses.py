@@ -1,0 +1,97 @@
+"""The training losses against references written independently of their code."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from glaredet.losses import LOSSES, dice_loss, lovasz_hinge, training_loss, weighted_bce
+
+
+def _jaccard_loss(truth: np.ndarray, wrong: np.ndarray) -> float:
+    """Jaccard loss of a prediction whose mispredicted pixels are ``wrong``:
+    ``|wrong| / |truth union wrong|`` (0 for an empty union)."""
+    union = np.logical_or(truth, wrong).sum()
+    return float(wrong.sum() / union) if union else 0.0
+
+
+def _lovasz_by_levels(errors: np.ndarray, truth: np.ndarray) -> float:
+    """The Lovasz extension as the integral over levels t > 0 of the Jaccard loss of the
+    set {errors >= t}: a sum over the distinct positive error values, no sorting of pixels."""
+    levels = np.unique(errors[errors > 0])[::-1]
+    total = 0.0
+    for k, level in enumerate(levels):
+        below = levels[k + 1] if k + 1 < len(levels) else 0.0
+        total += (level - below) * _jaccard_loss(truth, errors >= level)
+    return total
+
+
+def _as_batch(a: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(np.asarray(a, np.float64))[None, None]
+
+
+masks = arrays(np.bool_, st.tuples(st.integers(1, 6), st.integers(1, 6)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data(), truth=masks)
+def test_lovasz_matches_the_level_integral(data, truth):
+    logits = data.draw(arrays(np.float64, truth.shape, elements=st.floats(-3, 3, allow_nan=False)))
+    signs = np.where(truth, 1.0, -1.0)
+    errors = 1.0 - logits * signs
+    got = float(lovasz_hinge(_as_batch(logits), _as_batch(truth)))
+    assert got == pytest.approx(_lovasz_by_levels(errors, truth), abs=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data(), truth=masks, t=st.floats(0.05, 4.0))
+def test_lovasz_of_one_error_level_is_that_level_times_the_jaccard_loss(data, truth, t):
+    wrong = data.draw(arrays(np.bool_, truth.shape))
+    signs = np.where(truth, 1.0, -1.0)
+    # error t on the wrong pixels, a margin of 1 (error 0) on the others
+    logits = np.where(wrong, signs * (1.0 - t), signs * 2.0)
+    got = float(lovasz_hinge(_as_batch(logits), _as_batch(truth)))
+    assert got == pytest.approx(t * _jaccard_loss(truth, wrong), abs=1e-9)
+
+
+def test_lovasz_on_a_crop_without_glare_is_the_worst_pixels_hinge():
+    logits = torch.tensor([[[[-3.0, -0.2], [-1.5, 0.4]]]])
+    got = float(lovasz_hinge(logits, torch.zeros_like(logits)))
+    assert got == pytest.approx(1.0 + 0.4)
+
+
+def test_lovasz_is_per_crop_and_gives_gradients():
+    truth = torch.zeros(2, 1, 4, 4)
+    truth[0, 0, :2] = 1  # a large region in one crop
+    truth[1, 0, 0, 0] = 1  # one pixel in the other
+    logits = torch.where(truth > 0, -0.5, 0.5).requires_grad_(True)  # everything wrong
+    loss = lovasz_hinge(logits, truth)
+    # each crop is entirely wrong with error 1.5: its Jaccard loss is 1, whatever its size
+    assert float(loss.detach()) == pytest.approx(1.5)
+    loss.backward()
+    assert logits.grad is not None and bool((logits.grad[truth > 0] < 0).all())
+
+
+def test_combined_losses_add_their_terms():
+    g = torch.Generator().manual_seed(0)
+    logits = torch.randn(3, 1, 8, 8, generator=g)
+    truth = (torch.rand(3, 1, 8, 8, generator=g) > 0.7).float()
+    wce = weighted_bce(logits, truth, 3.0)
+    assert set(LOSSES) == {"wce", "wce+dice", "wce+lovasz"}
+    assert float(training_loss(logits, truth, "wce", 3.0, 0.5)) == pytest.approx(float(wce))
+    dice = float(dice_loss(logits, truth))
+    lov = float(lovasz_hinge(logits, truth))
+    assert float(training_loss(logits, truth, "wce+dice", 3.0, 0.5)) == pytest.approx(
+        float(wce) + 0.5 * dice
+    )
+    assert float(training_loss(logits, truth, "wce+lovasz", 3.0, 0.5)) == pytest.approx(
+        float(wce) + 0.5 * lov
+    )
+    # the weighted cross-entropy by hand
+    p = torch.sigmoid(logits)
+    by_hand = -(3.0 * truth * torch.log(p) + (1 - truth) * torch.log(1 - p)).mean()
+    assert float(wce) == pytest.approx(float(by_hand), rel=1e-5)
