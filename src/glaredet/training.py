@@ -221,10 +221,17 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     ),
     # default-s1 with the Lovasz hinge (per crop, on the thresholded mask) in place of the
     # soft Dice term: does a loss that scores the cut mask per crop close the gap between
-    # Otsu's cut and the best cut per image (results/study_decision_default-s1.json)?
+    # Otsu's cut and the best cut per image (results/study_decision_default-s1.json)? Fold 0
+    # only (results/cv_default_lovasz/parts): no, far lower recall and F1 (README)
     "default-lovasz": (
         _SEPARABLE_16,
         replace(_DEFAULT_TRAIN, loss="wce+lovasz", seed=1, channels_last=True),
+    ),
+    # default-s1 on a 256-pixel input (crops 208 px, the same share of the image): does the
+    # 192-pixel input lose the glare's thin parts and edges?
+    "default-r256": (
+        replace(_SEPARABLE_16, input_size=256),
+        replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True),
     ),
     # the first default
     "plain256": (_PLAIN_8, TrainConfig(epochs=40, batch_size=8, crop=192)),
