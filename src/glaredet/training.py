@@ -228,10 +228,16 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_DEFAULT_TRAIN, loss="wce+lovasz", seed=1, channels_last=True),
     ),
     # default-s1 on a 256-pixel input (crops 208 px, the same share of the image): does the
-    # 192-pixel input lose the glare's thin parts and edges?
+    # 192-pixel input lose the glare's thin parts and edges? (results/cv_default_r256: a
+    # little better under every rule but the 5% budget, about one standard error; README)
     "default-r256": (
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True),
+    ),
+    # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
+    "default-r320": (
+        replace(_SEPARABLE_16, input_size=320),
+        replace(_DEFAULT_TRAIN, crop=256, seed=1, channels_last=True),
     ),
     # the first default
     "plain256": (_PLAIN_8, TrainConfig(epochs=40, batch_size=8, crop=192)),
