@@ -615,6 +615,7 @@ def build_parser() -> argparse.ArgumentParser:
             "results/cv_default_hn",
             "results/cv_default_s1",
             "results/cv_default_s2",
+            "results/cv_default_r256",
             "results/cv_ablation",
             "results/cv_ensemble",
             "results/cv",
