@@ -235,6 +235,7 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True),
     ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
+    # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
         replace(_SEPARABLE_16, input_size=320),
         replace(_DEFAULT_TRAIN, crop=256, seed=1, channels_last=True),
