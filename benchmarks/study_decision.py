@@ -11,8 +11,9 @@ mean difference and its standard error):
   175) instead of each fold model's own 18 validation images; with Otsu + floor alone and
   with the checks of the ``default`` and ``budget`` rules chosen for it (nested likewise).
 - **test-time augmentation**: the probabilities averaged with those of the mirrored image
-  (``flip``), of the image at a 224 or 256-px network scale (``scale224``, ``scale256``),
-  or both (``flip+scale256``); scored with Otsu + floor (each fold's p_min) and plain Otsu.
+  (``flip``), of the image at 7/6 or 4/3 of the model's network scale (224 or 256 px for
+  a 192-px model: ``scale224``, ``scale256``), or both (``flip+scale256``); scored with
+  Otsu + floor (each fold's p_min) and plain Otsu.
 - **the best threshold per image** (chosen with the image's own mask, from 0.05 to 0.95
   in steps of 0.05, minimum area 0.2% as Otsu + floor): not a rule, an upper bound on what
   any rule that thresholds the network's map with one value per image could reach.
@@ -51,7 +52,14 @@ from glaredet.training import P_MIN_GRID, predict_probabilities, recipe  # noqa:
 # Otsu + floor alone, the CV files' "floor_only" gate: minimum area 0.2%, no checks
 FLOOR_ONLY = (0.002, 0.0)
 THRESHOLDS = np.round(np.arange(0.05, 0.951, 0.05), 2)
-TTA = ("flip", "scale224", "scale256", "flip+scale256")
+# the larger network scales of the test-time augmentation, as shares of the model's
+TTA_SCALES = (7 / 6, 4 / 3)
+
+
+def tta_sizes(input_size: int) -> tuple[int, int]:
+    """The two larger network scales (long side, px) averaged in: 224 and 256 for 192."""
+    small, large = (round(input_size * f) for f in TTA_SCALES)
+    return small, large
 
 
 def _f1s(recs: Sequence[dict[str, Any]]) -> np.ndarray:
@@ -150,28 +158,31 @@ def tta(
     by_fold: dict[int, list[selection.OutOfFold]] = {}
     for it in items:
         by_fold.setdefault(it.fold, []).append(it)
-    variants: dict[str, list[selection.OutOfFold]] = {v: [] for v in TTA}
+    variants: dict[str, list[selection.OutOfFold]] = {}
     for k, its in sorted(by_fold.items()):
         f = read_model_files(fold_dirs[k])
         net = load_network(f)
+        small, large = tta_sizes(f.model.input_size)
         for it in tqdm(its, desc=f"augmented {k}", disable=not progress, leave=False):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 image, _ = load_sample(samples[it.id])
             h, w = it.small.shape[:2]
             mirrored = np.ascontiguousarray(it.small[:, ::-1])
-            bigger = [resize_long_side(image, s) for s in (224, 256)]
-            pf, p224, p256 = predict_probabilities(net, [mirrored, *bigger], f.model)
+            bigger = [resize_long_side(image, s) for s in (small, large)]
+            pf, ps, pl = predict_probabilities(net, [mirrored, *bigger], f.model)
             pf = pf[:, ::-1]
-            p224, p256 = (cv2.resize(p, (w, h), interpolation=cv2.INTER_AREA) for p in (p224, p256))
+            ps, pl = (cv2.resize(p, (w, h), interpolation=cv2.INTER_AREA) for p in (ps, pl))
             maps = {
                 "flip": (it.prob + pf) / 2,
-                "scale224": (it.prob + p224) / 2,
-                "scale256": (it.prob + p256) / 2,
-                "flip+scale256": (it.prob + pf + p256) / 3,
+                f"scale{small}": (it.prob + ps) / 2,
+                f"scale{large}": (it.prob + pl) / 2,
+                f"flip+scale{large}": (it.prob + pf + pl) / 3,
             }
             for v, p in maps.items():
-                variants[v].append(replace(it, prob=np.ascontiguousarray(p, np.float32), crops=[]))
+                variants.setdefault(v, []).append(
+                    replace(it, prob=np.ascontiguousarray(p, np.float32), crops=[])
+                )
     ref_floor = reference
     ref_otsu = _f1s(selection.evaluate(items, DecisionConfig("otsu"))[0])
     out: dict[str, Any] = {
@@ -248,7 +259,7 @@ def summary(res: dict[str, Any]) -> list[str]:
             row(f"p_min nested, {rule} rule", r)
             + f" false alarms {r['false_alarm_rate']:.3f} vs {r['reference_false_alarm_rate']:.3f}"
         )
-    for v in TTA:
+    for v in (v for v in res["test_time_augmentation"] if v != "none"):
         for rule in ("floor", "otsu"):
             lines.append(
                 row(
