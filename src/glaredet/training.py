@@ -234,6 +234,12 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True),
     ),
+    # the same with seed 2, to pair with default-s2: is the 256-pixel gain more than one
+    # training's luck? Folds 0-3 only (results/cv_default_r256_s2/parts)
+    "default-r256-s2": (
+        replace(_SEPARABLE_16, input_size=256),
+        replace(_DEFAULT_TRAIN, crop=208, seed=2, channels_last=True),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
