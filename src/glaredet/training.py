@@ -235,7 +235,7 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True),
     ),
     # the same with seed 2, to pair with default-s2: is the 256-pixel gain more than one
-    # training's luck? Folds 0-3 only (results/cv_default_r256_s2/parts)
+    # training's luck? Folds 0-3 only (results/cv_default_r256_s2/parts): +0.012 (se 0.009)
     "default-r256-s2": (
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=2, channels_last=True),
