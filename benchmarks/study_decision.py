@@ -42,7 +42,7 @@ DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
 from glaredet import selection  # noqa: E402
 from glaredet.dataset import find_samples, load_folds, load_sample  # noqa: E402
 from glaredet.decision import DecisionConfig  # noqa: E402
-from glaredet.experiments import combo_name, fold_dir  # noqa: E402
+from glaredet.experiments import combo_name, fold_dir, has_model  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
 from glaredet.metrics import counts, scores  # noqa: E402
 from glaredet.modelio import load_network, read_model_files  # noqa: E402
@@ -213,7 +213,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     folds = load_folds(ROOT / "results" / "folds.json")
     ks = [int(k) for k in args.folds.split(",")] if args.folds else list(range(len(folds)))
     dirs = [fold_dir(args.work, args.recipe, combo, k) for k in range(len(folds))]
-    absent = [str(dirs[k]) for k in ks if not (dirs[k] / "config.json").is_file()]
+    absent = [str(dirs[k]) for k in ks if not has_model(dirs[k])]
     if absent:
         sys.exit(
             f"no fold model at {absent[0]}: run `glaredet cv --recipe {args.recipe} "

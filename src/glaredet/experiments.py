@@ -46,6 +46,7 @@ __all__ = [
     "check_same_recipe",
     "combo_name",
     "fold_dir",
+    "has_model",
     "recipe_doc",
     "run_baseline",
     "run_cv",
@@ -87,7 +88,7 @@ def fold_dir(work_dir: str | os.PathLike[str], recipe_name: str, combo: str, k: 
     return Path(work_dir) / recipe_name / combo / f"fold_{k}"
 
 
-def _has_model(path: Path) -> bool:
+def has_model(path: Path) -> bool:
     """Whether a fold's training finished there (its model's config and weights exist)."""
     return (path / CONFIG_NAME).is_file() and (path / WEIGHTS_NAME).is_file()
 
@@ -164,7 +165,7 @@ def run_cv(
         # every fold will have its record: the out-of-fold scoring needs every fold's model,
         # and a fresh checkout has the records (committed) but not the models (runs/)
         lost = [
-            k for k in sorted(recorded) if not _has_model(fold_dir(work_dir, recipe_name, combo, k))
+            k for k in sorted(recorded) if not has_model(fold_dir(work_dir, recipe_name, combo, k))
         ]
     else:
         lost = []
