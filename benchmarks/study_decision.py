@@ -47,10 +47,9 @@ from glaredet.io import write_json  # noqa: E402
 from glaredet.metrics import counts, scores  # noqa: E402
 from glaredet.modelio import load_network, read_model_files  # noqa: E402
 from glaredet.preprocess import resize_long_side  # noqa: E402
-from glaredet.training import P_MIN_GRID, predict_probabilities, recipe  # noqa: E402
+from glaredet.training import predict_probabilities, recipe  # noqa: E402
 
-# Otsu + floor alone, the CV files' "floor_only" gate: minimum area 0.2%, no checks
-FLOOR_ONLY = (0.002, 0.0)
+FLOOR_ONLY = selection.FLOOR_ONLY  # Otsu + floor alone, the CV files' "floor_only"
 THRESHOLDS = np.round(np.arange(0.05, 0.951, 0.05), 2)
 # the larger network scales of the test-time augmentation, as shares of the model's
 TTA_SCALES = (7 / 6, 4 / 3)
@@ -77,51 +76,26 @@ def _paired(new: np.ndarray, ref: np.ndarray) -> dict[str, float]:
     }
 
 
-def _at_floor(items: Sequence[selection.OutOfFold], p: float) -> list[selection.OutOfFold]:
-    """The items with floor ``p`` in their decision instead of their fold model's own
-    (the gates of :mod:`glaredet.selection` keep a decision's ``p_min``)."""
-    return [replace(it, base=replace(it.base, p_min=p)) for it in items]
-
-
 def _mean(recs: Sequence[dict[str, Any]]) -> float:
     return float(np.mean([r["f1"] for r in recs])) if recs else 0.0
 
 
 def nested_floor(items: Sequence[selection.OutOfFold], reference: np.ndarray) -> dict[str, Any]:
-    """Each fold's own p_min against p_min chosen on the other folds (Otsu + floor, and
-    the two rules' checks chosen at that floor by :func:`selection.choose_gate`);
-    ``reference``: the per-image F1 of Otsu + floor with each fold's own p_min."""
+    """Each fold's own p_min against p_min chosen on the other folds
+    (:func:`selection.nested_floor`: Otsu + floor, and the two rules' checks chosen at that
+    floor); ``reference``: the per-image F1 of Otsu + floor with each fold's own p_min."""
     cache: selection.Cache = {}
-    folds = sorted({it.fold for it in items})
-    floor_recs: list[dict[str, Any]] = []
-    rule_recs: dict[str, list[dict[str, Any]]] = {r: [] for r in selection.RULES}
-    alarms = {r: [0, 0] for r in selection.RULES}
-    chosen = {}
-    for k in folds:
-        train = [it for it in items if it.fold != k]
-        test = [it for it in items if it.fold == k]
-        p = max(
-            P_MIN_GRID,
-            key=lambda q: (
-                _mean(selection.evaluate(_at_floor(train, q), FLOOR_ONLY, cache)[0]),
-                -abs(q - 0.5),
-            ),
-        )
-        chosen[str(k)] = {"nested": p, "own": test[0].base.p_min}
-        floor_recs += selection.evaluate(_at_floor(test, p), FLOOR_ONLY, cache)[0]
-        for rule in rule_recs:
-            g, _ = selection.choose_gate(_at_floor(train, p), cache, rule)
-            recs, fa, n = selection.evaluate(_at_floor(test, p), g, cache)
-            rule_recs[rule] += recs
-            alarms[rule][0] += fa
-            alarms[rule][1] += n
+    floor_recs, floors, _, _, _ = selection.nested_floor(items, cache)
+    own = {it.fold: it.base.p_min for it in items}
+    chosen = {str(k): {"nested": p, "own": own[k]} for k, p in floors.items()}
     out: dict[str, Any] = {"p_min": chosen, "floor": _paired(_f1s(floor_recs), reference)}
-    for rule in rule_recs:
+    for rule in selection.RULES:
+        new, _, _, nfa, nn = selection.nested_floor(items, cache, rule=rule)
         recs, _, fa, n = selection.nested(items, cache, rule=rule)
         out[rule] = {
-            **_paired(_f1s(rule_recs[rule]), _f1s(recs)),
+            **_paired(_f1s(new), _f1s(recs)),
             "reference_f1": round(_mean(recs), 4),
-            "false_alarm_rate": round(alarms[rule][0] / alarms[rule][1], 4),
+            "false_alarm_rate": round(nfa / nn, 4),
             "reference_false_alarm_rate": round(fa / n, 4),
         }
     return out

@@ -209,6 +209,30 @@ def test_set_decision_from_cv(tmp_path):
     assert main(["set-decision", str(d), "--from-cv", str(cv), "--rule", "budget"]) == 0
     got = read_model_files(d).decision
     assert (got.min_area, got.saturation_channel, got.max_surround) == (0.01, "max", 250)
+    # --floor cv: the floor and the checks chosen at it on the CV's out-of-fold images
+    at_floor = [0.005, 0.005, "min", 245, 240]
+    cv.write_text(
+        _json.dumps(
+            {
+                "gate": {
+                    "chosen_on_all_folds": gate,
+                    "cv_floor_chosen_on_all_folds": at_floor,
+                    "cv_floor_p_min_chosen_on_all_folds": 0.7,
+                }
+            }
+        )
+    )
+    assert main(["set-decision", str(d), "--from-cv", str(cv), "--floor", "cv"]) == 0
+    got = read_model_files(d).decision
+    assert (got.p_min, got.min_area, got.saturation_level) == (0.7, 0.005, 245)
+    assert got.max_surround == 240
+    before = (d / "config.json").read_bytes()
+    # the budget rule has no out-of-fold floor; an older file has none either: refused, unchanged
+    args = ["set-decision", str(d), "--from-cv", str(cv), "--floor", "cv", "--rule", "budget"]
+    assert main(args) == 2
+    cv.write_text(_json.dumps({"gate": {"chosen_on_all_folds": gate}}))
+    assert main(["set-decision", str(d), "--from-cv", str(cv), "--floor", "cv"]) == 2
+    assert (d / "config.json").read_bytes() == before
     cv.write_text("{}")
     assert main(["set-decision", str(d), "--from-cv", str(cv)]) == 2
 

@@ -10,6 +10,7 @@ import glaredet.experiments as ex
 from glaredet.dataset import make_folds, save_folds
 from glaredet.metrics import summarize
 from glaredet.report import (
+    decision_table,
     load_paper_table,
     load_results,
     markdown_table,
@@ -17,7 +18,7 @@ from glaredet.report import (
     paper_comparison,
     write_report,
 )
-from glaredet.training import RECIPES
+from glaredet.training import P_MIN_GRID, RECIPES
 from tests.helpers import make_synthetic_dataset
 
 PAPER = """representations,precision,precision_std,recall,recall_std,f1,f1_std,accuracy,accuracy_std
@@ -86,7 +87,15 @@ def test_cv_end_to_end_resume_and_no_leak(setup, monkeypatch):
         "iou",
         "otsu",
         "fixed_0.5",
+        "cv_floor",
+        "default_cv_floor",
     } <= set(rec)
+    # the floor chosen out of fold: per fold on the other fold, and on both for shipping
+    gate = doc["gate"]
+    assert sorted(gate["cv_floor_p_min_nested_per_fold"]) == ["0", "1"]
+    assert gate["cv_floor_p_min_chosen_on_all_folds"] in P_MIN_GRID
+    assert len(gate["cv_floor_chosen_on_all_folds"]) == 5
+    assert {"cv_floor", "default_cv_floor"} <= set(doc["summary"])
     # a third run does nothing new
     _run_tiny_cv(root, data, train=_tiny_train())
     assert len(seen_train) == 2
@@ -113,6 +122,13 @@ def test_report_reproduces_summary(setup, tmp_path):
         [root / "results"], tmp_path / "t1.csv", tmp_path / "R.md", tmp_path / "fig"
     )
     assert (tmp_path / "fig" / "f1.png").exists() and "rgb" in text
+    cvf = summarize(doc["images"], key="default_cv_floor")
+    assert res["rgb"]["summary"]["default_cv_floor"]["f1"] == pytest.approx(cvf["f1"])
+    assert "default_cv_floor: F1" in decision_table(res)
+    # a file from before the out-of-fold floor: no such column, no error
+    old = {k: v for k, v in res["rgb"].items() if k != "summary"}
+    old["summary"] = {k: v for k, v in res["rgb"]["summary"].items() if "cv_floor" not in k}
+    assert "cv_floor" not in decision_table({"rgb": old})
     # the figures show only the folder named for them (here one without results: none)
     (tmp_path / "empty").mkdir()
     write_report(

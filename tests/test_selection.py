@@ -7,10 +7,13 @@ from glaredet.decision import DecisionConfig
 from glaredet.selection import (
     GATE_GRID,
     OutOfFold,
+    at_floor,
     average,
+    choose_floor,
     choose_gate,
     evaluate,
     nested,
+    nested_floor,
     with_gate,
 )
 
@@ -61,6 +64,36 @@ def test_nested_uses_other_folds_only():
     assert {r["id"] for r in recs} == {f"s{i}" for i in range(6)}
     _, budget_gates, _, _ = nested(items, rule="budget")
     assert sorted(budget_gates) == [0, 1]
+
+
+def _ring_item(i: int, fold: int, ring_is_glare: bool) -> OutOfFold:
+    """A core at probability 0.9 inside a ring at 0.75 on a 0.02 background; the mask is
+    the core alone or core and ring, so the best floor is above 0.75 or at most 0.7."""
+    prob = np.full((40, 40), 0.02, np.float32)
+    prob[5:25, 5:25] = 0.75
+    prob[10:20, 10:20] = 0.9
+    truth = prob >= (0.7 if ring_is_glare else 0.8)
+    small = _rgb(np.where(prob > 0.5, 255, 120))
+    return OutOfFold(f"r{i}", fold, DecisionConfig(p_min=0.3), prob, small, truth)
+
+
+def test_choose_floor_and_nested_floor():
+    core = [_ring_item(i, 0, ring_is_glare=False) for i in range(3)]
+    ring = [_ring_item(i + 3, 1, ring_is_glare=True) for i in range(3)]
+    assert choose_floor(core) == 0.8
+    assert choose_floor(ring) == 0.5  # 0.3 to 0.7 tie: the one nearest 0.5
+    assert all(it.base.p_min == 0.8 for it in at_floor(ring, 0.8))
+    assert all(it.base.p_min == 0.3 for it in ring)  # at_floor copies
+    # nested: each fold gets the floor of the other one, so both folds lose here
+    recs, floors, gates, fa, n = nested_floor(core + ring)
+    assert floors == {0: 0.5, 1: 0.8} and gates == {} and (fa, n) == (0, 0)
+    assert [r["id"] for r in recs] == sorted(f"r{i}" for i in range(6))
+    assert all(r["f1"] < 1.0 for r in recs)
+    _, floors, gates, _, _ = nested_floor(core + ring, rule="default")
+    assert floors == {0: 0.5, 1: 0.8} and sorted(gates) == [0, 1]
+    # one kind of image in both folds: the floor chosen on the other fold fits
+    recs, floors, _, _, _ = nested_floor([*core, _ring_item(9, 1, ring_is_glare=False)])
+    assert set(floors.values()) == {0.8} and all(r["f1"] == 1.0 for r in recs)
 
 
 def test_with_gate_and_rules():

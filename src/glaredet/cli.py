@@ -227,13 +227,27 @@ def _cmd_set_decision(args: argparse.Namespace) -> int:
     from glaredet.selection import with_gate
 
     doc = json.loads(Path(args.from_cv).read_text(encoding="utf-8"))
-    key = "chosen_on_all_folds" if args.rule == "default" else "budget_5pct_chosen_on_all_folds"
-    try:
-        gate = tuple(doc["gate"][key])
-    except (KeyError, TypeError) as exc:
-        raise _Usage(f"{args.from_cv}: not an assembled cross-validation result") from exc
+    if args.floor == "cv" and args.rule != "default":
+        raise _Usage("--floor cv goes with --rule default (the budget rule keeps the own floor)")
+    key = {
+        ("default", "own"): "chosen_on_all_folds",
+        ("budget", "own"): "budget_5pct_chosen_on_all_folds",
+        ("default", "cv"): "cv_floor_chosen_on_all_folds",
+    }[(args.rule, args.floor)]
+    gates = doc.get("gate") if isinstance(doc, dict) else None
+    if not isinstance(gates, dict) or "chosen_on_all_folds" not in gates:
+        raise _Usage(f"{args.from_cv}: not an assembled cross-validation result")
+    if key not in gates:
+        raise _Usage(
+            f"{args.from_cv}: no checks chosen with the CV's floor (assembled before "
+            "--floor cv existed); rerun its glaredet cv command to reassemble it"
+        )
+    gate = tuple(gates[key])
+    p_min = float(gates["cv_floor_p_min_chosen_on_all_folds"]) if args.floor == "cv" else None
     files = read_model_files(args.model)
     d = with_gate(files.decision, gate)
+    if p_min is not None:
+        d = replace(d, p_min=p_min)
     path = set_decision(args.model, d)
     print(
         f"{path}: decision {d.to_dict()}; now re-export the ONNX file: "
@@ -520,6 +534,14 @@ def build_parser() -> argparse.ArgumentParser:
         default="default",
         help="the checks the CV chose for the best F1 minus false alarms (default) or for the "
         "best F1 within 5%% false alarms (budget)",
+    )
+    sd.add_argument(
+        "--floor",
+        choices=("own", "cv"),
+        default="own",
+        help="keep the model's probability floor p_min (tuned on its validation images; "
+        "default) or take the one the CV chose on its out-of-fold images, with the checks "
+        "chosen at that floor (cv; needs --rule default)",
     )
     sd.set_defaults(func=_cmd_set_decision)
 

@@ -312,6 +312,10 @@ DECISIONS = {
     "floor_only": "otsu+floor, p_min as default, min_area 0.002, no washed-out check",
     "otsu": "plain Otsu (the paper's)",
     "fixed_0.5": "probability >= 0.5",
+    "cv_floor": "otsu+floor as floor_only, but p_min chosen by nested CV (on the other "
+    "folds' out-of-fold images, best mean F1) instead of on each model's validation images",
+    "default_cv_floor": "as default, but p_min chosen by nested CV as cv_floor and the "
+    "checks chosen (nested) at that floor",
 }
 
 
@@ -321,11 +325,15 @@ def _assemble_cv(
     cache: selection.Cache = {}
     default, gates, fa, n = selection.nested(items, cache)
     budget, budget_gates, bfa, bn = selection.nested(items, cache, rule="budget")
+    cv_floor, floors, _, cfa, cn = selection.nested_floor(items, cache)
+    cv_default, _, cv_gates, dfa, dn = selection.nested_floor(items, cache, rule="default")
     others = {
         "budget_5pct": (budget, bfa, bn),
-        "floor_only": selection.evaluate(items, (0.002, 0.0)),
+        "floor_only": selection.evaluate(items, selection.FLOOR_ONLY),
         "otsu": selection.evaluate(items, DecisionConfig("otsu")),
         "fixed_0.5": selection.evaluate(items, DecisionConfig("fixed", p_min=0.5, min_area=0.0)),
+        "cv_floor": (cv_floor, cfa, cn),
+        "default_cv_floor": (cv_default, dfa, dn),
     }
     by_rule = {r: {x["id"]: x for x in recs} for r, (recs, _, _) in others.items()}
     keep = ("precision", "recall", "f1", "accuracy", "iou", "tp", "fp", "fn", "tn", "false_alarms")
@@ -334,6 +342,8 @@ def _assemble_cv(
         images.append({**rec, **{r: {k: by_rule[r][rec["id"]][k] for k in keep} for r in others}})
     gate_all, table = selection.choose_gate(items, cache)
     budget_all, _ = selection.choose_gate(items, cache, rule="budget")
+    p_all = selection.choose_floor(items, cache)
+    gate_at_p, _ = selection.choose_gate(selection.at_floor(items, p_all), cache)
     false_alarms = {
         "default": fa / n if n else 0.0,
         **{r: (a / m if m else 0.0) for r, (_, a, m) in others.items()},
@@ -355,6 +365,10 @@ def _assemble_cv(
             "budget_5pct_nested_per_fold": {str(k): list(v) for k, v in budget_gates.items()},
             "budget_5pct_chosen_on_all_folds": list(budget_all),
             "table_all_folds": table,
+            "cv_floor_p_min_nested_per_fold": {str(k): v for k, v in floors.items()},
+            "cv_floor_p_min_chosen_on_all_folds": p_all,
+            "cv_floor_nested_per_fold": {str(k): list(v) for k, v in cv_gates.items()},
+            "cv_floor_chosen_on_all_folds": list(gate_at_p),
         },
         "glare_free_crops": n,
         "false_alarm_rate": false_alarms,

@@ -23,7 +23,15 @@ __all__ = [
 
 PAPER_NAMES = {"RGB": "rgb", "HSV": "hsv", "C": "contrast", "G": "photometric"}
 METRICS = ("precision", "recall", "f1", "accuracy")
-RULES = ("default", "budget_5pct", "floor_only", "otsu", "fixed_0.5")
+RULES = (
+    "default",
+    "budget_5pct",
+    "floor_only",
+    "otsu",
+    "fixed_0.5",
+    "cv_floor",
+    "default_cv_floor",
+)
 BAR = 0.2  # bar width in the figures (the paper's bar and three of ours per combination)
 # (bar offset, rule, legend, colour) of our bars in the figures, beside the paper's
 FIGURE_RULES = (
@@ -161,11 +169,13 @@ def decision_table(results: dict[str, dict[str, Any]]) -> str:
     """Per-image mean F1 (precision / recall), the share of (glare) test images in which
     anything is flagged, and the false-alarm rate on glare-free crops under each decision
     rule, per combination."""
+    # the rules of RULES that some file has (the out-of-fold floor is newer than most)
+    rules = [r for r in RULES if any(r in doc["summary"] for doc in results.values())]
     lines = [
         "| combination | "
-        + " | ".join(f"{r}: F1 (P / R), glare frames flagged, false alarms" for r in RULES)
+        + " | ".join(f"{r}: F1 (P / R), glare frames flagged, false alarms" for r in rules)
         + " |",
-        "|" + "---|" * (1 + len(RULES)),
+        "|" + "---|" * (1 + len(rules)),
     ]
     for combo in sorted(results, key=_order):
         doc = results[combo]
@@ -174,7 +184,7 @@ def decision_table(results: dict[str, dict[str, Any]]) -> str:
             continue
         fa = doc.get("false_alarm_rate", {})
         cells = [f"`{combo}`"]
-        for r in RULES:
+        for r in rules:
             x = s.get(r)
             if x is None:
                 cells.append("—")
@@ -284,8 +294,9 @@ def write_report(
             "Decision rules (default: Otsu + floor + washed-out check, chosen for the best F1 "
             "minus false-alarm rate; budget_5pct: the same checks chosen for the best F1 within "
             "5% false alarms; floor_only: without the washed-out check; otsu: the paper's plain "
-            "Otsu; fixed_0.5), with the false-alarm rate on glare-free crops of the test "
-            "images:\n",
+            "Otsu; fixed_0.5; where present, cv_floor and default_cv_floor: floor_only and "
+            "default with the floor p_min chosen on the other folds' out-of-fold images), with "
+            "the false-alarm rate on glare-free crops of the test images:\n",
             decision_table(res),
             "",
         ]

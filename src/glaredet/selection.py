@@ -10,6 +10,11 @@ gate is picked on the other seven folds and applied to fold k. ``p_min`` stays t
 each fold's model tuned on its own validation images. The gate chosen on all eight folds
 becomes the default of the shipped model.
 
+The floor ``p_min`` itself can be chosen the same way (:func:`choose_floor`,
+:func:`nested_floor`): on the other folds' out-of-fold images (about 175) instead of one
+model's 18 validation images, which is a less noisy choice; the gate is then chosen at
+that floor.
+
 Two rules pick a gate (:data:`RULES`): ``"default"`` maximises mean per-image F1 minus the
 false-alarm rate on glare-free crops (a false alarm on a glare-free frame weighs as much
 as a point of F1 on a glare frame); ``"budget"`` takes the best F1 among gates with at
@@ -32,20 +37,24 @@ from glaredet.glarefree import glare_free_crops
 from glaredet.metrics import counts, scores
 from glaredet.modelio import load_network, read_model_files
 from glaredet.preprocess import resize_long_side
-from glaredet.training import predict_probabilities
+from glaredet.training import P_MIN_GRID, predict_probabilities
 
 __all__ = [
+    "FLOOR_ONLY",
     "GATE_GRID",
     "MAX_FALSE_ALARMS",
     "RULES",
     "Gate",
     "OutOfFold",
+    "at_floor",
     "average",
+    "choose_floor",
     "choose_gate",
     "collect",
     "collect_members",
     "evaluate",
     "nested",
+    "nested_floor",
     "with_gate",
 ]
 
@@ -69,6 +78,8 @@ GATE_GRID: tuple[Gate, ...] = tuple(
 )
 MAX_FALSE_ALARMS = 0.05
 RULES = ("default", "budget")
+# Otsu + floor alone (the CV files' "floor_only"): minimum area 0.2%, no washed-out check
+FLOOR_ONLY = (0.002, 0.0)
 
 
 @dataclass
@@ -279,3 +290,50 @@ def nested(
         alarms += fa
         n += m
     return sorted(recs, key=lambda r: r["id"]), gates, alarms, n
+
+
+def at_floor(items: Sequence[OutOfFold], p_min: float) -> list[OutOfFold]:
+    """The items with floor ``p_min`` in their decision in place of their fold model's own
+    (a gate keeps a decision's ``p_min``)."""
+    return [replace(it, base=replace(it.base, p_min=p_min)) for it in items]
+
+
+def _mean_f1(recs: Sequence[dict[str, Any]]) -> float:
+    return float(np.mean([r["f1"] for r in recs])) if recs else 0.0
+
+
+def choose_floor(items: Sequence[OutOfFold], cache: Cache | None = None) -> float:
+    """The ``p_min`` of :data:`glaredet.training.P_MIN_GRID` with the best mean per-image
+    F1 of Otsu + floor alone (:data:`FLOOR_ONLY`) on ``items``; ties go to the value
+    nearest 0.5."""
+    return max(
+        P_MIN_GRID,
+        key=lambda q: (_mean_f1(evaluate(at_floor(items, q), FLOOR_ONLY, cache)[0]), -abs(q - 0.5)),
+    )
+
+
+def nested_floor(
+    items: Sequence[OutOfFold], cache: Cache | None = None, rule: str | None = None
+) -> tuple[list[dict[str, Any]], dict[int, float], dict[int, Gate], int, int]:
+    """Nested selection of the floor: each fold scored at the ``p_min`` chosen
+    (:func:`choose_floor`) on the other folds, with Otsu + floor alone (``rule`` None) or
+    with the gate that ``rule`` picks at that floor on the other folds.
+    Returns ``(records sorted by id, p_min per fold, gate per fold (empty for None),
+    false alarms, glare-free crops)``."""
+    cache = {} if cache is None else cache
+    recs: list[dict[str, Any]] = []
+    floors: dict[int, float] = {}
+    gates: dict[int, Gate] = {}
+    alarms = n = 0
+    for k in sorted({it.fold for it in items}):
+        train = [it for it in items if it.fold != k]
+        test = [it for it in items if it.fold == k]
+        p = floors[k] = choose_floor(train, cache)
+        gate: Sequence[Any] = FLOOR_ONLY
+        if rule is not None:
+            gate = gates[k] = choose_gate(at_floor(train, p), cache, rule)[0]
+        r, fa, m = evaluate(at_floor(test, p), gate, cache)
+        recs += r
+        alarms += fa
+        n += m
+    return sorted(recs, key=lambda r: r["id"]), floors, gates, alarms, n
