@@ -226,10 +226,16 @@ def test_set_decision_from_cv(tmp_path):
     got = read_model_files(d).decision
     assert (got.p_min, got.min_area, got.saturation_level) == (0.7, 0.005, 245)
     assert got.max_surround == 240
-    before = (d / "config.json").read_bytes()
-    # the budget rule has no out-of-fold floor; an older file has none either: refused, unchanged
+    budget_at = [0.01, 0.005, "max", 250, 250]
+    doc = _json.loads(cv.read_text())
+    doc["gate"]["cv_floor_budget_5pct_chosen_on_all_folds"] = budget_at
+    cv.write_text(_json.dumps(doc))
     args = ["set-decision", str(d), "--from-cv", str(cv), "--floor", "cv", "--rule", "budget"]
-    assert main(args) == 2
+    assert main(args) == 0
+    got = read_model_files(d).decision
+    assert (got.p_min, got.min_area, got.saturation_channel) == (0.7, 0.01, "max")
+    before = (d / "config.json").read_bytes()
+    # a file assembled before the out-of-fold floor existed: refused, the model unchanged
     cv.write_text(_json.dumps({"gate": {"chosen_on_all_folds": gate}}))
     assert main(["set-decision", str(d), "--from-cv", str(cv), "--floor", "cv"]) == 2
     assert (d / "config.json").read_bytes() == before

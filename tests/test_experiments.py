@@ -89,12 +89,14 @@ def test_cv_end_to_end_resume_and_no_leak(setup, monkeypatch):
         "fixed_0.5",
         "cv_floor",
         "default_cv_floor",
+        "budget_5pct_cv_floor",
     } <= set(rec)
     # the floor chosen out of fold: per fold on the other fold, and on both for shipping
     gate = doc["gate"]
     assert sorted(gate["cv_floor_p_min_nested_per_fold"]) == ["0", "1"]
     assert gate["cv_floor_p_min_chosen_on_all_folds"] in P_MIN_GRID
     assert len(gate["cv_floor_chosen_on_all_folds"]) == 5
+    assert len(gate["cv_floor_budget_5pct_chosen_on_all_folds"]) == 5
     assert {"cv_floor", "default_cv_floor"} <= set(doc["summary"])
     # a third run does nothing new
     _run_tiny_cv(root, data, train=_tiny_train())

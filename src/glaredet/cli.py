@@ -227,12 +227,11 @@ def _cmd_set_decision(args: argparse.Namespace) -> int:
     from glaredet.selection import with_gate
 
     doc = json.loads(Path(args.from_cv).read_text(encoding="utf-8"))
-    if args.floor == "cv" and args.rule != "default":
-        raise _Usage("--floor cv goes with --rule default (the budget rule keeps the own floor)")
     key = {
         ("default", "own"): "chosen_on_all_folds",
         ("budget", "own"): "budget_5pct_chosen_on_all_folds",
         ("default", "cv"): "cv_floor_chosen_on_all_folds",
+        ("budget", "cv"): "cv_floor_budget_5pct_chosen_on_all_folds",
     }[(args.rule, args.floor)]
     gates = doc.get("gate") if isinstance(doc, dict) else None
     if not isinstance(gates, dict) or "chosen_on_all_folds" not in gates:
@@ -541,7 +540,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="own",
         help="keep the model's probability floor p_min (tuned on its validation images; "
         "default) or take the one the CV chose on its out-of-fold images, with the checks "
-        "chosen at that floor (cv; needs --rule default)",
+        "the rule chose at that floor (cv)",
     )
     sd.set_defaults(func=_cmd_set_decision)
 

@@ -316,6 +316,7 @@ DECISIONS = {
     "folds' out-of-fold images, best mean F1) instead of on each model's validation images",
     "default_cv_floor": "as default, but p_min chosen by nested CV as cv_floor and the "
     "checks chosen (nested) at that floor",
+    "budget_5pct_cv_floor": "as budget_5pct, with p_min chosen as cv_floor",
 }
 
 
@@ -327,6 +328,7 @@ def _assemble_cv(
     budget, budget_gates, bfa, bn = selection.nested(items, cache, rule="budget")
     cv_floor, floors, _, cfa, cn = selection.nested_floor(items, cache)
     cv_default, _, cv_gates, dfa, dn = selection.nested_floor(items, cache, rule="default")
+    cv_budget, _, cv_bgates, bcfa, bcn = selection.nested_floor(items, cache, rule="budget")
     others = {
         "budget_5pct": (budget, bfa, bn),
         "floor_only": selection.evaluate(items, selection.FLOOR_ONLY),
@@ -334,6 +336,7 @@ def _assemble_cv(
         "fixed_0.5": selection.evaluate(items, DecisionConfig("fixed", p_min=0.5, min_area=0.0)),
         "cv_floor": (cv_floor, cfa, cn),
         "default_cv_floor": (cv_default, dfa, dn),
+        "budget_5pct_cv_floor": (cv_budget, bcfa, bcn),
     }
     by_rule = {r: {x["id"]: x for x in recs} for r, (recs, _, _) in others.items()}
     keep = ("precision", "recall", "f1", "accuracy", "iou", "tp", "fp", "fn", "tn", "false_alarms")
@@ -344,6 +347,7 @@ def _assemble_cv(
     budget_all, _ = selection.choose_gate(items, cache, rule="budget")
     p_all = selection.choose_floor(items, cache)
     gate_at_p, _ = selection.choose_gate(selection.at_floor(items, p_all), cache)
+    budget_at_p, _ = selection.choose_gate(selection.at_floor(items, p_all), cache, "budget")
     false_alarms = {
         "default": fa / n if n else 0.0,
         **{r: (a / m if m else 0.0) for r, (_, a, m) in others.items()},
@@ -369,6 +373,8 @@ def _assemble_cv(
             "cv_floor_p_min_chosen_on_all_folds": p_all,
             "cv_floor_nested_per_fold": {str(k): list(v) for k, v in cv_gates.items()},
             "cv_floor_chosen_on_all_folds": list(gate_at_p),
+            "cv_floor_budget_5pct_nested_per_fold": {str(k): list(v) for k, v in cv_bgates.items()},
+            "cv_floor_budget_5pct_chosen_on_all_folds": list(budget_at_p),
         },
         "glare_free_crops": n,
         "false_alarm_rate": false_alarms,

@@ -31,6 +31,7 @@ RULES = (
     "fixed_0.5",
     "cv_floor",
     "default_cv_floor",
+    "budget_5pct_cv_floor",
 )
 BAR = 0.2  # bar width in the figures (the paper's bar and three of ours per combination)
 # (bar offset, rule, legend, colour) of our bars in the figures, beside the paper's
@@ -294,8 +295,9 @@ def write_report(
             "Decision rules (default: Otsu + floor + washed-out check, chosen for the best F1 "
             "minus false-alarm rate; budget_5pct: the same checks chosen for the best F1 within "
             "5% false alarms; floor_only: without the washed-out check; otsu: the paper's plain "
-            "Otsu; fixed_0.5; where present, cv_floor and default_cv_floor: floor_only and "
-            "default with the floor p_min chosen on the other folds' out-of-fold images), with "
+            "Otsu; fixed_0.5; where present, cv_floor, default_cv_floor and budget_5pct_cv_floor: "
+            "floor_only, default and budget_5pct with the floor p_min chosen on the other "
+            "folds' out-of-fold images), with "
             "the false-alarm rate on glare-free crops of the test images:\n",
             decision_table(res),
             "",
