@@ -19,14 +19,16 @@ as JPEG at quality 20, blurred (Gaussian, sigma 1.5 px) and with noise (Gaussian
   white car and wall, snow) that are flagged: false alarms.
 
 Run: ``python benchmarks/bench_camera_range.py [--data DIR]``. Writes
-``results/bench_camera_range.json``.
+``results/bench_camera_range.json``. ``--models`` takes shipped names or model folders
+(each with its own decision, e.g. one set with ``glaredet set-decision``) and ``--out``
+another file.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -79,14 +81,19 @@ CONDITIONS: tuple[tuple[str, Callable[[np.ndarray], np.ndarray], int], ...] = (
 )
 
 
-def main(data: Path, threads: int, progress: bool = True) -> dict[str, Any]:
+def main(
+    data: Path, threads: int, progress: bool = True, models: Sequence[str] = PRETRAINED
+) -> dict[str, Any]:
     from tqdm import tqdm
 
     glare = [example_scene()[0], night_scene()[0]]
     free = [glare_free_scene(k, seed=s) for k in GLARE_FREE_KINDS for s in range(5)]
     out: dict[str, Any] = {"threads": threads, "models": {}}
-    for name in PRETRAINED:
-        det = GlareDetector.from_pretrained(name, threads=threads)
+    for name in models:
+        if name in PRETRAINED:
+            det = GlareDetector.from_pretrained(name, threads=threads)
+        else:
+            det = GlareDetector.load(name, backend="torch", threads=threads)
         shipped = det.decision
         held = held_out_pairs(data, det.info.get("val_ids", [])) if data.is_dir() else []
         rows: dict[str, Any] = {}
@@ -137,8 +144,9 @@ if __name__ == "__main__":
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench_camera_range.json")
+    ap.add_argument("--models", nargs="+", default=list(PRETRAINED))
     a = ap.parse_args()
-    res = main(a.data, a.threads)
+    res = main(a.data, a.threads, models=a.models)
     print(table(res))
     write_json(a.out, res)
     print(f"wrote {a.out}", file=sys.stderr)

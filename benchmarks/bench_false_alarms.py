@@ -19,7 +19,9 @@ the shipped weights themselves. Run:
 Writes ``results/bench_false_alarms.json``. ``--models`` takes shipped names or model
 folders (e.g. the fold models of a CV under ``runs/``) to compare recipes; a folder's
 model keeps its own ``p_min`` and gets the shipped default's checks (minimum area and
-washed-out check, chosen by the nested CV), so that recipes are compared under one rule.
+washed-out check, chosen by the nested CV), so that recipes are compared under one rule;
+with ``--own-checks`` it keeps its whole decision (to compare decisions set with
+``glaredet set-decision``).
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene, overexposed  
 EXPOSURES = (("synthetic", 1.0), ("synthetic_overexposed_1.2", 1.2))
 
 
-def main(data: Path, threads: int, models: list[str]) -> dict[str, Any]:
+def main(data: Path, threads: int, models: list[str], own_checks: bool = False) -> dict[str, Any]:
     scenes = {
         row: [glare_free_scene(k, seed=s, exposure=g) for k in GLARE_FREE_KINDS for s in range(5)]
         for row, g in EXPOSURES
@@ -57,8 +59,8 @@ def main(data: Path, threads: int, models: list[str]) -> dict[str, Any]:
             det = GlareDetector.from_pretrained(name, threads=threads)
         else:
             det = GlareDetector.load(name, backend="torch", threads=threads)
-            # the folder's own floor, the shipped default's checks
-            det.decision = replace(shipped, p_min=det.decision.p_min)
+            if not own_checks:  # the folder's own floor, the shipped default's checks
+                det.decision = replace(shipped, p_min=det.decision.p_min)
         rows: dict[str, Any] = {}
         for row, images in scenes.items():
             r, a, n = false_alarm_rate(det, images)
@@ -83,8 +85,13 @@ if __name__ == "__main__":
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--models", nargs="+", default=list(PRETRAINED))
+    ap.add_argument(
+        "--own-checks",
+        action="store_true",
+        help="model folders keep their own checks, not the shipped default's",
+    )
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench_false_alarms.json")
     args = ap.parse_args()
-    doc = main(args.data, args.threads, args.models)
+    doc = main(args.data, args.threads, args.models, args.own_checks)
     write_json(args.out, doc)
     print(f"wrote {args.out}")
