@@ -9,7 +9,9 @@ mean difference and its standard error):
 
 - **p_min by nested CV**: the floor chosen on the other folds' out-of-fold images (about
   175) instead of each fold model's own 18 validation images; with Otsu + floor alone and
-  with the checks of the ``default`` and ``budget`` rules chosen for it (nested likewise).
+  with the checks of the ``default`` and ``budget`` rules chosen for it (nested likewise),
+  from the whole grid and from its white-clipping gates only (``*_white_only``: washed out
+  read on min(R, G, B), as the shipped default reads it).
 - **test-time augmentation**: the probabilities averaged with those of the mirrored image
   (``flip``), of the image at 7/6 or 4/3 of the model's network scale (224 or 256 px for
   a 192-px model: ``scale224``, ``scale256``), or both (``flip+scale256``); scored with
@@ -89,15 +91,26 @@ def nested_floor(items: Sequence[selection.OutOfFold], reference: np.ndarray) ->
     own = {it.fold: it.base.p_min for it in items}
     chosen = {str(k): {"nested": p, "own": own[k]} for k, p in floors.items()}
     out: dict[str, Any] = {"p_min": chosen, "floor": _paired(_f1s(floor_recs), reference)}
-    for rule in selection.RULES:
-        new, _, _, nfa, nn = selection.nested_floor(items, cache, rule=rule)
-        recs, _, fa, n = selection.nested(items, cache, rule=rule)
-        out[rule] = {
-            **_paired(_f1s(new), _f1s(recs)),
-            "reference_f1": round(_mean(recs), 4),
-            "false_alarm_rate": round(nfa / nn, 4),
-            "reference_false_alarm_rate": round(fa / n, 4),
-        }
+    # the checks chosen from the whole grid, and from its white-clipping gates only
+    # (min(R, G, B): the definition that a compressed or tinted white sky does not meet)
+    white = tuple(g for g in selection.GATE_GRID if g[2] == "min")
+    for name, grid in (("", selection.GATE_GRID), ("_white_only", white)):
+        for rule in selection.RULES:
+            new, _, gates, nfa, nn = selection.nested_floor(items, cache, rule, grid)
+            recs, _, fa, n = selection.nested(items, cache, rule=rule)
+            out[rule + name] = {
+                **_paired(_f1s(new), _f1s(recs)),
+                "reference_f1": round(_mean(recs), 4),
+                "false_alarm_rate": round(nfa / nn, 4),
+                "reference_false_alarm_rate": round(fa / n, 4),
+            }
+            if name:
+                p_all = selection.choose_floor(items, cache)
+                at = selection.at_floor(items, p_all)
+                out[rule + name]["chosen_on_all_folds"] = list(
+                    selection.choose_gate(at, cache, rule, grid)[0]
+                )
+                out[rule + name]["nested_per_fold"] = {str(k): list(g) for k, g in gates.items()}
     return out
 
 
@@ -227,7 +240,9 @@ def summary(res: dict[str, Any]) -> list[str]:
     n = res["p_min_by_nested_cv"]
     lines = [f"{res['recipe']} {res['combo']}, {res['images']} images out of fold"]
     lines.append(row("p_min nested, Otsu + floor", n["floor"]))
-    for rule in ("default", "budget"):
+    for rule in [r + w for w in ("", "_white_only") for r in selection.RULES]:
+        if rule not in n:  # a study stored before the white-only variant
+            continue
         r = n[rule]
         lines.append(
             row(f"p_min nested, {rule} rule", r)

@@ -55,6 +55,12 @@ def test_white_clipping_tells_an_orange_sky_from_glare():
     assert fa_max == 4 and fa_min == 0 and all(r["f1"] == 1.0 for r in recs)
     gate, _ = choose_gate(items)
     assert gate[2] == "min"
+    # a grid of V-clipping gates only: the orange sky cannot be told apart, the table is that grid's
+    grid = [g for g in GATE_GRID if g[2] == "max"]
+    gate, table = choose_gate(items, grid=grid)
+    assert gate in grid and len(table) == len(grid)
+    _, _, gates, fa, _ = nested_floor(items, rule="default", grid=grid)
+    assert all(g in grid for g in gates.values()) and fa > 0
 
 
 def test_nested_uses_other_folds_only():

@@ -243,14 +243,18 @@ def evaluate(
 
 
 def choose_gate(
-    items: Sequence[OutOfFold], cache: Cache | None = None, rule: str = "default"
+    items: Sequence[OutOfFold],
+    cache: Cache | None = None,
+    rule: str = "default",
+    grid: Sequence[Gate] = GATE_GRID,
 ) -> tuple[Gate, list[dict[str, Any]]]:
-    """The gate picked by ``rule`` (see :data:`RULES`) and the table of every gate tried."""
+    """The gate of ``grid`` picked by ``rule`` (see :data:`RULES`) and the table of every
+    gate tried."""
     if rule not in RULES:
         raise ValueError(f"unknown selection rule {rule!r}; valid: {', '.join(RULES)}")
     table: list[dict[str, Any]] = []
     scored: list[tuple[Gate, float, float]] = []  # (gate, mean F1, false-alarm rate)
-    for gate in GATE_GRID:
+    for gate in grid:
         recs, fa, n = evaluate(items, gate, cache)
         f1 = float(np.mean([r["f1"] for r in recs])) if recs else 0.0
         scored.append((gate, f1, fa / n if n else 0.0))
@@ -313,11 +317,14 @@ def choose_floor(items: Sequence[OutOfFold], cache: Cache | None = None) -> floa
 
 
 def nested_floor(
-    items: Sequence[OutOfFold], cache: Cache | None = None, rule: str | None = None
+    items: Sequence[OutOfFold],
+    cache: Cache | None = None,
+    rule: str | None = None,
+    grid: Sequence[Gate] = GATE_GRID,
 ) -> tuple[list[dict[str, Any]], dict[int, float], dict[int, Gate], int, int]:
     """Nested selection of the floor: each fold scored at the ``p_min`` chosen
     (:func:`choose_floor`) on the other folds, with Otsu + floor alone (``rule`` None) or
-    with the gate that ``rule`` picks at that floor on the other folds.
+    with the gate of ``grid`` that ``rule`` picks at that floor on the other folds.
     Returns ``(records sorted by id, p_min per fold, gate per fold (empty for None),
     false alarms, glare-free crops)``."""
     cache = {} if cache is None else cache
@@ -331,7 +338,7 @@ def nested_floor(
         p = floors[k] = choose_floor(train, cache)
         gate: Sequence[Any] = FLOOR_ONLY
         if rule is not None:
-            gate = gates[k] = choose_gate(at_floor(train, p), cache, rule)[0]
+            gate = gates[k] = choose_gate(at_floor(train, p), cache, rule, grid)[0]
         r, fa, m = evaluate(at_floor(test, p), gate, cache)
         recs += r
         alarms += fa
