@@ -241,6 +241,9 @@ def test_set_decision_from_cv(tmp_path):
     assert (d / "config.json").read_bytes() == before
     cv.write_text("{}")
     assert main(["set-decision", str(d), "--from-cv", str(cv)]) == 2
+    cv.write_text("{not json")
+    assert main(["set-decision", str(d), "--from-cv", str(cv)]) == 2
+    assert (d / "config.json").read_bytes() == before
 
 
 def test_detect_decision_overrides(tmp_path, monkeypatch):

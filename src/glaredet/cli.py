@@ -226,7 +226,12 @@ def _cmd_set_decision(args: argparse.Namespace) -> int:
     from glaredet.modelio import read_model_files, set_decision
     from glaredet.selection import with_gate
 
-    doc = json.loads(Path(args.from_cv).read_text(encoding="utf-8"))
+    try:
+        doc = json.loads(Path(args.from_cv).read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise _Usage(
+            f"{args.from_cv}: not JSON ({exc}); give an assembled results/<dir>/<combo>.json"
+        ) from exc
     key = {
         ("default", "own"): "chosen_on_all_folds",
         ("budget", "own"): "budget_5pct_chosen_on_all_folds",
