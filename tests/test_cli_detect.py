@@ -241,6 +241,13 @@ def test_set_decision_from_cv(tmp_path):
     assert (d / "config.json").read_bytes() == before
     cv.write_text("{}")
     assert main(["set-decision", str(d), "--from-cv", str(cv)]) == 2
+    cv.write_text(_json.dumps({"gate": {"chosen_on_all_folds": gate}}))
+    assert main(["set-decision", str(d), "--from-cv", str(cv), "--p-min", "1.5"]) == 2
+    assert (d / "config.json").read_bytes() == before
+    assert main(["set-decision", str(d), "--from-cv", str(cv), "--p-min", "0.65"]) == 0
+    got = read_model_files(d).decision
+    assert (got.p_min, got.min_area, got.max_surround) == (0.65, 0.02, 240)
+    before = (d / "config.json").read_bytes()
     cv.write_text("{not json")
     assert main(["set-decision", str(d), "--from-cv", str(cv)]) == 2
     assert (d / "config.json").read_bytes() == before

@@ -250,6 +250,10 @@ def _cmd_set_decision(args: argparse.Namespace) -> int:
     p_min = float(gates["cv_floor_p_min_chosen_on_all_folds"]) if args.floor == "cv" else None
     files = read_model_files(args.model)
     d = with_gate(files.decision, gate)
+    if args.p_min is not None:
+        if not 0.0 <= args.p_min <= 1.0:
+            raise _Usage(f"--p-min must be in [0, 1], got {args.p_min}")
+        p_min = args.p_min
     if p_min is not None:
         d = replace(d, p_min=p_min)
     path = set_decision(args.model, d)
@@ -546,6 +550,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="keep the model's probability floor p_min (tuned on its validation images; "
         "default) or take the one the CV chose on its out-of-fold images, with the checks "
         "the rule chose at that floor (cv)",
+    )
+    sd.add_argument(
+        "--p-min",
+        type=float,
+        default=None,
+        help="set the floor p_min to this value in [0, 1] instead (e.g. one a study chose)",
     )
     sd.set_defaults(func=_cmd_set_decision)
 
