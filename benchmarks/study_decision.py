@@ -94,6 +94,7 @@ def nested_floor(items: Sequence[selection.OutOfFold], reference: np.ndarray) ->
     # the checks chosen from the whole grid, and from its white-clipping gates only
     # (min(R, G, B): the definition that a compressed or tinted white sky does not meet)
     white = tuple(g for g in selection.GATE_GRID if g[2] == "min")
+    at_all = selection.at_floor(items, selection.choose_floor(items, cache))  # all folds' floor
     for name, grid in (("", selection.GATE_GRID), ("_white_only", white)):
         for rule in selection.RULES:
             new, _, gates, nfa, nn = selection.nested_floor(items, cache, rule, grid)
@@ -105,10 +106,8 @@ def nested_floor(items: Sequence[selection.OutOfFold], reference: np.ndarray) ->
                 "reference_false_alarm_rate": round(fa / n, 4),
             }
             if name:
-                p_all = selection.choose_floor(items, cache)
-                at = selection.at_floor(items, p_all)
                 out[rule + name]["chosen_on_all_folds"] = list(
-                    selection.choose_gate(at, cache, rule, grid)[0]
+                    selection.choose_gate(at_all, cache, rule, grid)[0]
                 )
                 out[rule + name]["nested_per_fold"] = {str(k): list(g) for k, g in gates.items()}
     return out

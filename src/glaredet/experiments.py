@@ -346,8 +346,9 @@ def _assemble_cv(
     gate_all, table = selection.choose_gate(items, cache)
     budget_all, _ = selection.choose_gate(items, cache, rule="budget")
     p_all = selection.choose_floor(items, cache)
-    gate_at_p, _ = selection.choose_gate(selection.at_floor(items, p_all), cache)
-    budget_at_p, _ = selection.choose_gate(selection.at_floor(items, p_all), cache, "budget")
+    at_p = selection.at_floor(items, p_all)
+    gate_at_p, _ = selection.choose_gate(at_p, cache)
+    budget_at_p, _ = selection.choose_gate(at_p, cache, "budget")
     false_alarms = {
         "default": fa / n if n else 0.0,
         **{r: (a / m if m else 0.0) for r, (_, a, m) in others.items()},

@@ -242,6 +242,10 @@ def evaluate(
     return recs, alarms, n
 
 
+def _mean_f1(recs: Sequence[dict[str, Any]]) -> float:
+    return float(np.mean([r["f1"] for r in recs])) if recs else 0.0
+
+
 def choose_gate(
     items: Sequence[OutOfFold],
     cache: Cache | None = None,
@@ -256,8 +260,7 @@ def choose_gate(
     scored: list[tuple[Gate, float, float]] = []  # (gate, mean F1, false-alarm rate)
     for gate in grid:
         recs, fa, n = evaluate(items, gate, cache)
-        f1 = float(np.mean([r["f1"] for r in recs])) if recs else 0.0
-        scored.append((gate, f1, fa / n if n else 0.0))
+        scored.append((gate, _mean_f1(recs), fa / n if n else 0.0))
         table.append(
             {
                 "min_area": gate[0],
@@ -300,10 +303,6 @@ def at_floor(items: Sequence[OutOfFold], p_min: float) -> list[OutOfFold]:
     """The items with floor ``p_min`` in their decision in place of their fold model's own
     (a gate keeps a decision's ``p_min``)."""
     return [replace(it, base=replace(it.base, p_min=p_min)) for it in items]
-
-
-def _mean_f1(recs: Sequence[dict[str, Any]]) -> float:
-    return float(np.mean([r["f1"] for r in recs])) if recs else 0.0
 
 
 def choose_floor(items: Sequence[OutOfFold], cache: Cache | None = None) -> float:
