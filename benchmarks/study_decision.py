@@ -93,7 +93,7 @@ def nested_floor(items: Sequence[selection.OutOfFold], reference: np.ndarray) ->
     out: dict[str, Any] = {"p_min": chosen, "floor": _paired(_f1s(floor_recs), reference)}
     # the checks chosen from the whole grid, and from its white-clipping gates only
     # (min(R, G, B): the definition that a compressed or tinted white sky does not meet)
-    white = tuple(g for g in selection.GATE_GRID if g[2] == "min")
+    white = selection.WHITE_GRID
     at_all = selection.at_floor(items, selection.choose_floor(items, cache))  # all folds' floor
     for name, grid in (("", selection.GATE_GRID), ("_white_only", white)):
         for rule in selection.RULES:

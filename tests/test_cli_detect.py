@@ -234,6 +234,26 @@ def test_set_decision_from_cv(tmp_path):
     assert main(args) == 0
     got = read_model_files(d).decision
     assert (got.p_min, got.min_area, got.saturation_channel) == (0.7, 0.01, "max")
+    # --checks white: the white-clipping checks chosen at the CV's floor
+    args = ["set-decision", str(d), "--from-cv", str(cv), "--floor", "cv", "--checks", "white"]
+    before = (d / "config.json").read_bytes()
+    assert main(args) == 2  # a file assembled before the white-clipping choice
+    assert main([*args[:-4], "--checks", "white"]) == 2  # the white checks need --floor cv
+    assert (d / "config.json").read_bytes() == before
+    doc["gate"]["cv_floor_white_chosen_on_all_folds"] = [0.02, 0.005, "min", 250, 256]
+    doc["gate"]["cv_floor_budget_5pct_white_chosen_on_all_folds"] = [0.01, 0.02, "min", 245, 240]
+    cv.write_text(_json.dumps(doc))
+    assert main(args) == 0
+    got = read_model_files(d).decision
+    assert (got.p_min, got.min_area, got.saturation_level, got.max_surround) == (
+        0.7,
+        0.02,
+        250,
+        256,
+    )
+    assert main([*args, "--rule", "budget"]) == 0
+    got = read_model_files(d).decision
+    assert (got.min_saturated, got.saturation_level, got.max_surround) == (0.02, 245, 240)
     before = (d / "config.json").read_bytes()
     # a file assembled before the out-of-fold floor existed: refused, the model unchanged
     cv.write_text(_json.dumps({"gate": {"chosen_on_all_folds": gate}}))

@@ -15,6 +15,7 @@ from glaredet.io import to_rgb8
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import save_model
 from glaredet.synthetic import example_scene, night_scene
+from glaredet.training import recipe
 
 GOLDEN_DIR = Path(__file__).parent / "data"
 
@@ -71,10 +72,28 @@ def test_shipped_config_records_the_recipe():
     assert cfg["model"]["representations"] == ["rgb", "photometric"]
     t = cfg["training"]
     assert t["recipe"]["epochs"] >= 1 and t["dataset_version"].endswith("27d26f9")
-    assert t["images"] == 199 and t["recipe_name"] == "default"
+    assert t["images"] == 199 and t["recipe_name"] == "default-r256"
+    assert cfg["model"] == recipe("default-r256")[0].to_dict()
     assert {"method", "p_min", "min_area"} <= set(cfg["decision"])
     size = sum(p.stat().st_size for p in pretrained_dir().iterdir())
     assert size < 8_000_000  # weights twice: safetensors (torch) and ONNX
+
+
+def test_shipped_decision_is_the_cross_validated_choice():
+    """The default's decision is the one chosen on all 199 out-of-fold images of its
+    recipe's 8-fold CV (results/cv_default_r256): the CV's floor p_min and the
+    white-clipping checks chosen at it (``set-decision --floor cv --checks white``), which
+    the decision study chose too."""
+    results = Path(__file__).parents[1] / "results"
+    cv = json.loads((results / "cv_default_r256" / "rgb+photometric.json").read_text())
+    study = json.loads((results / "study_decision_default-r256.json").read_text())
+    dec = json.loads((pretrained_dir() / "config.json").read_text())["decision"]
+    assert dec["method"] == "otsu+floor"
+    assert dec["p_min"] == cv["gate"]["cv_floor_p_min_chosen_on_all_folds"]
+    chosen = cv["gate"]["cv_floor_white_chosen_on_all_folds"]
+    assert chosen == study["p_min_by_nested_cv"]["default_white_only"]["chosen_on_all_folds"]
+    gate = dict(zip(cv["gate"]["fields"], chosen, strict=True))
+    assert {k: dec[k] for k in gate} == gate and dec["saturation_channel"] == "min"
 
 
 @pytest.mark.parametrize("name", PRETRAINED)
@@ -98,11 +117,11 @@ def test_shipped_finds_oncoming_headlights_at_night(name):
 
 
 def test_small_headlights_are_masked_in_a_stream_but_do_not_blind(shipped):
-    """Lamps that cover under 1% of a 720p frame: the frame is not reported blinded, but a
-    stream (where the per-frame minimum area is left to the hysteresis) still keeps
-    features off them."""
-    image, truth = night_scene(1280, 720, radius=0.012, seed=2)
-    assert 0 < truth.mean() < 0.01
+    """Lamps that cover a quarter of a percent of a 720p frame (under the decision's
+    min_area): the frame is not reported blinded, but a stream (where the per-frame minimum
+    area is left to the hysteresis) still keeps features off them."""
+    image, truth = night_scene(1280, 720, radius=0.01, seed=2)
+    assert 0 < truth.mean() < shipped.decision.min_area
     assert not shipped.detect(image).has_glare
     last = list(shipped.stream([image] * 4, fps=30))[-1]
     assert not last.has_glare
@@ -166,7 +185,7 @@ def test_a_12bit_mono_camera_file_is_read_and_its_glare_found(shipped, tmp_path)
 
 def test_accurate_is_the_cross_validated_ensemble():
     """The shipped ``accurate`` model is the ensemble scored in results/cv_ensemble: the
-    same three recipe-``default`` members (the shipped default first) and the checks that
+    same three recipe-``default`` members (RGB + photometric first) and the checks that
     cross-validation chose for it within the 5% false-alarm budget."""
     cfg = json.loads((pretrained_dir("accurate") / "config.json").read_text())
     members = [m["representations"] for m in cfg["model"]["members"]]
@@ -175,10 +194,9 @@ def test_accurate_is_the_cross_validated_ensemble():
         ["rgb", "hsv"],
         ["rgb", "hsv", "contrast", "photometric"],
     ]
-    assert (
-        cfg["model"]["members"][0]
-        == json.loads((pretrained_dir("default") / "config.json").read_text())["model"]
-    )
+    # the first member is recipe "default" (192 px; the shipped default is now default-r256,
+    # and an ensemble's members share one input size)
+    assert cfg["model"]["members"][0] == recipe("default", members[0])[0].to_dict()
     assert all(m["recipe_name"] == "default" for m in cfg["training"]["ensemble_of"])
     name = "ensemble-" + "-".join("default." + "+".join(m) for m in members)
     cv = json.loads(

@@ -18,6 +18,7 @@ from glaredet.report import (
     paper_comparison,
     write_report,
 )
+from glaredet.selection import WHITE_GRID
 from glaredet.training import P_MIN_GRID, RECIPES
 from tests.helpers import make_synthetic_dataset
 
@@ -90,6 +91,8 @@ def test_cv_end_to_end_resume_and_no_leak(setup, monkeypatch):
         "cv_floor",
         "default_cv_floor",
         "budget_5pct_cv_floor",
+        "default_white_cv_floor",
+        "budget_5pct_white_cv_floor",
     } <= set(rec)
     # the floor chosen out of fold: per fold on the other fold, and on both for shipping
     gate = doc["gate"]
@@ -97,6 +100,12 @@ def test_cv_end_to_end_resume_and_no_leak(setup, monkeypatch):
     assert gate["cv_floor_p_min_chosen_on_all_folds"] in P_MIN_GRID
     assert len(gate["cv_floor_chosen_on_all_folds"]) == 5
     assert len(gate["cv_floor_budget_5pct_chosen_on_all_folds"]) == 5
+    # the white-clipping checks: every choice, nested or on both folds, clips min(R, G, B)
+    white = [gate["cv_floor_white_chosen_on_all_folds"]]
+    white += [gate["cv_floor_budget_5pct_white_chosen_on_all_folds"]]
+    white += list(gate["cv_floor_white_nested_per_fold"].values())
+    white += list(gate["cv_floor_budget_5pct_white_nested_per_fold"].values())
+    assert len(white) == 6 and all(tuple(g) in WHITE_GRID and g[2] == "min" for g in white)
     assert {"cv_floor", "default_cv_floor"} <= set(doc["summary"])
     # a third run does nothing new
     _run_tiny_cv(root, data, train=_tiny_train())

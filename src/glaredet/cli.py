@@ -223,8 +223,9 @@ def _cmd_ensemble(args: argparse.Namespace) -> int:
 
 
 def _cmd_set_decision(args: argparse.Namespace) -> int:
+    from glaredet.errors import ResultsError
     from glaredet.modelio import read_model_files, set_decision
-    from glaredet.selection import with_gate
+    from glaredet.selection import decision_from_cv
 
     try:
         doc = json.loads(Path(args.from_cv).read_text(encoding="utf-8"))
@@ -232,30 +233,15 @@ def _cmd_set_decision(args: argparse.Namespace) -> int:
         raise _Usage(
             f"{args.from_cv}: not JSON ({exc}); give an assembled results/<dir>/<combo>.json"
         ) from exc
-    key = {
-        ("default", "own"): "chosen_on_all_folds",
-        ("budget", "own"): "budget_5pct_chosen_on_all_folds",
-        ("default", "cv"): "cv_floor_chosen_on_all_folds",
-        ("budget", "cv"): "cv_floor_budget_5pct_chosen_on_all_folds",
-    }[(args.rule, args.floor)]
-    gates = doc.get("gate") if isinstance(doc, dict) else None
-    if not isinstance(gates, dict) or "chosen_on_all_folds" not in gates:
-        raise _Usage(f"{args.from_cv}: not an assembled cross-validation result")
-    if key not in gates:
-        raise _Usage(
-            f"{args.from_cv}: no checks chosen with the CV's floor (assembled before "
-            "--floor cv existed); rerun its glaredet cv command to reassemble it"
-        )
-    gate = tuple(gates[key])
-    p_min = float(gates["cv_floor_p_min_chosen_on_all_folds"]) if args.floor == "cv" else None
     files = read_model_files(args.model)
-    d = with_gate(files.decision, gate)
+    try:
+        d = decision_from_cv(doc, files.decision, args.rule, args.floor, args.checks, args.from_cv)
+    except ResultsError as exc:
+        raise _Usage(str(exc)) from exc
     if args.p_min is not None:
         if not 0.0 <= args.p_min <= 1.0:
             raise _Usage(f"--p-min must be in [0, 1], got {args.p_min}")
-        p_min = args.p_min
-    if p_min is not None:
-        d = replace(d, p_min=p_min)
+        d = replace(d, p_min=args.p_min)
     path = set_decision(args.model, d)
     print(
         f"{path}: decision {d.to_dict()}; now re-export the ONNX file: "
@@ -556,6 +542,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         help="set the floor p_min to this value in [0, 1] instead (e.g. one a study chose)",
+    )
+    sd.add_argument(
+        "--checks",
+        choices=("all", "white"),
+        default="all",
+        help="the checks chosen from the whole grid (all; default) or from the gates that "
+        "call a region washed out only where every channel clips (white; needs --floor cv)",
     )
     sd.set_defaults(func=_cmd_set_decision)
 

@@ -14,6 +14,7 @@ __all__ = [
     "ImageReadError",
     "InvalidImageError",
     "ModelFileError",
+    "ResultsError",
     "UnknownNameError",
 ]
 
@@ -59,3 +60,7 @@ class ModelFileError(GlareDetError, OSError):
         self.path = str(path)
         self.reason = reason
         super().__init__(f"{self.path}: {reason}")
+
+
+class ResultsError(GlareDetError, ValueError):
+    """A stored results file (an assembled cross-validation JSON) lacks what was asked of it."""

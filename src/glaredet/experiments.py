@@ -317,6 +317,10 @@ DECISIONS = {
     "default_cv_floor": "as default, but p_min chosen by nested CV as cv_floor and the "
     "checks chosen (nested) at that floor",
     "budget_5pct_cv_floor": "as budget_5pct, with p_min chosen as cv_floor",
+    "default_white_cv_floor": "as default_cv_floor, with the checks chosen from the "
+    "white-clipping gates only (washed out where min(R, G, B) clips)",
+    "budget_5pct_white_cv_floor": "as budget_5pct_cv_floor, with the checks chosen from "
+    "the white-clipping gates only",
 }
 
 
@@ -329,6 +333,9 @@ def _assemble_cv(
     cv_floor, floors, _, cfa, cn = selection.nested_floor(items, cache)
     cv_default, _, cv_gates, dfa, dn = selection.nested_floor(items, cache, rule="default")
     cv_budget, _, cv_bgates, bcfa, bcn = selection.nested_floor(items, cache, rule="budget")
+    white = selection.WHITE_GRID
+    cv_white, _, cv_wgates, wfa, wn = selection.nested_floor(items, cache, "default", white)
+    cv_bwhite, _, cv_bwgates, bwfa, bwn = selection.nested_floor(items, cache, "budget", white)
     others = {
         "budget_5pct": (budget, bfa, bn),
         "floor_only": selection.evaluate(items, selection.FLOOR_ONLY),
@@ -337,6 +344,8 @@ def _assemble_cv(
         "cv_floor": (cv_floor, cfa, cn),
         "default_cv_floor": (cv_default, dfa, dn),
         "budget_5pct_cv_floor": (cv_budget, bcfa, bcn),
+        "default_white_cv_floor": (cv_white, wfa, wn),
+        "budget_5pct_white_cv_floor": (cv_bwhite, bwfa, bwn),
     }
     by_rule = {r: {x["id"]: x for x in recs} for r, (recs, _, _) in others.items()}
     keep = ("precision", "recall", "f1", "accuracy", "iou", "tp", "fp", "fn", "tn", "false_alarms")
@@ -349,6 +358,8 @@ def _assemble_cv(
     at_p = selection.at_floor(items, p_all)
     gate_at_p, _ = selection.choose_gate(at_p, cache)
     budget_at_p, _ = selection.choose_gate(at_p, cache, "budget")
+    white_at_p, _ = selection.choose_gate(at_p, cache, "default", white)
+    bwhite_at_p, _ = selection.choose_gate(at_p, cache, "budget", white)
     false_alarms = {
         "default": fa / n if n else 0.0,
         **{r: (a / m if m else 0.0) for r, (_, a, m) in others.items()},
@@ -376,6 +387,12 @@ def _assemble_cv(
             "cv_floor_chosen_on_all_folds": list(gate_at_p),
             "cv_floor_budget_5pct_nested_per_fold": {str(k): list(v) for k, v in cv_bgates.items()},
             "cv_floor_budget_5pct_chosen_on_all_folds": list(budget_at_p),
+            "cv_floor_white_nested_per_fold": {str(k): list(v) for k, v in cv_wgates.items()},
+            "cv_floor_white_chosen_on_all_folds": list(white_at_p),
+            "cv_floor_budget_5pct_white_nested_per_fold": {
+                str(k): list(v) for k, v in cv_bwgates.items()
+            },
+            "cv_floor_budget_5pct_white_chosen_on_all_folds": list(bwhite_at_p),
         },
         "glare_free_crops": n,
         "false_alarm_rate": false_alarms,

@@ -32,6 +32,8 @@ RULES = (
     "cv_floor",
     "default_cv_floor",
     "budget_5pct_cv_floor",
+    "default_white_cv_floor",
+    "budget_5pct_white_cv_floor",
 )
 BAR = 0.2  # bar width in the figures (the paper's bar and three of ours per combination)
 # (bar offset, rule, legend, colour) of our bars in the figures, beside the paper's
@@ -297,7 +299,8 @@ def write_report(
             "5% false alarms; floor_only: without the washed-out check; otsu: the paper's plain "
             "Otsu; fixed_0.5; where present, cv_floor, default_cv_floor and budget_5pct_cv_floor: "
             "floor_only, default and budget_5pct with the floor p_min chosen on the other "
-            "folds' out-of-fold images), with "
+            "folds' out-of-fold images; *_white_cv_floor: the same with the checks chosen "
+            "from the white-clipping gates only), with "
             "the false-alarm rate on glare-free crops of the test images:\n",
             decision_table(res),
             "",

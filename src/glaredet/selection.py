@@ -33,6 +33,7 @@ import numpy as np
 
 from glaredet.dataset import Sample, load_sample
 from glaredet.decision import DecisionConfig, decide, ensemble_decision
+from glaredet.errors import ResultsError
 from glaredet.glarefree import glare_free_crops
 from glaredet.metrics import counts, scores
 from glaredet.modelio import load_network, read_model_files
@@ -40,10 +41,12 @@ from glaredet.preprocess import resize_long_side
 from glaredet.training import P_MIN_GRID, predict_probabilities
 
 __all__ = [
+    "CHECKS",
     "FLOOR_ONLY",
     "GATE_GRID",
     "MAX_FALSE_ALARMS",
     "RULES",
+    "WHITE_GRID",
     "Gate",
     "OutOfFold",
     "at_floor",
@@ -52,6 +55,7 @@ __all__ = [
     "choose_gate",
     "collect",
     "collect_members",
+    "decision_from_cv",
     "evaluate",
     "nested",
     "nested_floor",
@@ -76,6 +80,11 @@ GATE_GRID: tuple[Gate, ...] = tuple(
     for c, lv in WASHED_OUT
     for m in SURROUNDS
 )
+# The gates that call a region washed out only where every channel clips (white):
+# a compressed or tinted white sky does not meet them, a bright value channel does
+# (benchmarks/bench_false_alarms.py); :data:`CHECKS` names the two grids.
+WHITE_GRID: tuple[Gate, ...] = tuple(g for g in GATE_GRID if g[2] == "min")
+CHECKS = {"all": GATE_GRID, "white": WHITE_GRID}
 MAX_FALSE_ALARMS = 0.05
 RULES = ("default", "budget")
 # Otsu + floor alone (the CV files' "floor_only"): minimum area 0.2%, no washed-out check
@@ -343,3 +352,38 @@ def nested_floor(
         alarms += fa
         n += m
     return sorted(recs, key=lambda r: r["id"]), floors, gates, alarms, n
+
+
+def decision_from_cv(
+    doc: Any,
+    base: DecisionConfig,
+    rule: str = "default",
+    floor: str = "own",
+    checks: str = "all",
+    source: str = "the file",
+) -> DecisionConfig:
+    """``base`` with the checks an assembled CV file (``doc``, the parsed JSON of
+    ``glaredet cv``) chose on all its out-of-fold images: by ``rule`` (see :data:`RULES`),
+    at each fold model's own floor (``floor="own"``: ``base.p_min`` is kept) or at the
+    floor the CV chose (``"cv"``: its ``p_min`` too), from the whole grid or the
+    white-clipping gates (``checks``, see :data:`CHECKS`; ``"white"`` needs ``floor="cv"``).
+    Raises :class:`ResultsError` (naming ``source``) when the file does not hold that choice."""
+    if rule not in RULES or floor not in ("own", "cv") or checks not in CHECKS:
+        raise ValueError(f"unknown choice rule={rule!r}, floor={floor!r}, checks={checks!r}")
+    if checks == "white" and floor == "own":
+        raise ResultsError("the white-clipping checks are chosen at the CV's floor: add --floor cv")
+    gates = doc.get("gate") if isinstance(doc, dict) else None
+    if not isinstance(gates, dict) or "chosen_on_all_folds" not in gates:
+        raise ResultsError(f"{source}: not an assembled cross-validation result")
+    key = ("cv_floor_" if floor == "cv" else "") + ("budget_5pct_" if rule == "budget" else "")
+    key += ("white_" if checks == "white" else "") + "chosen_on_all_folds"
+    if key not in gates:
+        what = "white-clipping checks" if checks == "white" else "checks with the CV's floor"
+        raise ResultsError(
+            f"{source}: no {what} (assembled before they existed); rerun its glaredet cv "
+            "command to reassemble it"
+        )
+    d = with_gate(base, tuple(gates[key]))
+    if floor == "cv":
+        d = replace(d, p_min=float(gates["cv_floor_p_min_chosen_on_all_folds"]))
+    return d
