@@ -4,13 +4,16 @@ import numpy as np
 import pytest
 
 from glaredet.decision import DecisionConfig
+from glaredet.errors import ResultsError
 from glaredet.selection import (
     GATE_GRID,
+    WHITE_GRID,
     OutOfFold,
     at_floor,
     average,
     choose_floor,
     choose_gate,
+    decision_from_cv,
     evaluate,
     nested,
     nested_floor,
@@ -147,3 +150,30 @@ def test_collect_members_needs_one_model_per_fold():
 
     with pytest.raises(ValueError, match="2 folds but 1 fold models"):
         collect_members({}, [["try_001"], ["try_002"]], [[Path("m0"), Path("m1")], [Path("m0")]])
+
+
+def test_decision_from_cv_reads_the_choice_asked_for():
+    """Each (rule, floor, checks) reads its own key; the floor comes only with floor="cv";
+    what a file lacks is a ResultsError naming the file, an unknown choice a ValueError."""
+    gate = {
+        "chosen_on_all_folds": [0.01, 0.005, "max", 250, 256],
+        "cv_floor_p_min_chosen_on_all_folds": 0.7,
+        "cv_floor_chosen_on_all_folds": [0.01, 0.005, "max", 250, 240],
+        "cv_floor_white_chosen_on_all_folds": [0.005, 0.005, "min", 245, 240],
+    }
+    base = DecisionConfig(p_min=0.4)
+    own = decision_from_cv({"gate": gate}, base)
+    assert (own.p_min, own.saturation_channel, own.max_surround) == (0.4, "max", 256)
+    cv = decision_from_cv({"gate": gate}, base, floor="cv")
+    assert (cv.p_min, cv.max_surround) == (0.7, 240)
+    white = decision_from_cv({"gate": gate}, base, floor="cv", checks="white")
+    assert (white.p_min, white.min_area, white.saturation_channel) == (0.7, 0.005, "min")
+    assert all(g[2] == "min" for g in WHITE_GRID) and set(WHITE_GRID) < set(GATE_GRID)
+    with pytest.raises(ResultsError, match=r"cv\.json: no white-clipping checks"):
+        decision_from_cv({"gate": gate}, base, "budget", "cv", "white", source="cv.json")
+    with pytest.raises(ResultsError, match="--floor cv"):
+        decision_from_cv({"gate": gate}, base, checks="white")
+    with pytest.raises(ResultsError, match="not an assembled"):
+        decision_from_cv([1, 2], base)
+    with pytest.raises(ValueError, match="unknown choice"):
+        decision_from_cv({"gate": gate}, base, rule="best")

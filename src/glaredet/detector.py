@@ -128,9 +128,10 @@ class GlareDetector:
     def from_pretrained(
         cls, name: str = "default", backend: str = "auto", threads: int | None = None
     ) -> GlareDetector:
-        """Load a model shipped with the package: ``"default"``, ``"fast"`` or ``"accurate"``
-        (the three `default`-recipe networks of RGB + G, RGB + HSV and all four
-        representations, averaged: more accurate, slower)."""
+        """Load a model shipped with the package: ``"default"`` (RGB + G, 256-px input),
+        ``"fast"`` (the same network on a 160-px input) or ``"accurate"`` (three 192-px
+        networks of RGB + G, RGB + HSV and all four representations, averaged: three
+        times the network work, a higher F1 with the checks, more false alarms)."""
         return cls.load(pretrained_dir(name), backend=backend, threads=threads)
 
     @property

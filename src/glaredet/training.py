@@ -177,8 +177,9 @@ _SEPARABLE_16_160 = replace(_SEPARABLE_16, input_size=160)
 _DEFAULT_TRAIN = TrainConfig(epochs=40, batch_size=8, crop=160)
 _FAST_TRAIN = TrainConfig(epochs=40, batch_size=8, crop=128)
 
-# Named recipes: a model config and a training config. "default" and "fast" train the
-# shipped models of the same names.
+# Named recipes: a model config and a training config. "default-r256" trains the shipped
+# "default" model, "fast" the shipped "fast"; "default" (the shipped default before
+# default-r256) and its RGB + HSV and four-representation variants train "accurate"'s members.
 RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # more accurate than "plain256" in 8-fold CV (results/cv_default vs results/cv_plain256)
     # at half its network time (width 16 runs faster on onnxruntime than width 12 and holds
@@ -229,13 +230,15 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     ),
     # default-s1 on a 256-pixel input (crops 208 px, the same share of the image): does the
     # 192-pixel input lose the glare's thin parts and edges? (results/cv_default_r256: a
-    # little better under every rule but the 5% budget, about one standard error; README)
+    # little better under every rule but the 5% budget, about one standard error; with the
+    # out-of-fold floor and the white-clipping checks ahead on F1 and false alarms: the
+    # shipped default; README)
     "default-r256": (
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True),
     ),
     # the same with seed 2, to pair with default-s2: is the 256-pixel gain more than one
-    # training's luck? Folds 0-3 only (results/cv_default_r256_s2/parts): +0.012 (se 0.009)
+    # training's luck? On folds 0-3 (results/cv_default_r256_s2): +0.012 (se 0.009)
     "default-r256-s2": (
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=2, channels_last=True),
