@@ -371,7 +371,10 @@ def decision_from_cv(
     if rule not in RULES or floor not in ("own", "cv") or checks not in CHECKS:
         raise ValueError(f"unknown choice rule={rule!r}, floor={floor!r}, checks={checks!r}")
     if checks == "white" and floor == "own":
-        raise ResultsError("the white-clipping checks are chosen at the CV's floor: add --floor cv")
+        raise ResultsError(
+            "the white-clipping checks are chosen at the CV's floor only: "
+            "use floor='cv' (CLI: --floor cv)"
+        )
     gates = doc.get("gate") if isinstance(doc, dict) else None
     if not isinstance(gates, dict) or "chosen_on_all_folds" not in gates:
         raise ResultsError(f"{source}: not an assembled cross-validation result")
