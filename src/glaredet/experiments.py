@@ -331,21 +331,24 @@ def _assemble_cv(
     default, gates, fa, n = selection.nested(items, cache)
     budget, budget_gates, bfa, bn = selection.nested(items, cache, rule="budget")
     cv_floor, floors, _, cfa, cn = selection.nested_floor(items, cache)
-    cv_default, _, cv_gates, dfa, dn = selection.nested_floor(items, cache, rule="default")
-    cv_budget, _, cv_bgates, bcfa, bcn = selection.nested_floor(items, cache, rule="budget")
-    white = selection.WHITE_GRID
-    cv_white, _, cv_wgates, wfa, wn = selection.nested_floor(items, cache, "default", white)
-    cv_bwhite, _, cv_bwgates, bwfa, bwn = selection.nested_floor(items, cache, "budget", white)
+    # the checks chosen at the CV's floor, per rule and grid: records and their gates
+    at_cv_floor = [(r, c) for c in ("all", "white") for r in selection.RULES]
+    cv_rules: dict[tuple[str, str], tuple[list[dict[str, Any]], dict[int, Any], int, int]] = {}
+    for r, c in at_cv_floor:
+        recs, _, per_fold, a, m = selection.nested_floor(items, cache, r, selection.CHECKS[c])
+        cv_rules[r, c] = (recs, per_fold, a, m)
     others = {
         "budget_5pct": (budget, bfa, bn),
         "floor_only": selection.evaluate(items, selection.FLOOR_ONLY),
         "otsu": selection.evaluate(items, DecisionConfig("otsu")),
         "fixed_0.5": selection.evaluate(items, DecisionConfig("fixed", p_min=0.5, min_area=0.0)),
         "cv_floor": (cv_floor, cfa, cn),
-        "default_cv_floor": (cv_default, dfa, dn),
-        "budget_5pct_cv_floor": (cv_budget, bcfa, bcn),
-        "default_white_cv_floor": (cv_white, wfa, wn),
-        "budget_5pct_white_cv_floor": (cv_bwhite, bwfa, bwn),
+        **{
+            ("default" if r == "default" else "budget_5pct")
+            + ("_white" if c == "white" else "")
+            + "_cv_floor": (recs, a, m)
+            for (r, c), (recs, _, a, m) in cv_rules.items()
+        },
     }
     by_rule = {r: {x["id"]: x for x in recs} for r, (recs, _, _) in others.items()}
     keep = ("precision", "recall", "f1", "accuracy", "iou", "tp", "fp", "fn", "tn", "false_alarms")
@@ -356,10 +359,14 @@ def _assemble_cv(
     budget_all, _ = selection.choose_gate(items, cache, rule="budget")
     p_all = selection.choose_floor(items, cache)
     at_p = selection.at_floor(items, p_all)
-    gate_at_p, _ = selection.choose_gate(at_p, cache)
-    budget_at_p, _ = selection.choose_gate(at_p, cache, "budget")
-    white_at_p, _ = selection.choose_gate(at_p, cache, "default", white)
-    bwhite_at_p, _ = selection.choose_gate(at_p, cache, "budget", white)
+    cv_gate_entries: dict[str, Any] = {}
+    for r, c in at_cv_floor:
+        stem = selection.gate_key(r, "cv", c)
+        cv_gate_entries[stem + "nested_per_fold"] = {
+            str(k): list(v) for k, v in cv_rules[r, c][1].items()
+        }
+        chosen, _ = selection.choose_gate(at_p, cache, r, selection.CHECKS[c])
+        cv_gate_entries[stem + "chosen_on_all_folds"] = list(chosen)
     false_alarms = {
         "default": fa / n if n else 0.0,
         **{r: (a / m if m else 0.0) for r, (_, a, m) in others.items()},
@@ -383,16 +390,7 @@ def _assemble_cv(
             "table_all_folds": table,
             "cv_floor_p_min_nested_per_fold": {str(k): v for k, v in floors.items()},
             "cv_floor_p_min_chosen_on_all_folds": p_all,
-            "cv_floor_nested_per_fold": {str(k): list(v) for k, v in cv_gates.items()},
-            "cv_floor_chosen_on_all_folds": list(gate_at_p),
-            "cv_floor_budget_5pct_nested_per_fold": {str(k): list(v) for k, v in cv_bgates.items()},
-            "cv_floor_budget_5pct_chosen_on_all_folds": list(budget_at_p),
-            "cv_floor_white_nested_per_fold": {str(k): list(v) for k, v in cv_wgates.items()},
-            "cv_floor_white_chosen_on_all_folds": list(white_at_p),
-            "cv_floor_budget_5pct_white_nested_per_fold": {
-                str(k): list(v) for k, v in cv_bwgates.items()
-            },
-            "cv_floor_budget_5pct_white_chosen_on_all_folds": list(bwhite_at_p),
+            **cv_gate_entries,
         },
         "glare_free_crops": n,
         "false_alarm_rate": false_alarms,

@@ -57,6 +57,7 @@ __all__ = [
     "collect_members",
     "decision_from_cv",
     "evaluate",
+    "gate_key",
     "nested",
     "nested_floor",
     "with_gate",
@@ -354,6 +355,18 @@ def nested_floor(
     return sorted(recs, key=lambda r: r["id"]), floors, gates, alarms, n
 
 
+def gate_key(rule: str = "default", floor: str = "own", checks: str = "all") -> str:
+    """The stem of the ``gate`` keys of an assembled CV file that hold the checks chosen by
+    ``rule``, at each fold model's own floor or the CV's (``floor``), from ``checks``'s
+    grid: ``""``, ``"budget_5pct_"``, ``"cv_floor_"``, ... ``"cv_floor_budget_5pct_white_"``;
+    ``+ "chosen_on_all_folds"`` or ``+ "nested_per_fold"`` names the entry."""
+    return (
+        ("cv_floor_" if floor == "cv" else "")
+        + ("budget_5pct_" if rule == "budget" else "")
+        + ("white_" if checks == "white" else "")
+    )
+
+
 def decision_from_cv(
     doc: Any,
     base: DecisionConfig,
@@ -378,8 +391,7 @@ def decision_from_cv(
     gates = doc.get("gate") if isinstance(doc, dict) else None
     if not isinstance(gates, dict) or "chosen_on_all_folds" not in gates:
         raise ResultsError(f"{source}: not an assembled cross-validation result")
-    key = ("cv_floor_" if floor == "cv" else "") + ("budget_5pct_" if rule == "budget" else "")
-    key += ("white_" if checks == "white" else "") + "chosen_on_all_folds"
+    key = gate_key(rule, floor, checks) + "chosen_on_all_folds"
     if key not in gates:
         what = "white-clipping checks" if checks == "white" else "checks with the CV's floor"
         raise ResultsError(
