@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -12,10 +13,11 @@ import pytest
 from safetensors.numpy import load_file
 
 from glaredet.dataset import find_samples
-from glaredet.errors import GlareDetError, UnknownNameError
+from glaredet.errors import DatasetError, GlareDetError, UnknownNameError
 from glaredet.training import (
     RECIPES,
     TrainConfig,
+    held_out_ids,
     lr_at,
     prepare,
     recipe,
@@ -301,3 +303,47 @@ def test_tiny_run_with_the_lovasz_loss(tiny_data, tmp_path):
     model, tc = _tiny(1)
     res = train(tiny_data, model, replace(tc, loss="wce+lovasz"), tmp_path / "m", progress=False)
     assert len(res.history) == 1 and np.isfinite(res.history[0]["loss"])
+
+
+def test_a_second_model_holds_out_the_first_ones_validation_images(tiny_data, tmp_path):
+    """``val_ids`` (``glaredet train --val-like``): another seed, the same held-out images,
+    so an ensemble of the two keeps a common held-out set; a wrong id or a resume with
+    other ids is refused."""
+    model, tc = _tiny(1)
+    train(tiny_data, model, tc, tmp_path / "a", progress=False)
+    first = held_out_ids(tmp_path / "a")
+    assert 1 <= len(first) < 6
+    # seed 1 splits off other images; val_ids overrides the seeded split
+    other = replace(tc, seed=1)
+    own = train(tiny_data, model, other, tmp_path / "own", progress=False)
+    assert held_out_ids(own.out_dir) != first
+    train(tiny_data, model, other, tmp_path / "b", progress=False, val_ids=first)
+    cfg = json.loads((tmp_path / "b" / "config.json").read_text())
+    assert cfg["training"]["val_ids"] == first
+    assert cfg["training"]["train_ids"] == 6 - len(first)
+    assert cfg["training"]["recipe"]["seed"] == 1
+    rest = [f"try_{i:03d}" for i in range(6) if f"try_{i:03d}" not in first]
+    with pytest.raises(GlareDetError, match="held out other validation images"):
+        train(
+            tiny_data, model, other, tmp_path / "b", resume=True, progress=False, val_ids=rest[:1]
+        )
+    with pytest.raises(DatasetError, match="not among the training images: \\['try_999'\\]"):
+        train(tiny_data, model, other, tmp_path / "c", progress=False, val_ids=["try_999"])
+    with pytest.raises(DatasetError, match="nothing left to train on"):
+        ids = [f"try_{i:03d}" for i in range(6)]
+        train(tiny_data, model, other, tmp_path / "d", progress=False, val_ids=ids)
+
+
+def test_train_cli_val_like(tiny_data, tmp_path, capsys):
+    from glaredet.cli import main
+
+    args = ["train", "--data", str(tiny_data), "--recipe", "tiny", "--epochs", "1"]
+    assert main([*args, "--out", str(tmp_path / "a"), "--seed", "1"]) == 0
+    assert main([*args, "--out", str(tmp_path / "b"), "--val-like", str(tmp_path / "a")]) == 0
+    assert held_out_ids(tmp_path / "b") == held_out_ids(tmp_path / "a")
+    capsys.readouterr()
+    (tmp_path / "empty").mkdir()
+    assert main([*args, "--out", str(tmp_path / "c"), "--val-like", str(tmp_path / "empty")]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "empty" in err[0], err
+    assert not (tmp_path / "c").exists()

@@ -253,9 +253,10 @@ def _cmd_set_decision(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------- train
 def _cmd_train(args: argparse.Namespace) -> int:
     from glaredet.dataset import dataset_version
-    from glaredet.training import recipe, train
+    from glaredet.training import held_out_ids, recipe, train
 
     model, tcfg = recipe(args.recipe, args.representations)
+    val_ids = held_out_ids(args.val_like) if args.val_like else None
     if args.epochs is not None:
         tcfg = replace(tcfg, epochs=args.epochs)
     if args.threads is not None:
@@ -273,6 +274,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         progress=True,
         log=log,
         extra={"recipe_name": args.recipe, "dataset_version": dataset_version(args.data)},
+        val_ids=val_ids,
     )
     print(
         f"model written to {res.out_dir}/ (best epoch {res.best_epoch}, "
@@ -577,6 +579,13 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--seed", type=int, default=None)
     tr.add_argument("--threads", type=int, default=None)
     tr.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    tr.add_argument(
+        "--val-like",
+        default=None,
+        metavar="MODEL_DIR",
+        help="hold out the same validation images as this trained model (an ensemble of "
+        "the two keeps a common held-out set)",
+    )
     tr.add_argument("--log", default=None, help="append progress lines to this file")
     tr.set_defaults(func=_cmd_train)
 

@@ -24,12 +24,12 @@ import numpy as np
 
 from glaredet.dataset import Sample, find_samples, load_sample
 from glaredet.decision import DecisionConfig, decide, washed_out_map
-from glaredet.errors import DatasetError, GlareDetError, UnknownNameError
+from glaredet.errors import DatasetError, GlareDetError, ModelFileError, UnknownNameError
 from glaredet.io import atomic_open
 from glaredet.losses import LOSSES, training_loss
 from glaredet.metrics import counts, scores
 from glaredet.model import ModelConfig, build_model
-from glaredet.modelio import save_model
+from glaredet.modelio import read_model_files, save_model
 from glaredet.preprocess import network_input, resize_long_side
 from glaredet.synthetic import overexposed
 
@@ -38,6 +38,7 @@ __all__ = [
     "Prepared",
     "TrainConfig",
     "TrainResult",
+    "held_out_ids",
     "predict_probabilities",
     "prepare",
     "recipe_identity",
@@ -664,10 +665,14 @@ def train_prepared(
     progress: bool = True,
     log: Callable[[str], None] | None = None,
     extra_info: dict[str, Any] | None = None,
+    val_ids: Sequence[str] | None = None,
 ) -> TrainResult:
     """Train on prepared samples; write the best model (by validation F1) to ``out_dir``.
 
-    ``out_dir`` receives ``config.json`` + ``model.safetensors`` (the model, updated when
+    The validation images (checkpoint selection and the floor) are a seeded
+    ``train.val_fraction`` of ``data``, or exactly ``val_ids`` when given (e.g. another
+    model's, :func:`held_out_ids`, so that an ensemble of the two keeps a common held-out
+    set). ``out_dir`` receives ``config.json`` + ``model.safetensors`` (the model, updated when
     validation F1 improves) and ``checkpoint.safetensors`` (after every epoch, for
     ``resume``). Without ``resume`` an existing checkpoint is an error.
     """
@@ -686,7 +691,19 @@ def train_prepared(
         torch.set_num_threads(train.threads)
         cv2.setNumThreads(train.threads)
     by_id = {d.id: d for d in data}
-    train_ids, val_ids = _split(list(by_id), train.val_fraction, train.seed)
+    if val_ids is None:
+        train_ids, val_ids = _split(list(by_id), train.val_fraction, train.seed)
+    else:
+        val_ids = sorted(set(val_ids))
+        absent = [i for i in val_ids if i not in by_id]
+        if absent:
+            raise DatasetError(
+                f"validation ids not among the training images: {absent[:5]}; "
+                "hold out only images of this dataset"
+            )
+        train_ids = [i for i in sorted(by_id) if i not in set(val_ids)]
+        if not train_ids:
+            raise DatasetError("every image is a validation image; nothing left to train on")
     tr = [by_id[i] for i in train_ids]
     va = [by_id[i] for i in val_ids]
     torch.manual_seed(train.seed)
@@ -714,6 +731,10 @@ def train_prepared(
             or state["model_config"] != model.to_dict()
         ):
             raise GlareDetError(f"{ckpt} was made with another recipe; use another --out")
+        if state["val_ids"] != val_ids:
+            raise GlareDetError(
+                f"{ckpt} held out other validation images; use another --out to change them"
+            )
     aug = _augmenter(train.crop)
     say = log or (lambda s: None)
     bar = tqdm(
@@ -787,8 +808,10 @@ def train(
     progress: bool = True,
     log: Callable[[str], None] | None = None,
     extra: dict[str, Any] | None = None,
+    val_ids: Sequence[str] | None = None,
 ) -> TrainResult:
-    """Train on the complete pairs of a dataset folder (or only those in ``ids``)."""
+    """Train on the complete pairs of a dataset folder (or only those in ``ids``),
+    validating on ``val_ids`` when given (see :func:`train_prepared`)."""
     samples = [s for s in find_samples(data_dir) if s.complete]
     if ids is not None:
         wanted = set(ids)
@@ -805,4 +828,17 @@ def train(
         progress=progress,
         log=log,
         extra_info={"images": len(data), **(extra or {})},
+        val_ids=val_ids,
     )
+
+
+def held_out_ids(model_dir: str | os.PathLike[str]) -> list[str]:
+    """The validation images a trained model held out (``val_ids`` of its config.json)."""
+    files = read_model_files(model_dir)
+    ids = files.training.get("val_ids")
+    if not ids:
+        raise ModelFileError(
+            f"{model_dir}: its config.json records no held-out validation images "
+            "(val_ids); give a model trained by glaredet train"
+        )
+    return [str(i) for i in ids]
