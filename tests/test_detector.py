@@ -184,26 +184,26 @@ def test_a_12bit_mono_camera_file_is_read_and_its_glare_found(shipped, tmp_path)
 
 
 def test_accurate_is_the_cross_validated_ensemble():
-    """The shipped ``accurate`` model is the ensemble scored in results/cv_ensemble: the
-    same three recipe-``default`` members (RGB + photometric first) and the checks that
-    cross-validation chose for it within the 5% false-alarm budget."""
+    """The shipped ``accurate`` model is the ensemble scored in results/cv_ensemble: two
+    trainings of the default's recipe (seeds 1 and 2, the shipped default first) at the
+    floor that ensemble's CV chose out of fold, with the white-clipping checks chosen at it."""
     cfg = json.loads((pretrained_dir("accurate") / "config.json").read_text())
-    members = [m["representations"] for m in cfg["model"]["members"]]
-    assert members == [
-        ["rgb", "photometric"],
-        ["rgb", "hsv"],
-        ["rgb", "hsv", "contrast", "photometric"],
-    ]
-    # the first member is recipe "default" (192 px; the shipped default is now default-r256,
-    # and an ensemble's members share one input size)
-    assert cfg["model"]["members"][0] == recipe("default", members[0])[0].to_dict()
-    assert all(m["recipe_name"] == "default" for m in cfg["training"]["ensemble_of"])
-    name = "ensemble-" + "-".join("default." + "+".join(m) for m in members)
+    default = json.loads((pretrained_dir("default") / "config.json").read_text())
+    assert cfg["model"]["members"] == [default["model"]] * 2
+    names = [m["recipe_name"] for m in cfg["training"]["ensemble_of"]]
+    assert names == ["default-r256", "default-r256-s2"]
+    first = cfg["training"]["ensemble_of"][0]  # the shipped default's own training
+    assert (first["recipe"], first["epoch"]) == (
+        default["training"]["recipe"],
+        default["training"]["epoch"],
+    )
+    name = "ensemble-" + "-".join(n + ".rgb+photometric" for n in names)
     cv = json.loads(
         (Path(__file__).parents[1] / "results" / "cv_ensemble" / f"{name}.json").read_text()
     )
-    # the checks of the 5% budget rule (set-decision --rule budget)
-    chosen = cv["gate"]["budget_5pct_chosen_on_all_folds"]
+    chosen = cv["gate"]["cv_floor_white_chosen_on_all_folds"]
     gate = dict(zip(cv["gate"]["fields"], chosen, strict=True))
     assert {k: cfg["decision"][k] for k in gate} == gate
-    assert len(cfg["training"]["val_ids"]) == 20  # every member held out the same images
+    assert cfg["decision"]["p_min"] == cv["gate"]["cv_floor_p_min_chosen_on_all_folds"]
+    # the second member held out the default's validation images (train --val-like)
+    assert cfg["training"]["val_ids"] == default["training"]["val_ids"]

@@ -838,7 +838,8 @@ def held_out_ids(model_dir: str | os.PathLike[str]) -> list[str]:
     ids = files.training.get("val_ids")
     if not ids:
         raise ModelFileError(
-            f"{model_dir}: its config.json records no held-out validation images "
-            "(val_ids); give a model trained by glaredet train"
+            model_dir,
+            "its config.json records no held-out validation images (val_ids); "
+            "give a model trained by glaredet train",
         )
     return [str(i) for i in ids]
