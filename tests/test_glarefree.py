@@ -11,11 +11,11 @@ from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene
 
 # Synthetic bright scenes (overcast, clouds, a white car and wall, snow): the 5% target.
 MAX_FALSE_ALARMS = 0.05
-# Real glare-free crops cut from glare photos: the 8-fold CV measured 4.0% for the default
-# recipe, 4.6% for the fast one and 5.8% for the accurate ensemble (173 crops,
-# results/cv_default, results/cv_fast, results/cv_ensemble); the shipped weights flag 0 of
-# the 17 crops of their held-out images. This bound guards against
-# regressions (see the README's results).
+# Real glare-free crops cut from glare photos: the 8-fold CV measured 2.9% for the shipped
+# default's recipe and decision, 4.6% for the fast one and 2.3% for the accurate ensemble
+# (173 crops; results/cv_default_r256, results/cv_fast, results/cv_ensemble); the shipped
+# weights flag at most 1 of the crops of their held-out images (results/bench_false_alarms.json).
+# This bound guards against regressions (see the README's results).
 MAX_FALSE_ALARMS_REAL_CROPS = 0.10
 
 

@@ -129,9 +129,9 @@ class GlareDetector:
         cls, name: str = "default", backend: str = "auto", threads: int | None = None
     ) -> GlareDetector:
         """Load a model shipped with the package: ``"default"`` (RGB + G, 256-px input),
-        ``"fast"`` (the same network on a 160-px input) or ``"accurate"`` (three 192-px
-        networks of RGB + G, RGB + HSV and all four representations, averaged: three
-        times the network work, a higher F1 with the checks, more false alarms)."""
+        ``"fast"`` (the same network on a 160-px input) or ``"accurate"`` (the default's
+        network and a second training of its recipe, averaged: twice the network work, a
+        higher F1 out of fold and fewer false alarms)."""
         return cls.load(pretrained_dir(name), backend=backend, threads=threads)
 
     @property

@@ -179,8 +179,9 @@ _DEFAULT_TRAIN = TrainConfig(epochs=40, batch_size=8, crop=160)
 _FAST_TRAIN = TrainConfig(epochs=40, batch_size=8, crop=128)
 
 # Named recipes: a model config and a training config. "default-r256" trains the shipped
-# "default" model, "fast" the shipped "fast"; "default" (the shipped default before
-# default-r256) and its RGB + HSV and four-representation variants train "accurate"'s members.
+# "default" model, "fast" the shipped "fast", "default-r256" and "default-r256-s2" the two
+# members of "accurate"; "default" is the shipped default before default-r256 (its RGB + HSV
+# and four-representation variants trained the three members of the accurate before).
 RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # more accurate than "plain256" in 8-fold CV (results/cv_default vs results/cv_plain256)
     # at half its network time (width 16 runs faster on onnxruntime than width 12 and holds
