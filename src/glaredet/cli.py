@@ -433,6 +433,7 @@ def _model_args(sp: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     from glaredet import __version__
+    from glaredet.detector import SHIPPED_DEFAULT_RECIPE
 
     p = argparse.ArgumentParser(prog="glaredet", description="Find glare in camera images.")
     p.add_argument("--version", action="version", version=f"glaredet {__version__}")
@@ -571,8 +572,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tr.add_argument(
         "--recipe",
-        default="default",
-        help="a named recipe of glaredet.training.RECIPES (an unknown name lists them)",
+        default=SHIPPED_DEFAULT_RECIPE,
+        help="a named recipe of glaredet.training.RECIPES (an unknown name lists them; "
+        f"default: {SHIPPED_DEFAULT_RECIPE}, the shipped default model's)",
     )
     tr.add_argument("--out", required=True, help="model directory to write")
     tr.add_argument("--epochs", type=int, default=None)
