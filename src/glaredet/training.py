@@ -702,7 +702,8 @@ def train_prepared(
                 f"validation ids not among the training images: {absent[:5]}; "
                 "hold out only images of this dataset"
             )
-        train_ids = [i for i in sorted(by_id) if i not in set(val_ids)]
+        held = set(val_ids)
+        train_ids = [i for i in sorted(by_id) if i not in held]
         if not train_ids:
             raise DatasetError("every image is a validation image; nothing left to train on")
     tr = [by_id[i] for i in train_ids]
@@ -734,7 +735,8 @@ def train_prepared(
             raise GlareDetError(f"{ckpt} was made with another recipe; use another --out")
         if state["val_ids"] != val_ids:
             raise GlareDetError(
-                f"{ckpt} held out other validation images; use another --out to change them"
+                f"{ckpt} held out other validation images; resume with the same --val-like "
+                "(or none) as the run that made it, or use another --out"
             )
     aug = _augmenter(train.crop)
     say = log or (lambda s: None)
