@@ -83,19 +83,24 @@ def test_shipped_config_records_the_recipe():
     assert size < 8_000_000  # weights twice: safetensors (torch) and ONNX
 
 
-def test_shipped_decision_is_the_cross_validated_choice():
-    """The default's decision is the one chosen on all 199 out-of-fold images of its
-    recipe's 8-fold CV (results/cv_default_r256): the CV's floor p_min and the
-    white-clipping checks chosen at it (``set-decision --floor cv --checks white``), which
-    the decision study chose too."""
+@pytest.mark.parametrize(
+    "name, cv_dir", [("default", "cv_default_r256"), ("fast", "cv_fast_rerun")]
+)
+def test_shipped_decision_is_the_cross_validated_choice(name, cv_dir):
+    """A single network's decision is the one chosen on all 199 out-of-fold images of its
+    recipe's 8-fold CV: the CV's floor p_min and the white-clipping checks chosen at it
+    (``set-decision --floor cv --checks white``); for the default the decision study
+    chose the same."""
     results = Path(__file__).parents[1] / "results"
-    cv = json.loads((results / "cv_default_r256" / "rgb+photometric.json").read_text())
-    study = json.loads((results / "study_decision_default-r256.json").read_text())
-    dec = json.loads((pretrained_dir() / "config.json").read_text())["decision"]
+    cv = json.loads((results / cv_dir / "rgb+photometric.json").read_text())
+    dec = json.loads((pretrained_dir(name) / "config.json").read_text())["decision"]
     assert dec["method"] == "otsu+floor"
     assert dec["p_min"] == cv["gate"]["cv_floor_p_min_chosen_on_all_folds"]
     chosen = cv["gate"]["cv_floor_white_chosen_on_all_folds"]
-    assert chosen == study["p_min_by_nested_cv"]["default_white_only"]["chosen_on_all_folds"]
+    if name == "default":
+        study = json.loads((results / "study_decision_default-r256.json").read_text())
+        white = study["p_min_by_nested_cv"]["default_white_only"]["chosen_on_all_folds"]
+        assert chosen == white
     gate = dict(zip(cv["gate"]["fields"], chosen, strict=True))
     assert {k: dec[k] for k in gate} == gate and dec["saturation_channel"] == "min"
 
