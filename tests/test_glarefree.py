@@ -13,7 +13,7 @@ from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene
 MAX_FALSE_ALARMS = 0.05
 # Real glare-free crops cut from glare photos: the 8-fold CV measured 2.9% for the shipped
 # default's recipe and decision, 4.6% for the fast one and 2.3% for the accurate ensemble
-# (173 crops; results/cv_default_r256, results/cv_fast, results/cv_ensemble); the shipped
+# (173 crops; results/cv_default_r256, results/cv_fast_rerun, results/cv_ensemble); the shipped
 # weights flag at most 1 of the crops of their held-out images (results/bench_false_alarms.json).
 # This bound guards against regressions (see the README's results).
 MAX_FALSE_ALARMS_REAL_CROPS = 0.10
