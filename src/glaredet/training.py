@@ -245,6 +245,12 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=2, channels_last=True),
     ),
+    # and a third seed: does a third network add to accurate's two (results/cv_default_r256_s3,
+    # in progress; cv-ensemble of the three when its 8 folds are done)
+    "default-r256-s3": (
+        replace(_SEPARABLE_16, input_size=256),
+        replace(_DEFAULT_TRAIN, crop=208, seed=3, channels_last=True),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
