@@ -8,15 +8,14 @@ import pytest
 import torch
 
 from glaredet import GlareDetector, GlareResult
-from glaredet.cli import build_parser
 from glaredet.decision import DecisionConfig
-from glaredet.detector import PRETRAINED, SHIPPED_DEFAULT_RECIPE, pretrained_dir
+from glaredet.detector import PRETRAINED, pretrained_dir
 from glaredet.errors import InvalidImageError, UnknownNameError
 from glaredet.io import to_rgb8
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import save_model
 from glaredet.synthetic import example_scene, night_scene
-from glaredet.training import recipe
+from glaredet.training import SHIPPED_DEFAULT_RECIPE, recipe
 
 GOLDEN_DIR = Path(__file__).parent / "data"
 
@@ -75,9 +74,6 @@ def test_shipped_config_records_the_recipe():
     assert t["recipe"]["epochs"] >= 1 and t["dataset_version"].endswith("27d26f9")
     assert t["images"] == 199 and t["recipe_name"] == SHIPPED_DEFAULT_RECIPE == "default-r256"
     assert cfg["model"] == recipe(SHIPPED_DEFAULT_RECIPE)[0].to_dict()
-    # `glaredet train` without --recipe trains the shipped default's recipe
-    args = build_parser().parse_args(["train", "--data", "d", "--out", "m"])
-    assert args.recipe == SHIPPED_DEFAULT_RECIPE
     assert {"method", "p_min", "min_area"} <= set(cfg["decision"])
     size = sum(p.stat().st_size for p in pretrained_dir().iterdir())
     assert size < 8_000_000  # weights twice: safetensors (torch) and ONNX

@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -347,3 +348,20 @@ def test_train_cli_val_like(tiny_data, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "empty" in err[0], err
     assert not (tmp_path / "c").exists()
+
+
+def test_train_cli_without_recipe_trains_the_shipped_defaults(tiny_data, tmp_path, monkeypatch):
+    """`glaredet train` without --recipe trains (and records) the shipped default's recipe."""
+    import glaredet.training as training
+    from glaredet.cli import main
+
+    seen = {}
+
+    def fake_train(data_dir, model, train_config, out_dir, **kw):
+        seen.update(model=model, train=train_config, name=kw["extra"]["recipe_name"])
+        return training.TrainResult(Path(out_dir), 1, 0.5, training.TRAIN_DECISION, [])
+
+    monkeypatch.setattr(training, "train", fake_train)
+    assert main(["train", "--data", str(tiny_data), "--out", str(tmp_path / "m")]) == 0
+    model, tcfg = recipe(training.SHIPPED_DEFAULT_RECIPE)
+    assert seen == {"model": model, "train": tcfg, "name": "default-r256"}

@@ -253,9 +253,10 @@ def _cmd_set_decision(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------- train
 def _cmd_train(args: argparse.Namespace) -> int:
     from glaredet.dataset import dataset_version
-    from glaredet.training import held_out_ids, recipe, train
+    from glaredet.training import SHIPPED_DEFAULT_RECIPE, held_out_ids, recipe, train
 
-    model, tcfg = recipe(args.recipe, args.representations)
+    name = args.recipe or SHIPPED_DEFAULT_RECIPE
+    model, tcfg = recipe(name, args.representations)
     val_ids = held_out_ids(args.val_like) if args.val_like else None
     if args.epochs is not None:
         tcfg = replace(tcfg, epochs=args.epochs)
@@ -264,7 +265,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if args.seed is not None:
         tcfg = replace(tcfg, seed=args.seed)
     log = _logger(args.log)
-    log(f"train recipe={args.recipe} model={model.to_dict()} train={tcfg.to_dict()}")
+    log(f"train recipe={name} model={model.to_dict()} train={tcfg.to_dict()}")
     res = train(
         args.data,
         model,
@@ -273,7 +274,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         resume=args.resume,
         progress=True,
         log=log,
-        extra={"recipe_name": args.recipe, "dataset_version": dataset_version(args.data)},
+        extra={"recipe_name": name, "dataset_version": dataset_version(args.data)},
         val_ids=val_ids,
     )
     print(
@@ -433,7 +434,6 @@ def _model_args(sp: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     from glaredet import __version__
-    from glaredet.detector import SHIPPED_DEFAULT_RECIPE
 
     p = argparse.ArgumentParser(prog="glaredet", description="Find glare in camera images.")
     p.add_argument("--version", action="version", version=f"glaredet {__version__}")
@@ -572,9 +572,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tr.add_argument(
         "--recipe",
-        default=SHIPPED_DEFAULT_RECIPE,
+        default=None,
         help="a named recipe of glaredet.training.RECIPES (an unknown name lists them; "
-        f"default: {SHIPPED_DEFAULT_RECIPE}, the shipped default model's)",
+        "default: the shipped default model's, training.SHIPPED_DEFAULT_RECIPE)",
     )
     tr.add_argument("--out", required=True, help="model directory to write")
     tr.add_argument("--epochs", type=int, default=None)

@@ -22,13 +22,10 @@ if TYPE_CHECKING:
     from glaredet.smoothing import HysteresisConfig
     from glaredet.stream import FrameResult
 
-__all__ = ["PRETRAINED", "SHIPPED_DEFAULT_RECIPE", "GlareDetector", "pretrained_dir"]
+__all__ = ["PRETRAINED", "GlareDetector", "pretrained_dir"]
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 PRETRAINED = ("default", "fast", "accurate")
-# the named recipe (glaredet.training.RECIPES) that trained the shipped "default" model:
-# what `glaredet train` trains unless told otherwise
-SHIPPED_DEFAULT_RECIPE = "default-r256"
 
 
 def pretrained_dir(name: str = "default") -> Path:

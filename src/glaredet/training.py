@@ -35,6 +35,7 @@ from glaredet.synthetic import overexposed
 
 __all__ = [
     "RECIPES",
+    "SHIPPED_DEFAULT_RECIPE",
     "Prepared",
     "TrainConfig",
     "TrainResult",
@@ -177,6 +178,10 @@ _SEPARABLE_16_160 = replace(_SEPARABLE_16, input_size=160)
 # 128-px crops for the 160-px one; the recipes below vary one thing on top of them.
 _DEFAULT_TRAIN = TrainConfig(epochs=40, batch_size=8, crop=160)
 _FAST_TRAIN = TrainConfig(epochs=40, batch_size=8, crop=128)
+
+# the named recipe (RECIPES) that trained the shipped "default" model: what `glaredet train`
+# trains unless told otherwise
+SHIPPED_DEFAULT_RECIPE = "default-r256"
 
 # Named recipes: a model config and a training config. "default-r256" trains the shipped
 # "default" model, "fast" the shipped "fast", "default-r256" and "default-r256-s2" the two
