@@ -67,11 +67,13 @@ def _f1s(recs: Sequence[dict[str, Any]]) -> np.ndarray:
     return np.array([r["f1"] for r in sorted(recs, key=lambda r: r["id"])])
 
 
-def _paired(new: np.ndarray, ref: np.ndarray) -> dict[str, float]:
+def paired(new: np.ndarray, ref: np.ndarray, diff_key: str = "minus_reference") -> dict[str, float]:
+    """Mean per-image F1 of ``new``, its paired difference to ``ref`` (stored under
+    ``diff_key``) with the standard error, and the images higher / lower."""
     d = new - ref
     return {
         "f1": round(float(new.mean()), 4),
-        "minus_reference": round(float(d.mean()), 4),
+        diff_key: round(float(d.mean()), 4),
         "standard_error": round(float(d.std(ddof=1) / np.sqrt(d.size)), 4),
         "higher": int((d > 1e-9).sum()),
         "lower": int((d < -1e-9).sum()),
@@ -90,7 +92,7 @@ def nested_floor(items: Sequence[selection.OutOfFold], reference: np.ndarray) ->
     floor_recs, floors, _, _, _ = selection.nested_floor(items, cache)
     own = {it.fold: it.base.p_min for it in items}
     chosen = {str(k): {"nested": p, "own": own[k]} for k, p in floors.items()}
-    out: dict[str, Any] = {"p_min": chosen, "floor": _paired(_f1s(floor_recs), reference)}
+    out: dict[str, Any] = {"p_min": chosen, "floor": paired(_f1s(floor_recs), reference)}
     # the checks chosen from the whole grid, and from its white-clipping gates only
     # (min(R, G, B): the definition that a compressed or tinted white sky does not meet)
     white = selection.WHITE_GRID
@@ -100,7 +102,7 @@ def nested_floor(items: Sequence[selection.OutOfFold], reference: np.ndarray) ->
             new, _, gates, nfa, nn = selection.nested_floor(items, cache, rule, grid)
             recs, _, fa, n = selection.nested(items, cache, rule=rule)
             out[rule + name] = {
-                **_paired(_f1s(new), _f1s(recs)),
+                **paired(_f1s(new), _f1s(recs)),
                 "reference_f1": round(_mean(recs), 4),
                 "false_alarm_rate": round(nfa / nn, 4),
                 "reference_false_alarm_rate": round(fa / n, 4),
@@ -127,7 +129,7 @@ def best_threshold(items: Sequence[selection.OutOfFold], reference: np.ndarray) 
                 m = np.zeros_like(m)
             f1 = max(f1, scores(counts(m, it.truth))["f1"])
         best.append((it.id, f1))
-    return _paired(np.array([f for _, f in sorted(best)]), reference)
+    return paired(np.array([f for _, f in sorted(best)]), reference)
 
 
 def tta(
@@ -179,8 +181,8 @@ def tta(
     }
     for v, its in variants.items():
         out[v] = {
-            "floor": _paired(_f1s(selection.evaluate(its, FLOOR_ONLY)[0]), ref_floor),
-            "otsu": _paired(_f1s(selection.evaluate(its, DecisionConfig("otsu"))[0]), ref_otsu),
+            "floor": paired(_f1s(selection.evaluate(its, FLOOR_ONLY)[0]), ref_floor),
+            "otsu": paired(_f1s(selection.evaluate(its, DecisionConfig("otsu"))[0]), ref_otsu),
         }
     return out
 

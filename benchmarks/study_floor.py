@@ -41,6 +41,7 @@ from glaredet.decision import otsu_threshold  # noqa: E402
 from glaredet.experiments import combo_name, fold_dir, has_model  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
 from glaredet.training import recipe  # noqa: E402
+from study_decision import paired  # noqa: E402  (benchmarks/ is on the path when run)
 
 FLOORS = tuple(round(float(t), 2) for t in np.arange(0.3, 0.951, 0.05))
 NEIGHBOURS: tuple[int | None, ...] = (5, 10, 20, 40, 80, None)  # None: all training images
@@ -86,17 +87,6 @@ def nearest_floor(
     return chosen
 
 
-def paired(new: np.ndarray, ref: np.ndarray) -> dict[str, float]:
-    d = new - ref
-    return {
-        "f1": round(float(new.mean()), 4),
-        "minus_one_floor": round(float(d.mean()), 4),
-        "standard_error": round(float(d.std(ddof=1) / np.sqrt(d.size)), 4),
-        "higher": int((d > 1e-9).sum()),
-        "lower": int((d < -1e-9).sum()),
-    }
-
-
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", default=str(DEFAULT_DATA))
@@ -121,12 +111,13 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     feats = np.array([features(it.prob, it.small) for it in items])
     fold_of = np.array([it.fold for it in items])
     bound = table.max(axis=1)
-    one = table[np.arange(len(items)), nearest_floor(feats, table, fold_of, None)]
+    chosen = {k: nearest_floor(feats, table, fold_of, k) for k in NEIGHBOURS}
+    rows_of = np.arange(len(items))
+    one = table[rows_of, chosen[None]]  # one floor, chosen on all training-fold images
     rows: dict[str, Any] = {}
-    for k in NEIGHBOURS:
-        idx = nearest_floor(feats, table, fold_of, k)
+    for k, idx in chosen.items():
         rows["all" if k is None else str(k)] = {
-            **paired(table[np.arange(len(items)), idx], one),
+            **paired(table[rows_of, idx], one, "minus_one_floor"),
             "floors_used": {str(FLOORS[j]): int((idx == j).sum()) for j in np.unique(idx)},
         }
     res = {
@@ -136,7 +127,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "floors": list(FLOORS),
         "features": "otsu, share>=0.3/0.5/0.7/0.9, max, mean, min(RGB)>=245, max(RGB)>=250",
         "one_floor_f1": round(float(one.mean()), 4),
-        "best_floor_per_image_bound": paired(bound, one),
+        "best_floor_per_image_bound": paired(bound, one, "minus_one_floor"),
         "nearest_neighbours": rows,
     }
     name = "+".join(args.members)
