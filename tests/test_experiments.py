@@ -160,7 +160,7 @@ def test_cli_report(setup, tmp_path, capsys):
     (tmp_path / "t1.csv").write_text(PAPER)
     res = str(root / "results")
     args = ["report", res, "--paper", str(tmp_path / "t1.csv"), "--out", str(tmp_path / "R.md")]
-    rc = main([*args, "--figures", str(tmp_path / "fig"), "--figures-from", res])
+    rc = main([*args, "--figures", str(tmp_path / "fig"), "--figures-from", res, "--by-size"])
     assert rc == 0 and "rgb" in capsys.readouterr().out
     assert (tmp_path / "R.md").exists()
     assert sorted(f.name for f in (tmp_path / "fig").iterdir()) == [

@@ -391,9 +391,19 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from glaredet.report import write_report
+    from glaredet.report import SHIPPED_CV_FILES, write_report
 
-    text = write_report(args.results, args.paper, args.out, args.figures, args.figures_from)
+    sized: dict[str, str] = {}
+    if args.by_size is None:  # the default: the shipped models' CV files that are here
+        sized = {k: v for k, v in SHIPPED_CV_FILES.items() if Path(v).is_file()}
+    for spec in args.by_size or []:
+        name, sep, path = spec.partition("=")
+        if not sep or not name or not path:
+            raise _Usage(f"--by-size takes NAME=FILE (e.g. fast=results/cv/x.json), got {spec!r}")
+        sized[name] = path
+    text = write_report(
+        args.results, args.paper, args.out, args.figures, args.figures_from, by_size=sized
+    )
     print(text)
     return 0
 
@@ -668,6 +678,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--figures-from",
         default="results/cv_ablation",
         help="the results folder the figures show (one recipe for every combination)",
+    )
+    rp.add_argument(
+        "--by-size",
+        nargs="*",
+        metavar="NAME=FILE",
+        default=None,
+        help="CV files whose per-image metrics are shown by the size of the glare "
+        "(a table and by_size.png); default: the shipped models' (those under the current "
+        "folder); none: --by-size alone",
     )
     rp.set_defaults(func=_cmd_report)
     return p

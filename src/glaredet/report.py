@@ -5,15 +5,18 @@ from __future__ import annotations
 import csv
 import json
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from glaredet import bysize
 from glaredet import representations as reps
 from glaredet.io import atomic_open
 from glaredet.metrics import summarize
 
 __all__ = [
     "PAPER_NAMES",
+    "SHIPPED_CV_FILES",
     "load_paper_table",
     "load_results",
     "make_figures",
@@ -35,6 +38,14 @@ RULES = (
     "default_white_cv_floor",
     "budget_5pct_white_cv_floor",
 )
+# the stored out-of-fold results of each shipped model's recipe (and decision): the CV of
+# the default's recipe, of the fast one (rerun on this host) and the accurate ensemble's
+SHIPPED_CV_FILES = {
+    "default": "results/cv_default_r256/rgb+photometric.json",
+    "accurate": "results/cv_ensemble/"
+    "ensemble-default-r256.rgb+photometric-default-r256-s2.rgb+photometric.json",
+    "fast": "results/cv_fast_rerun/rgb+photometric.json",
+}
 BAR = 0.2  # bar width in the figures (the paper's bar and three of ours per combination)
 # (bar offset, rule, legend, colour) of our bars in the figures, beside the paper's
 FIGURE_RULES = (
@@ -273,11 +284,14 @@ def write_report(
     out_md: str | os.PathLike[str],
     figures_dir: str | os.PathLike[str] | None,
     figures_from: str | os.PathLike[str] | None = None,
+    by_size: Mapping[str, str | os.PathLike[str]] | None = None,
 ) -> str:
     """Collect results from ``results_dirs`` (later folders win on the same combination
     only if the earlier lacks it), write the Markdown report and the figures. The figures
     show ``figures_from`` alone when given (one recipe for every combination, so that the
-    bars compare representations, not recipes), else everything collected."""
+    bars compare representations, not recipes), else everything collected. ``by_size``
+    (model name -> stored CV file) adds a section and ``by_size.png`` (:mod:`glaredet.bysize`):
+    those models' per-image metrics by the size of the glare."""
     paper = load_paper_table(paper_csv)
     sections = [
         "# Cross-validation results\n",
@@ -315,6 +329,16 @@ def write_report(
             ]
         for k, v in res.items():
             allres.setdefault(k, v)
+    sized = {name: bysize.load_records(path) for name, path in (by_size or {}).items()}
+    if sized:
+        sources = ", ".join(f"{n}: `{p}`" for n, p in (by_size or {}).items())
+        sections += [
+            "## Per-image metrics by the size of the glare\n",
+            "Out of fold, the images grouped by the share of the frame their glare covers "
+            f"({sources}):\n",
+            bysize.size_table(sized),
+            "",
+        ]
     text = "\n".join(sections) + "\n"
     with atomic_open(out_md, "w") as fh:
         fh.write(text)
@@ -324,4 +348,6 @@ def write_report(
         figres = loaded.get(Path(figures_from)) or load_results(figures_from)
     if figures_dir is not None and figres:
         make_figures(figres, paper, figures_dir)
+    if figures_dir is not None and sized:
+        bysize.size_figure(sized, Path(figures_dir) / "by_size.png")
     return text
