@@ -250,8 +250,9 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=2, channels_last=True),
     ),
-    # and a third seed: does a third network add to accurate's two (results/cv_default_r256_s3,
-    # in progress; cv-ensemble of the three when its 8 folds are done)
+    # and a third seed: does a third network add to accurate's two? Alone as good as they
+    # (results/cv_default_r256_s3); the mean of the three +0.004 (se 0.002) over the two
+    # (results/cv_ensemble): not shipped (README, Ensembles)
     "default-r256-s3": (
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=3, channels_last=True),
