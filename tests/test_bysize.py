@@ -90,7 +90,8 @@ def test_table_and_figure(tmp_path):
     table = size_table({"a": RECORDS, "b": RECORDS[1:]})
     lines = table.splitlines()
     assert len(lines) == 2 + 5
-    assert lines[2].startswith("| 0%-1% | 1 | 0.400 (0.250 / 1.000) | 0.000, 0% | — | — |")
+    assert lines[2].startswith("| 0%-1% | 1 / 0 | 0.400 (0.250 / 1.000) | 0.000, 0% | — | — |")
+    assert lines[3].startswith("| 1%-3% | 2 |")  # both models hold both images
     out = size_figure({"a": RECORDS}, tmp_path / "f" / "by_size.png")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [p.name for p in out.parent.iterdir()] == ["by_size.png"]  # no temporary left

@@ -98,8 +98,9 @@ def size_rows(
 
 
 def size_table(models: Mapping[str, Sequence[Mapping[str, Any]]]) -> str:
-    """Markdown: per size bin, each model's F1 under Otsu + floor and under the shipped
-    rule, and the share of frames the shipped rule flags."""
+    """Markdown: per size bin, the images in it (each model's count, once if they agree),
+    each model's F1 under Otsu + floor and under the shipped rule, and the share of frames
+    the shipped rule flags."""
     names = list(models)
     rows = {(n, rule): size_rows(models[n], rule) for n in names for rule in RULE_NAMES}
     head = (
@@ -112,7 +113,9 @@ def size_table(models: Mapping[str, Sequence[Mapping[str, Any]]]) -> str:
     lines = [head, "|" + "---|" * (2 + 2 * len(names))]
     first = rows[(names[0], "cv_floor")]
     for j, r0 in enumerate(first):
-        cells = [r0["bin"], str(r0["images"])]
+        # the image counts of the models, once if they agree (files of one protocol)
+        counts = list(dict.fromkeys(str(rows[(n, "cv_floor")][j]["images"]) for n in names))
+        cells = [r0["bin"], " / ".join(counts)]
         for n in names:
             a, b = rows[(n, "cv_floor")][j], rows[(n, "default_white_cv_floor")][j]
             if not a["images"]:
