@@ -14,6 +14,7 @@ from glaredet.errors import InvalidImageError, UnknownNameError
 from glaredet.io import to_rgb8
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import save_model
+from glaredet.report import SHIPPED_CV_FILES
 from glaredet.synthetic import example_scene, night_scene
 from glaredet.training import SHIPPED_DEFAULT_RECIPE, recipe
 
@@ -79,16 +80,14 @@ def test_shipped_config_records_the_recipe():
     assert size < 8_000_000  # weights twice: safetensors (torch) and ONNX
 
 
-@pytest.mark.parametrize(
-    "name, cv_dir", [("default", "cv_default_r256"), ("fast", "cv_fast_rerun")]
-)
-def test_shipped_decision_is_the_cross_validated_choice(name, cv_dir):
-    """A single network's decision is the one chosen on all 199 out-of-fold images of its
-    recipe's 8-fold CV: the CV's floor p_min and the white-clipping checks chosen at it
-    (``set-decision --floor cv --checks white``); for the default the decision study
-    chose the same."""
+@pytest.mark.parametrize("name", sorted(SHIPPED_CV_FILES))
+def test_shipped_decision_is_the_cross_validated_choice(name):
+    """A shipped model's decision is the one chosen on all 199 out-of-fold images of its
+    8-fold CV (its recipe's, or its members' averaged for the ensemble): the CV's floor
+    p_min and the white-clipping checks chosen at it (``set-decision --floor cv --checks
+    white``); for the default the decision study chose the same."""
     results = Path(__file__).parents[1] / "results"
-    cv = json.loads((results / cv_dir / "rgb+photometric.json").read_text())
+    cv = json.loads((results.parent / SHIPPED_CV_FILES[name]).read_text())
     dec = json.loads((pretrained_dir(name) / "config.json").read_text())["decision"]
     assert dec["method"] == "otsu+floor"
     assert dec["p_min"] == cv["gate"]["cv_floor_p_min_chosen_on_all_folds"]
@@ -190,8 +189,8 @@ def test_a_12bit_mono_camera_file_is_read_and_its_glare_found(shipped, tmp_path)
 
 def test_accurate_is_the_cross_validated_ensemble():
     """The shipped ``accurate`` model is the ensemble scored in results/cv_ensemble: two
-    trainings of the default's recipe (seeds 1 and 2, the shipped default first) at the
-    floor that ensemble's CV chose out of fold, with the white-clipping checks chosen at it."""
+    trainings of the default's recipe (seeds 1 and 2, the shipped default first); its CV
+    file is the one the decision test and the report read for it."""
     cfg = json.loads((pretrained_dir("accurate") / "config.json").read_text())
     default = json.loads((pretrained_dir("default") / "config.json").read_text())
     assert cfg["model"]["members"] == [default["model"]] * 2
@@ -202,13 +201,8 @@ def test_accurate_is_the_cross_validated_ensemble():
         default["training"]["recipe"],
         default["training"]["epoch"],
     )
+    # its decision is that file's choice (test_shipped_decision_is_the_cross_validated_choice)
     name = "ensemble-" + "-".join(n + ".rgb+photometric" for n in names)
-    cv = json.loads(
-        (Path(__file__).parents[1] / "results" / "cv_ensemble" / f"{name}.json").read_text()
-    )
-    chosen = cv["gate"]["cv_floor_white_chosen_on_all_folds"]
-    gate = dict(zip(cv["gate"]["fields"], chosen, strict=True))
-    assert {k: cfg["decision"][k] for k in gate} == gate
-    assert cfg["decision"]["p_min"] == cv["gate"]["cv_floor_p_min_chosen_on_all_folds"]
+    assert SHIPPED_CV_FILES["accurate"] == f"results/cv_ensemble/{name}.json"
     # the second member held out the default's validation images (train --val-like)
     assert cfg["training"]["val_ids"] == default["training"]["val_ids"]
