@@ -87,14 +87,23 @@ def nearest_floor(
     return chosen
 
 
-def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def ensemble_parser(doc: str) -> argparse.ArgumentParser:
+    """The options of a study on an ensemble's out-of-fold maps (``doc``: the study's
+    docstring, whose first paragraph describes it): --data, --work, --members,
+    --representations, --out."""
+    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
     ap.add_argument("--data", default=str(DEFAULT_DATA))
     ap.add_argument("--work", default="runs/cv_default", help="the CV's --work folder")
     ap.add_argument("--members", nargs="+", default=["default-r256", "default-r256-s2"])
     ap.add_argument("--representations", default="rgb,photometric")
     ap.add_argument("--out", default=None)
-    args = ap.parse_args(argv)
+    return ap
+
+
+def ensemble_items(args: argparse.Namespace) -> list[selection.OutOfFold]:
+    """Every image predicted by the ``--members``' fold models of the fold that did not
+    train on it, their probabilities averaged (as ``glaredet cv-ensemble``); exits with one
+    line naming the first fold model that is not under ``--work``."""
     folds = load_folds(ROOT / "results" / "folds.json")
     members = []
     for name in args.members:
@@ -106,7 +115,12 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             sys.exit(f"no fold model at {absent[0]}: run `glaredet cv --recipe {name}` first")
         members.append(dirs)
     samples = {s.id: s for s in find_samples(args.data) if s.complete}
-    items = selection.average(selection.collect_members(samples, folds, members))
+    return selection.average(selection.collect_members(samples, folds, members))
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    args = ensemble_parser(__doc__).parse_args(argv)
+    items = ensemble_items(args)
     table = f1_table(items)
     feats = np.array([features(it.prob, it.small) for it in items])
     fold_of = np.array([it.fold for it in items])

@@ -23,8 +23,6 @@ Writes ``results/study_region_<members>.json``.
 
 from __future__ import annotations
 
-import argparse
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -33,16 +31,14 @@ import cv2
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
 
 from glaredet import selection  # noqa: E402
-from glaredet.dataset import find_samples, load_folds  # noqa: E402
 from glaredet.decision import otsu_threshold  # noqa: E402
-from glaredet.experiments import combo_name, fold_dir, has_model  # noqa: E402
+from glaredet.experiments import combo_name  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
 from glaredet.metrics import counts, scores  # noqa: E402
-from glaredet.training import recipe  # noqa: E402
 from study_decision import paired  # noqa: E402  (benchmarks/ is on the path when run)
+from study_floor import ensemble_items, ensemble_parser  # noqa: E402
 
 FLOORS = (0.5, 0.6, 0.7)
 ALPHAS = (0.7, 0.8, 0.9)
@@ -114,25 +110,8 @@ def nested(table: np.ndarray, folds: np.ndarray, allowed: np.ndarray) -> tuple[n
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     from tqdm import tqdm
 
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", default=str(DEFAULT_DATA))
-    ap.add_argument("--work", default="runs/cv_default", help="the CV's --work folder")
-    ap.add_argument("--members", nargs="+", default=["default-r256", "default-r256-s2"])
-    ap.add_argument("--representations", default="rgb,photometric")
-    ap.add_argument("--out", default=None)
-    args = ap.parse_args(argv)
-    folds = load_folds(ROOT / "results" / "folds.json")
-    members = []
-    for name in args.members:
-        model, _ = recipe(name, args.representations.split(","))
-        combo = combo_name(model.representations)
-        dirs = [fold_dir(args.work, name, combo, k) for k in range(len(folds))]
-        absent = [str(d) for d in dirs if not has_model(d)]
-        if absent:
-            sys.exit(f"no fold model at {absent[0]}: run `glaredet cv --recipe {name}` first")
-        members.append(dirs)
-    samples = {s.id: s for s in find_samples(args.data) if s.complete}
-    items = selection.average(selection.collect_members(samples, folds, members))
+    args = ensemble_parser(__doc__).parse_args(argv)
+    items = ensemble_items(args)
     vs = variants()
     table = np.array([f1_row(it, vs) for it in tqdm(items, desc="variants")])
     fold_of = np.array([it.fold for it in items])
