@@ -234,3 +234,16 @@ def test_torch_backend_layouts_agree(separable):
         a, b = first.probability(x), last.probability(x)
         assert a.shape == b.shape == (h, w) and a.dtype == b.dtype == np.float32
         np.testing.assert_allclose(a, b, atol=1e-5)
+
+
+def test_context_network_exports_and_matches_torch(tmp_path):
+    torch.manual_seed(2)
+    cfg = ModelConfig(("rgb", "photometric"), width=4, depth=3, input_size=64, context=True)
+    net = build_model(cfg)
+    torch.nn.init.normal_(net.context.expand.weight, std=0.5)  # a path that does something
+    d = save_model(tmp_path / "model", net, DecisionConfig(p_min=0.5))
+    export_onnx(d)
+    t = GlareDetector.load(d, backend="torch")
+    o = GlareDetector.load(d, backend="onnxruntime")
+    for im in _images():
+        assert np.abs(t.detect(im).probability - o.detect(im).probability).max() <= 1e-4

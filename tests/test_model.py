@@ -125,3 +125,44 @@ def test_missing_model_dir(tmp_path):
     (tmp_path / "file.bin").write_bytes(b"x")
     with pytest.raises(ModelFileError, match="expected a model directory"):
         read_model_files(tmp_path / "file.bin")
+
+
+def test_context_config_round_trip_and_old_configs_unchanged():
+    plain = ModelConfig(("rgb",), width=4, depth=2, input_size=32)
+    assert "context" not in plain.to_dict()  # the configs stored before the field existed
+    ctx = ModelConfig(("rgb",), width=4, depth=2, input_size=32, context=True)
+    assert ctx.to_dict()["context"] is True
+    assert ModelConfig.from_dict(json.loads(json.dumps(ctx.to_dict()))) == ctx
+
+
+def test_fresh_context_network_starts_as_the_plain_one():
+    kw = {"representations": ("rgb", "photometric"), "width": 4, "depth": 3, "input_size": 32}
+    torch.manual_seed(0)
+    plain = build_model(ModelConfig(**kw)).eval()
+    ctx = build_model(ModelConfig(**kw, context=True)).eval()
+    missing, unexpected = ctx.load_state_dict(plain.state_dict(), strict=False)
+    assert unexpected == [] and all(k.startswith("context.") for k in missing) and missing
+    x = torch.rand(1, 6, 40, 56)
+    with torch.no_grad():
+        np.testing.assert_allclose(ctx(x).numpy(), plain(x).numpy(), atol=1e-6)
+
+
+def test_context_reaches_beyond_the_receptive_field():
+    # a 2-level, width-2 network sees about 20 px around a pixel; with the context path a
+    # change at the far end of a 400-px-wide image moves the logits at the near end
+    out = {}
+    for context in (False, True):
+        torch.manual_seed(0)
+        net = build_model(ModelConfig(("rgb",), width=2, depth=2, input_size=16, context=context))
+        if context:
+            # as after training (fresh, the path adds zero)
+            torch.nn.init.normal_(net.context.expand.weight, std=1.0)
+            torch.nn.init.constant_(net.context.reduce.bias, 1.0)
+        net.eval()
+        x = torch.rand(1, 3, 16, 400)
+        y = x.clone()
+        y[..., 300:] = 50.0  # far from the first 40 columns, and large
+        with torch.no_grad():
+            out[context] = (net(x) - net(y))[..., :40].abs().max().item()
+    assert out[False] == 0.0
+    assert out[True] > 1e-6  # exactly 0 without a path from the far end

@@ -4,7 +4,9 @@ One encoder branch per selected representation; each branch is a stack of conv b
 (3x3 conv, batch norm, ReLU, twice) with 2x2 max-pooling in between, ``depth`` poolings.
 The branches' deepest features are concatenated; the decoder upsamples with 2x2
 transposed convolutions, concatenates the skip features of **all** branches at the same
-scale, and merges them with a conv block; a 1x1 conv gives one glare logit per pixel.
+scale, and merges them with a conv block; a 1x1 conv gives one glare logit per pixel. With
+``context`` on, the concatenated deepest features pass through :class:`GlobalContext`
+first (an offset from their mean over the whole image).
 With one representation it is the plain U-Net. Any H, W is accepted: the input is padded
 to a multiple of ``2 ** depth`` inside and the output cropped back.
 
@@ -23,7 +25,7 @@ from torch import nn
 
 from glaredet.modelconfig import ModelConfig
 
-__all__ = ["EnsembleNet", "ModelConfig", "MultiBranchUNet", "build_model"]
+__all__ = ["EnsembleNet", "GlobalContext", "ModelConfig", "MultiBranchUNet", "build_model"]
 
 
 def _conv(cin: int, cout: int, separable: bool) -> nn.Module:
@@ -47,6 +49,24 @@ class ConvBlock(nn.Sequential):
             nn.BatchNorm2d(cout),
             nn.ReLU(inplace=True),
         )
+
+
+class GlobalContext(nn.Module):
+    """``(N, C, h, w) -> (N, C, h, w)``: the features plus a per-image, per-channel offset
+    computed from their mean over all positions (1x1 conv to ``hidden`` channels, ReLU,
+    1x1 conv back). The second conv starts at zero, so a fresh network starts as the one
+    without this path."""
+
+    def __init__(self, channels: int, hidden: int) -> None:
+        super().__init__()
+        self.reduce = nn.Conv2d(channels, hidden, 1)
+        self.expand = nn.Conv2d(hidden, channels, 1)
+        nn.init.zeros_(self.expand.weight)
+        nn.init.zeros_(self.expand.bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        g = x.mean(dim=(2, 3), keepdim=True)
+        return x + self.expand(F.relu(self.reduce(g)))
 
 
 class Encoder(nn.Module):
@@ -101,6 +121,7 @@ class MultiBranchUNet(nn.Module):
         self.ups = nn.ModuleList()
         self.merges = nn.ModuleList()
         cur = b * w * 2**d
+        self.context = GlobalContext(cur, max(cur // 8, 8)) if config.context else None
         for i in range(d - 1, -1, -1):
             ch = w * 2**i
             self.ups.append(nn.ConvTranspose2d(cur, ch, 2, stride=2))
@@ -116,6 +137,8 @@ class MultiBranchUNet(nn.Module):
         parts = torch.split(x, self.splits, dim=1)
         feats = [enc(p) for enc, p in zip(self.encoders, parts, strict=True)]
         y = torch.cat([f[-1] for f in feats], dim=1)
+        if self.context is not None:
+            y = self.context(y)
         for k, (up, merge) in enumerate(zip(self.ups, self.merges, strict=True)):
             level = self.config.depth - 1 - k
             y = up(y)

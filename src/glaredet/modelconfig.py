@@ -27,6 +27,11 @@ class ModelConfig:
         input_size: long side, in pixels, the image is resized to before the network.
         window: contrast window of the representations.
         separable: depthwise-separable 3x3 convolutions (cheaper) instead of full ones.
+        context: a global-context path at the bottleneck: the mean of the deepest
+            features over the whole image, through two 1x1 convolutions, added to every
+            position (each pixel's logit can depend on the whole frame, e.g. on how large
+            and how bright its brightest region is). Off in the networks trained before it
+            (their stored configs leave it out).
         members: empty for one network; for an ensemble (:meth:`ensemble`) the member
             networks' configs, whose probabilities are averaged. The ensemble's
             representations are then the union of theirs, ``input_size``, ``window`` and
@@ -41,6 +46,7 @@ class ModelConfig:
     input_size: int = 320
     window: int = reps.DEFAULT_WINDOW
     separable: bool = False
+    context: bool = False
     members: tuple[ModelConfig, ...] = ()
 
     def __post_init__(self) -> None:
@@ -88,6 +94,8 @@ class ModelConfig:
             d["members"] = [m.to_dict() for m in self.members]
         else:
             del d["members"]  # one network: the config as before ensembles existed
+        if not self.context:
+            del d["context"]  # without the context path: the config as before it existed
         return d
 
     @classmethod

@@ -257,6 +257,13 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=3, channels_last=True),
     ),
+    # default-r256 (seed 1) with the global-context path (ModelConfig.context): can a
+    # feature of the whole frame set each image's output so that one cut suits every image
+    # (the gap between Otsu + floor and the best cut per image)? (results/cv_default_r256_gc)
+    "default-r256-gc": (
+        replace(_SEPARABLE_16, input_size=256, context=True),
+        replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
