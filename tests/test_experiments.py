@@ -319,3 +319,32 @@ def test_cli_cv_ensemble(setup, tmp_path, capsys):
         "no fold model" in capsys.readouterr().err
         and not (tmp_path / "ensemble-tiny.photometric.json").exists()
     )
+
+
+def _committed_cv_files():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "results"
+    out = []
+    for f in sorted(root.glob("cv*/*.json")):
+        doc = json.loads(f.read_text())
+        one_network = "model" in doc and "members" not in doc and "members" not in doc["model"]
+        if doc.get("recipe_name") in RECIPES and one_network:
+            out.append(pytest.param(doc, id=f"{f.parent.name}/{f.name}"))
+    return out
+
+
+@pytest.mark.parametrize("doc", _committed_cv_files())
+def test_committed_cv_files_match_their_recipes_as_committed(doc):
+    """A committed CV file is the output of the committed code: the model and training
+    configs it stores are its named recipe's today (an edited recipe would need its CV
+    rerun), up to ``threads`` and fields added later at their neutral value."""
+    from glaredet.training import recipe, recipe_identity
+
+    model, tcfg = recipe(doc["recipe_name"], doc["model"]["representations"])
+    assert doc["model"] == model.to_dict()
+    assert recipe_identity(doc["train"]) == tcfg.identity()
+
+
+def test_the_committed_cv_files_are_found():
+    assert len(_committed_cv_files()) >= 30  # every recipe's and the ablation's
