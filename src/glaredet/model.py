@@ -62,7 +62,7 @@ class GlobalContext(nn.Module):
         self.reduce = nn.Conv2d(channels, hidden, 1)
         self.expand = nn.Conv2d(hidden, channels, 1)
         nn.init.zeros_(self.expand.weight)
-        nn.init.zeros_(self.expand.bias)
+        nn.init.zeros_(cast(torch.Tensor, self.expand.bias))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         g = x.mean(dim=(2, 3), keepdim=True)
