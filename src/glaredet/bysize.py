@@ -20,6 +20,7 @@ import numpy as np
 
 from glaredet.errors import ResultsError
 from glaredet.io import atomic_open
+from glaredet.metrics import frames_flagged
 
 __all__ = [
     "BINS",
@@ -91,8 +92,7 @@ def size_rows(
         for m in METRICS:
             v = [float(recs[i][rule][m]) for i in sel]
             row[m] = float(np.mean(v)) if v else float("nan")
-        flagged = [recs[i][rule]["tp"] + recs[i][rule]["fp"] > 0 for i in sel]
-        row["flagged"] = float(np.mean(flagged)) if flagged else float("nan")
+        row["flagged"] = frames_flagged([recs[i] for i in sel], rule)
         rows.append(row)
     return rows
 

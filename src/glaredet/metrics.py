@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
-__all__ = ["Counts", "counts", "scores", "summarize"]
+__all__ = ["Counts", "counts", "frames_flagged", "scores", "summarize"]
 
 METRICS = ("precision", "recall", "f1", "accuracy", "iou")
 
@@ -83,3 +84,11 @@ def summarize(records: list[dict[str, Any]], key: str | None = None) -> dict[str
             ]
             out[f"{m}_fold_std"] = float(np.std(means))
     return out
+
+
+def frames_flagged(images: Sequence[Mapping[str, Any]], rule: str = "default") -> float:
+    """Share of the per-image records whose mask is not empty under ``rule`` (every test
+    image of the dataset holds glare, so this is the frame-level detection rate)."""
+    recs = [r if rule == "default" else r[rule] for r in images]
+    recs = [r for r in recs if "tp" in r]
+    return sum(r["tp"] + r["fp"] > 0 for r in recs) / len(recs) if recs else float("nan")

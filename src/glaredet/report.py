@@ -12,7 +12,7 @@ from typing import Any
 from glaredet import bysize
 from glaredet import representations as reps
 from glaredet.io import atomic_open
-from glaredet.metrics import summarize
+from glaredet.metrics import frames_flagged, summarize
 
 __all__ = [
     "PAPER_NAMES",
@@ -169,14 +169,6 @@ def paper_comparison(
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines), beat, beat_floor, n
-
-
-def frames_flagged(images: list[dict[str, Any]], rule: str = "default") -> float:
-    """Share of the per-image records whose mask is not empty under ``rule`` (every test
-    image of the dataset holds glare, so this is the frame-level detection rate)."""
-    recs = [r if rule == "default" else r[rule] for r in images]
-    recs = [r for r in recs if "tp" in r]
-    return sum(r["tp"] + r["fp"] > 0 for r in recs) / len(recs) if recs else float("nan")
 
 
 def decision_table(results: dict[str, dict[str, Any]]) -> str:
