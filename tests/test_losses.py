@@ -9,7 +9,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from glaredet.losses import LOSSES, dice_loss, lovasz_hinge, training_loss, weighted_bce
+from glaredet.losses import (
+    LOSSES,
+    dice_loss,
+    lovasz_hinge,
+    thin_parts,
+    training_loss,
+    weighted_bce,
+)
 
 
 def _jaccard_loss(truth: np.ndarray, wrong: np.ndarray) -> float:
@@ -95,3 +102,42 @@ def test_combined_losses_add_their_terms():
     p = torch.sigmoid(logits)
     by_hand = -(3.0 * truth * torch.log(p) + (1 - truth) * torch.log(1 - p)).mean()
     assert float(wce) == pytest.approx(float(by_hand), rel=1e-5)
+
+
+def _thin_by_hand(mask: np.ndarray, radius: int) -> np.ndarray:
+    """Glare pixels that no all-glare (2 radius + 1)-square covers, the squares free to
+    reach beyond the frame (whose outside counts as glare)."""
+    r = radius
+    padded = np.pad(mask, r, constant_values=True)
+    covered = np.zeros_like(padded)
+    k = 2 * r + 1
+    for y in range(padded.shape[0] - k + 1):
+        for x in range(padded.shape[1] - k + 1):
+            if padded[y : y + k, x : x + k].all():
+                covered[y : y + k, x : x + k] = True
+    return mask & ~covered[r:-r, r:-r]
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.bool_, st.tuples(st.integers(1, 12), st.integers(1, 12))), st.integers(1, 2))
+def test_thin_parts_are_the_pixels_no_square_of_glare_covers(mask, radius):
+    got = thin_parts(_as_batch(mask), radius)[0, 0].numpy() > 0.5
+    np.testing.assert_array_equal(got, _thin_by_hand(mask, radius))
+
+
+def test_thin_weight_weighs_a_ray_and_leaves_a_disc_alone():
+    truth = np.zeros((24, 24), bool)
+    truth[4:14, 4:14] = True  # a thick core
+    truth[18, 2:22] = True  # a one-pixel ray
+    t = _as_batch(truth).float()
+    thin = thin_parts(t)[0, 0].numpy() > 0.5
+    assert thin[18, 2:22].all() and not thin[4:14, 4:14].any()
+    logits = torch.zeros_like(t)
+    plain = float(weighted_bce(logits, t, 3.0))
+    assert float(weighted_bce(logits, t, 3.0, 0.0)) == plain
+    # every pixel's loss is log 2 at logit 0: the weights' mean by hand
+    weights = np.where(truth, 3.0, 1.0) * np.where(thin, 5.0, 1.0)
+    assert float(weighted_bce(logits, t, 3.0, 4.0)) == pytest.approx(np.log(2) * weights.mean())
+    assert float(training_loss(logits, t, "wce+dice", 3.0, 1.0, 4.0)) == pytest.approx(
+        float(weighted_bce(logits, t, 3.0, 4.0)) + float(dice_loss(logits, t))
+    )

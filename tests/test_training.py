@@ -156,13 +156,21 @@ def test_hard_negative_windows_are_the_washed_out_ones():
 def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_path):
     from glaredet.training import recipe_identity
 
-    new_fields = ("hard_negatives", "overexpose", "lookalikes", "ema", "channels_last")
+    new_fields = (
+        "hard_negatives",
+        "overexpose",
+        "lookalikes",
+        "ema",
+        "channels_last",
+        "thin_weight",
+    )
     old = {k: v for k, v in TrainConfig(threads=2).to_dict().items() if k not in new_fields}
     assert recipe_identity(old) == TrainConfig().identity()  # stored before the field existed
     assert TrainConfig(hard_negatives=0.5).identity() != TrainConfig().identity()
     assert TrainConfig(overexpose=0.3).identity() != TrainConfig().identity()
     assert TrainConfig(ema=0.99).identity() != TrainConfig().identity()
     assert TrainConfig(channels_last=True).identity() != TrainConfig().identity()
+    assert TrainConfig(thin_weight=4.0).identity() != TrainConfig().identity()
     model, tc = _tiny(1)
     tc = replace(tc, hard_negatives=0.5, negative_crops=0.5)
     train(tiny_data, model, tc, tmp_path / "m", progress=False)
@@ -275,6 +283,13 @@ def test_weight_average_is_saved_and_resumed(tiny_data, tmp_path):
 def test_ema_is_validated():
     with pytest.raises(ValueError, match="ema"):
         TrainConfig(ema=1.0)
+
+
+def test_thin_weight_is_validated_and_round_trips():
+    with pytest.raises(ValueError, match="thin_weight"):
+        TrainConfig(thin_weight=-1.0)
+    t = TrainConfig(thin_weight=4.0)
+    assert TrainConfig.from_dict(t.to_dict()) == t
 
 
 def test_channels_last_trains_the_same_network_to_rounding(tiny_data, tmp_path):

@@ -1,7 +1,8 @@
 """Training losses on logits ``(B, 1, H, W)`` against binary masks of the same shape.
 
 - weighted cross-entropy (the paper's loss): per pixel, the glare class weighted by
-  ``pos_weight``;
+  ``pos_weight``; optionally the glare pixels of thin structures (the rays and streaks of
+  a flare, :func:`thin_parts`) weighted ``1 + thin_weight`` times more;
 - soft Dice, per crop: ``1 - (2 sum(p y) + 1) / (sum(p) + sum(y) + 1)`` with
   ``p = sigmoid(logits)``;
 - Lovasz hinge, per crop (Berman, Rannen Triki and Blaschko, CVPR 2018): the Lovasz
@@ -16,7 +17,18 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["LOSSES", "dice_loss", "lovasz_hinge", "training_loss", "weighted_bce"]
+__all__ = [
+    "LOSSES",
+    "THIN_RADIUS",
+    "dice_loss",
+    "lovasz_hinge",
+    "thin_parts",
+    "training_loss",
+    "weighted_bce",
+]
+
+# half-side (px) of the square that a glare structure must hold to be thick, not thin
+THIN_RADIUS = 2
 
 # the loss names a recipe may give, and the terms each adds up
 LOSSES: dict[str, tuple[str, ...]] = {
@@ -26,13 +38,30 @@ LOSSES: dict[str, tuple[str, ...]] = {
 }
 
 
-def weighted_bce(logits: Any, target: Any, pos_weight: float) -> Any:
-    """Mean per-pixel binary cross-entropy, glare pixels weighted by ``pos_weight``."""
+def thin_parts(target: Any, radius: int = THIN_RADIUS) -> Any:
+    """The glare pixels of ``target`` ``(B, 1, H, W)`` in {0, 1} that no
+    ``(2 radius + 1)``-px square of glare covers (the mask minus its morphological opening):
+    rays, streaks, thin rims. The squares may reach beyond the frame (its outside counts
+    as glare), so a thick region that the frame cuts is not thin at the edge. Same shape
+    and dtype, in {0, 1}."""
+    import torch.nn.functional as F
+
+    k = 2 * radius + 1
+    eroded = -F.max_pool2d(-target, k, stride=1, padding=radius)
+    opened = F.max_pool2d(eroded, k, stride=1, padding=radius)
+    return target * (1 - opened)
+
+
+def weighted_bce(logits: Any, target: Any, pos_weight: float, thin_weight: float = 0.0) -> Any:
+    """Mean per-pixel binary cross-entropy, glare pixels weighted by ``pos_weight``, and
+    the glare pixels of thin structures (:func:`thin_parts`) ``1 + thin_weight`` times
+    more."""
     import torch
     import torch.nn.functional as F
 
     pw = torch.tensor(pos_weight, dtype=logits.dtype)
-    return F.binary_cross_entropy_with_logits(logits, target, pos_weight=pw)
+    weight = None if thin_weight == 0 else 1 + thin_weight * thin_parts(target)
+    return F.binary_cross_entropy_with_logits(logits, target, weight=weight, pos_weight=pw)
 
 
 def dice_loss(logits: Any, target: Any) -> Any:
@@ -73,12 +102,18 @@ def lovasz_hinge(logits: Any, target: Any) -> Any:
 
 
 def training_loss(
-    logits: Any, target: Any, loss: str, pos_weight: float, overlap_weight: float
+    logits: Any,
+    target: Any,
+    loss: str,
+    pos_weight: float,
+    overlap_weight: float,
+    thin_weight: float = 0.0,
 ) -> Any:
-    """The loss ``loss`` (a key of :data:`LOSSES`): weighted cross-entropy plus, for the
-    combined losses, ``overlap_weight`` times the Dice or Lovasz term."""
+    """The loss ``loss`` (a key of :data:`LOSSES`): weighted cross-entropy (thin structures
+    weighted by ``thin_weight`` more) plus, for the combined losses, ``overlap_weight``
+    times the Dice or Lovasz term."""
     terms = LOSSES[loss]
-    value = weighted_bce(logits, target, pos_weight)
+    value = weighted_bce(logits, target, pos_weight, thin_weight)
     if "dice" in terms:
         value = value + overlap_weight * dice_loss(logits, target)
     if "lovasz" in terms:

@@ -71,6 +71,9 @@ class TrainConfig:
             weight ``dice_weight`` (named before the Lovasz term existed); see
             :mod:`glaredet.losses`.
         pos_weight: weight of the glare class in the cross-entropy.
+        thin_weight: extra weight in the cross-entropy of the glare pixels of thin
+            structures (rays, streaks: :func:`glaredet.losses.thin_parts`), which the masks
+            draw and the networks miss; 0 weighs them as any glare pixel.
         negative_crops: share of crops drawn to contain no glare (the released images all
             contain glare; these teach the network that bright is not glare).
         hard_negatives: share of those glare-free crops taken as the most washed-out of
@@ -107,6 +110,7 @@ class TrainConfig:
     loss: str = "wce+dice"
     pos_weight: float = 3.0
     dice_weight: float = 1.0
+    thin_weight: float = 0.0
     negative_crops: float = 0.3
     hard_negatives: float = 0.0
     overexpose: float = 0.0
@@ -127,6 +131,8 @@ class TrainConfig:
             raise ValueError(
                 "negative_crops, hard_negatives, overexpose and lookalikes must be in [0, 1]"
             )
+        if self.thin_weight < 0:
+            raise ValueError(f"thin_weight must be >= 0, got {self.thin_weight}")
         if not 0.0 <= self.ema < 1.0:
             raise ValueError(f"ema must be in [0, 1), got {self.ema}")
         if not 0.0 <= self.val_fraction < 1.0:
@@ -152,6 +158,7 @@ _NEUTRAL = {
     "lookalikes": 0.0,
     "ema": 0.0,
     "channels_last": False,
+    "thin_weight": 0.0,
 }
 
 
@@ -263,6 +270,13 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     "default-r256-gc": (
         replace(_SEPARABLE_16, input_size=256, context=True),
         replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True),
+    ),
+    # default-r256 (seed 1) with the rays and streaks of the masks (thin parts) weighted 5x
+    # in the cross-entropy: out of fold the maps draw a flare's core as a blob and miss its
+    # rays, about a tenth of the glare pixels (results/cv_default_r256_thin)
+    "default-r256-thin": (
+        replace(_SEPARABLE_16, input_size=256),
+        replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, thin_weight=4.0),
     ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
@@ -451,7 +465,9 @@ def _batch(
 
 # ------------------------------------------------------------------ loss, schedule
 def _loss(logits: Any, target: Any, train: TrainConfig) -> Any:
-    return training_loss(logits, target, train.loss, train.pos_weight, train.dice_weight)
+    return training_loss(
+        logits, target, train.loss, train.pos_weight, train.dice_weight, train.thin_weight
+    )
 
 
 def lr_at(step: int, total: int, train: TrainConfig) -> float:
