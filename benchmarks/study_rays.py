@@ -9,8 +9,9 @@ alone could give):
 - ``missed_regions_added``: glare regions that no predicted region touches added;
 - ``no_overreach``: the pixels of touching predicted regions outside the glare removed;
 - ``no_shortfall``: the pixels of touched glare regions outside the prediction added;
-- ``thin_glare_added``: the glare pixels of thin structures (``glaredet.losses.thin_parts``
-  at network scale, radius 2 px: rays, streaks) added.
+- ``thin_glare_added``: the glare pixels of thin structures (rays, streaks: the mask at
+  network scale minus its opening with a 5-px disc, radius ``THIN_RADIUS``; the training
+  weight ``glaredet.losses.thin_parts`` opens with a 5-px square) added.
 
 Then a mask-free rule that grows rays: the white top-hat of the probability map (the map
 minus its grey opening with a disc of radius ``r`` px at network scale) marks thin ridges
@@ -43,13 +44,13 @@ from glaredet import selection  # noqa: E402
 from glaredet.decision import decide  # noqa: E402
 from glaredet.experiments import combo_name  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
+from glaredet.losses import THIN_RADIUS  # noqa: E402  (network-scale px)
 from glaredet.training import P_MIN_GRID  # noqa: E402
 from study_decision import paired  # noqa: E402  (benchmarks/ is on the path when run)
 from study_floor import ensemble_items, ensemble_parser  # noqa: E402
 
 RADII = (2, 3, 5)
 LEVELS = (0.03, 0.06, 0.1, 0.15)
-THIN_RADIUS = 2  # network-scale px, as glaredet.losses.THIN_RADIUS
 
 
 def f1(pred: np.ndarray, truth: np.ndarray) -> float:

@@ -273,7 +273,7 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     ),
     # default-r256 (seed 1) with the rays and streaks of the masks (thin parts) weighted 5x
     # in the cross-entropy: out of fold the maps draw a flare's core as a blob and miss its
-    # rays, about a tenth of the glare pixels (results/cv_default_r256_thin)
+    # rays, worth +0.043 F1 (benchmarks/study_rays.py; results/cv_default_r256_thin)
     "default-r256-thin": (
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, thin_weight=4.0),
