@@ -278,6 +278,12 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, thin_weight=4.0),
     ),
+    # the same with seed 2 (as default-r256-s2): does the gain hold for another training?
+    # (results/cv_default_r256_thin_s2)
+    "default-r256-thin-s2": (
+        replace(_SEPARABLE_16, input_size=256),
+        replace(_DEFAULT_TRAIN, crop=208, seed=2, channels_last=True, thin_weight=4.0),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
