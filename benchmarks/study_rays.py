@@ -45,6 +45,7 @@ from glaredet.decision import decide  # noqa: E402
 from glaredet.experiments import combo_name  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
 from glaredet.losses import THIN_RADIUS  # noqa: E402  (network-scale px)
+from glaredet.metrics import counts, scores  # noqa: E402
 from glaredet.training import P_MIN_GRID  # noqa: E402
 from study_decision import paired  # noqa: E402  (benchmarks/ is on the path when run)
 from study_floor import ensemble_items, ensemble_parser  # noqa: E402
@@ -54,10 +55,8 @@ LEVELS = (0.03, 0.06, 0.1, 0.15)
 
 
 def f1(pred: np.ndarray, truth: np.ndarray) -> float:
-    """Per-image F1 of two boolean masks (1.0 when both are empty, as glaredet.metrics)."""
-    tp = int((pred & truth).sum())
-    wrong = int((pred ^ truth).sum())
-    return 2 * tp / (2 * tp + wrong) if tp + wrong else 1.0
+    """Per-image F1 of two boolean ``(H, W)`` masks, as the CV files score it."""
+    return scores(counts(pred, truth))["f1"]
 
 
 def _disc(r: int) -> np.ndarray:
