@@ -279,7 +279,8 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, thin_weight=4.0),
     ),
     # the same with seed 2 (as default-r256-s2): does the gain hold for another training?
-    # (results/cv_default_r256_thin_s2)
+    # Barely: +0.0014 against default-r256-s2 at the out-of-fold floor, where seed 1 gave
+    # +0.0142 (results/cv_default_r256_thin_s2; README). Neither is shipped.
     "default-r256-thin-s2": (
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=2, channels_last=True, thin_weight=4.0),
