@@ -49,6 +49,7 @@ from glaredet.metrics import counts, scores  # noqa: E402
 from glaredet.training import P_MIN_GRID  # noqa: E402
 from study_decision import paired  # noqa: E402  (benchmarks/ is on the path when run)
 from study_floor import ensemble_items, ensemble_parser  # noqa: E402
+from study_region import nested  # noqa: E402
 
 RADII = (2, 3, 5)
 LEVELS = (0.03, 0.06, 0.1, 0.15)
@@ -127,14 +128,10 @@ def image_table(it: selection.OutOfFold) -> tuple[np.ndarray, dict[str, float]]:
 
 def nested_choice(tables: np.ndarray, folds: np.ndarray, columns: Sequence[int]) -> np.ndarray:
     """Per image, its F1 at the (floor, column) among ``columns`` with the best mean F1
-    over the other folds' images. ``tables``: ``(images, floors, columns)``."""
-    out = np.zeros(len(tables))
-    sub = tables[:, :, list(columns)]
-    for k in np.unique(folds):
-        mean = sub[folds != k].mean(axis=0)
-        a, b = np.unravel_index(int(np.argmax(mean)), mean.shape)
-        out[folds == k] = sub[folds == k, a, b]
-    return out
+    over the other folds' images (``study_region.nested`` over the pairs). ``tables``:
+    ``(images, floors, columns)``."""
+    sub = tables[:, :, list(columns)].reshape(len(tables), -1)
+    return nested(sub, folds, np.ones(sub.shape[1], bool))[0]
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
