@@ -38,7 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from glaredet import selection  # noqa: E402
 from glaredet.dataset import find_samples, load_sample  # noqa: E402
-from glaredet.decision import DecisionConfig, threshold_for  # noqa: E402
+from glaredet.decision import DecisionConfig, cut, threshold_for  # noqa: E402
 from glaredet.experiments import combo_name  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
 from glaredet.metrics import counts, scores  # noqa: E402
@@ -75,9 +75,7 @@ def floor_mask(prob_small: np.ndarray, prob_native: np.ndarray, d: DecisionConfi
     map at network scale ``prob_small``, applied to ``prob_native`` ``(H, W)``; the mask is
     emptied when it covers less than ``d.min_area`` of the frame. ``-> (H, W) bool``."""
     t, t_otsu = threshold_for(np.asarray(prob_small, np.float32), d)
-    mask = prob_native >= t
-    if t <= t_otsu:
-        mask &= prob_native > t_otsu
+    mask = cut(prob_native, t, t_otsu, d.method)
     if np.count_nonzero(mask) < max(d.min_area, 1e-12) * mask.size:
         mask[:] = False
     return np.asarray(mask, bool)

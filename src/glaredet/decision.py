@@ -35,6 +35,7 @@ __all__ = [
     "DecisionConfig",
     "GlareResult",
     "Region",
+    "cut",
     "decide",
     "ensemble_decision",
     "feature_mask",
@@ -268,6 +269,16 @@ def threshold_for(prob: np.ndarray, config: DecisionConfig) -> tuple[float, floa
     return max(t_otsu, config.p_min), t_otsu
 
 
+def cut(prob: np.ndarray, t: float, t_otsu: float, method: str) -> np.ndarray:
+    """``prob (H, W) float32 -> (H, W) bool``: the pixels that the thresholds of
+    :func:`threshold_for` keep under ``method`` (above Otsu's for ``otsu``; at or above
+    ``t`` otherwise, and for ``otsu+floor`` also above Otsu's)."""
+    mask = prob > t if method == "otsu" else prob >= t
+    if method == "otsu+floor" and t <= t_otsu:  # t > t_otsu: prob >= t implies prob > t_otsu
+        mask &= prob > t_otsu
+    return np.asarray(mask, bool)
+
+
 def washed_out_map(image: np.ndarray, channel: str = "min") -> np.ndarray:
     """``(h, w, 3) uint8 -> (h, w) uint8``: min or max over R, G, B (see DecisionConfig)."""
     r, g, b = image[..., 0], image[..., 1], image[..., 2]
@@ -364,9 +375,7 @@ def decide(
         np.clip(p, 0.0, 1.0, out=p)
         if keep is not None:
             keep = cv2.resize(keep, tuple(out_size), interpolation=cv2.INTER_NEAREST)
-    mask = p > t if config.method == "otsu" else p >= t
-    if config.method == "otsu+floor" and t <= t_otsu:  # t > t_otsu: p >= t implies p > t_otsu
-        mask &= p > t_otsu
+    mask = cut(p, t, t_otsu, config.method)
     if keep is not None:
         mask &= keep > 0
     fraction = np.count_nonzero(mask) / mask.size if mask.size else 0.0
