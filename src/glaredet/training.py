@@ -285,6 +285,13 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=2, channels_last=True, thin_weight=4.0),
     ),
+    # and seed 3 (as default-r256-s3): a third training to settle whether the weight moves
+    # the out-of-fold F1 at all, alone and as a three-seed ensemble against the plain three
+    # (results/cv_default_r256_thin_s3)
+    "default-r256-thin-s3": (
+        replace(_SEPARABLE_16, input_size=256),
+        replace(_DEFAULT_TRAIN, crop=208, seed=3, channels_last=True, thin_weight=4.0),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
