@@ -1,0 +1,166 @@
+"""Can the map's own expected glare area set the cut? An area-matched threshold, out of fold.
+
+The best threshold per image (a bound, chosen with the image's mask) beats one floor by
+about 0.09 F1 (``benchmarks/study_floor.py``), and nothing tried so far predicts it. The
+threshold can also be read as an area: cut the map where the mask covers the share of the
+frame the glare covers. If the network's probabilities are calibrated, their mean is the
+expected glare share, so the cut that keeps that share of the pixels is a rule with no
+mask. This study scores, at each floor (``t = max(area cut, floor)``, minimum area as
+Otsu + floor):
+
+- ``area<c>``: the cut keeping ``c`` times the map's mean share (``c`` in ``SCALES``);
+- ``fitted``: the share predicted by ``log share = a + b log mean`` fitted by least squares
+  on the other folds' images (nested: a fold's images never fit their own line);
+- ``true_area`` (a bound, not a rule): the cut keeping the mask's own share.
+
+Otsu + floor (column ``plain``) as the CV files score it. For every fold the (floor,
+column) with the best mean per-image F1 on the other folds' images is chosen (nested, as
+``cv_floor``) among the plain floors and one rule's, and paired against the plain floor
+chosen the same way, on the 199 images at the masks' native resolution.
+
+Needs the fold models that ``glaredet cv --work DIR`` leaves under
+``DIR/<recipe>/<combo>/fold_<k>`` (not committed); several ``--members`` are averaged as
+``glaredet cv-ensemble`` does. Run: ``python benchmarks/study_area.py --work
+runs/cv_default --members default-r256 default-r256-s2``.
+Writes ``results/study_area_<members>.json``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+from glaredet import selection  # noqa: E402
+from glaredet.experiments import combo_name  # noqa: E402
+from glaredet.io import write_json  # noqa: E402
+from glaredet.metrics import counts, scores  # noqa: E402
+from glaredet.training import P_MIN_GRID  # noqa: E402
+from study_decision import paired  # noqa: E402  (benchmarks/ is on the path when run)
+from study_floor import ensemble_items, ensemble_parser  # noqa: E402
+from study_guided import floor_mask  # noqa: E402
+from study_rays import nested_choice  # noqa: E402
+
+SCALES = (0.5, 0.7, 1.0, 1.4, 2.0)
+COLUMNS = ["plain"] + [f"area{c:g}" for c in SCALES] + ["fitted", "true_area"]
+SHARE_MIN = 1e-4  # shares are clipped to [SHARE_MIN, 1] before logs and cuts
+
+
+def area_cut(prob: np.ndarray, share: float) -> float:
+    """The threshold ``t`` at which ``prob >= t`` keeps about ``share`` of the pixels of
+    ``prob`` (``(h, w)`` in [0, 1]; ``share`` clipped to [SHARE_MIN, 1]): the value of
+    rank ``ceil(share * n)`` from the top."""
+    flat = np.sort(np.asarray(prob, np.float64).ravel())[::-1]
+    k = int(np.ceil(float(np.clip(share, SHARE_MIN, 1.0)) * flat.size))
+    return float(flat[min(max(k, 1), flat.size) - 1])
+
+
+def fit_share(means: np.ndarray, shares: np.ndarray) -> tuple[float, float]:
+    """``(a, b)`` of the least-squares line ``log share = a + b log mean`` (both clipped to
+    [SHARE_MIN, 1] first)."""
+    x = np.log(np.clip(means, SHARE_MIN, 1.0))
+    y = np.log(np.clip(shares, SHARE_MIN, 1.0))
+    b, a = np.polyfit(x, y, 1)
+    return float(a), float(b)
+
+
+def cut_mask(up: np.ndarray, t: float, min_area: float) -> np.ndarray:
+    """``up >= t`` (``(H, W)``), emptied when it covers less than ``min_area`` of it."""
+    mask = up >= t
+    if np.count_nonzero(mask) < max(min_area, 1e-12) * mask.size:
+        mask[:] = False
+    return np.asarray(mask, bool)
+
+
+def image_table(it: selection.OutOfFold, fitted_share: float) -> np.ndarray:
+    """F1 of the image at each floor (rows, ``P_MIN_GRID``) for each of ``COLUMNS``;
+    ``fitted_share``: the share the fitted line predicts for this image."""
+    truth = it.truth.astype(bool)
+    h, w = truth.shape
+    up = np.clip(
+        cv2.resize(it.prob.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR), 0, 1
+    )
+    mean = float(np.mean(it.prob))
+    shares = [c * mean for c in SCALES] + [fitted_share, float(truth.mean())]
+    cuts = [area_cut(it.prob, s) for s in shares]
+    table = np.zeros((len(P_MIN_GRID), len(COLUMNS)))
+    for a, q in enumerate(P_MIN_GRID):
+        d = selection.with_gate(replace(it.base, p_min=q), selection.FLOOR_ONLY)
+        table[a, 0] = scores(counts(floor_mask(it.prob, up, d), truth))["f1"]
+        for b, t in enumerate(cuts, start=1):
+            table[a, b] = scores(counts(cut_mask(up, max(t, q), d.min_area), truth))["f1"]
+    return table
+
+
+def fitted_shares(means: np.ndarray, shares: np.ndarray, folds: np.ndarray) -> np.ndarray:
+    """Each image's share from the line fitted on the other folds' images only."""
+    out = np.zeros(len(means))
+    for k in np.unique(folds):
+        a, b = fit_share(means[folds != k], shares[folds != k])
+        x = np.log(np.clip(means[folds == k], SHARE_MIN, 1.0))
+        out[folds == k] = np.exp(a + b * x)
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    from tqdm import tqdm
+
+    args = ensemble_parser(__doc__).parse_args(argv)
+    items = ensemble_items(args)
+    folds = np.array([it.fold for it in items])
+    means = np.array([float(np.mean(it.prob)) for it in items])
+    shares = np.array([float(it.truth.astype(bool).mean()) for it in items])
+    fitted = fitted_shares(means, shares, folds)
+    t = np.array(
+        [image_table(it, f) for it, f in tqdm(zip(items, fitted, strict=True), desc="images")]
+    )
+    plain = nested_choice(t, folds, [0])
+    rules = {
+        name: paired(nested_choice(t, folds, [0, b]), plain, "minus_plain_floor")
+        for b, name in enumerate(COLUMNS)
+        if b > 0
+    }
+    rules["any_area_rule"] = paired(
+        nested_choice(t, folds, range(len(COLUMNS) - 1)), plain, "minus_plain_floor"
+    )
+    lx, ly = np.log(np.clip(means, SHARE_MIN, 1)), np.log(np.clip(shares, SHARE_MIN, 1))
+    a, b = fit_share(means, shares)
+    res = {
+        "members": args.members,
+        "combo": combo_name(args.representations.split(",")),
+        "images": len(items),
+        "plain_floor_out_of_fold": round(float(plain.mean()), 4),
+        "nested": rules,
+        "share_vs_map_mean": {
+            "correlation_of_logs": round(float(np.corrcoef(lx, ly)[0, 1]), 4),
+            "line_on_all_images": {"a": round(a, 4), "b": round(b, 4)},
+            "median_ratio_share_to_mean": round(float(np.median(shares / means)), 4),
+        },
+        "mean_f1_on_all_images": {
+            f"{n} floor={q}": round(float(m), 4)
+            for a_, q in enumerate(P_MIN_GRID)
+            for n, m in zip(COLUMNS, t.mean(axis=0)[a_], strict=True)
+        },
+    }
+    name = "+".join(args.members)
+    out = Path(args.out) if args.out else ROOT / "results" / f"study_area_{name}.json"
+    write_json(out, res)
+    print(f"{name}: plain floor {res['plain_floor_out_of_fold']:.4f}")
+    for n, r in rules.items():
+        print(
+            f"  {n}: {r['f1']:.4f} {r['minus_plain_floor']:+.4f} (se {r['standard_error']:.4f}; "
+            f"higher {r['higher']}, lower {r['lower']})"
+        )
+    print(f"  share against the map's mean: {res['share_vs_map_mean']}")
+    print(f"wrote {out}")
+    return res
+
+
+if __name__ == "__main__":
+    main()
