@@ -1,0 +1,127 @@
+"""Do the masks follow one convention? Out-of-fold scores by the colour the mask is drawn in.
+
+The released masks are drawn in white, in pure red, or in both (``ABOUT.md`` of the
+dataset): traces of different annotators or tools. If they also drew the glare's extent
+differently, no detector can match all of them with one cut. This study groups the 199
+images by mask colour — ``red`` (under ``RED_BELOW`` of the glare pixels white), ``white``
+(at least ``WHITE_FROM``), ``mixed`` between; a glare pixel is white when its smallest
+channel is > 127 (SPEC's rule: the largest > 127 makes it glare) — and gives, per group,
+the stored per-image scores of CV result files under one decision key, the glare's median
+share of the frame and the median ratio of predicted to true glare area
+(``(tp + fp) / (tp + fn)``).
+
+Needs only the dataset and committed CV files (no models). Run:
+``python benchmarks/study_annotations.py results/cv_default_r256/rgb+photometric.json
+results/cv_ensemble/ensemble-default-r256.rgb+photometric-default-r256-s2.rgb+photometric.json``.
+Writes ``results/study_annotations.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
+
+from glaredet.dataset import find_samples, read_image  # noqa: E402
+from glaredet.io import write_json  # noqa: E402
+
+RED_BELOW = 0.05
+WHITE_FROM = 0.95
+GROUPS = ("white", "mixed", "red")
+
+
+def white_share(mask_rgb: np.ndarray) -> float:
+    """Of the glare pixels of a mask (``(H, W, 3) uint8``; glare: largest channel > 127),
+    the share that are white (smallest channel > 127); 0 for a mask with no glare."""
+    m = np.asarray(mask_rgb)
+    glare = m.max(axis=2) > 127
+    n = int(np.count_nonzero(glare))
+    return float(np.count_nonzero(m.min(axis=2)[glare] > 127)) / n if n else 0.0
+
+
+def group_of(share: float) -> str:
+    """``"red"``, ``"mixed"`` or ``"white"`` for a mask's :func:`white_share`."""
+    if share < RED_BELOW:
+        return "red"
+    return "white" if share >= WHITE_FROM else "mixed"
+
+
+def summary(records: Sequence[dict[str, Any]], groups: dict[str, str], key: str) -> dict:
+    """Per group (and ``all``): images, mean precision / recall / F1 under ``key``, and the
+    median ratio of predicted to true glare area."""
+    out: dict[str, Any] = {}
+    for g in (*GROUPS, "all"):
+        rs = [r[key] for r in records if g == "all" or groups[r["id"]] == g]
+        if not rs:
+            continue
+        ratio = [(r["tp"] + r["fp"]) / max(r["tp"] + r["fn"], 1) for r in rs]
+        out[g] = {
+            "images": len(rs),
+            **{
+                m: round(float(np.mean([r[m] for r in rs])), 4)
+                for m in ("precision", "recall", "f1")
+            },
+            "median_predicted_to_true_area": round(float(np.median(ratio)), 3),
+        }
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    from tqdm import tqdm
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("results", nargs="+", help="CV result files (glaredet cv / cv-ensemble)")
+    ap.add_argument("--data", default=str(DEFAULT_DATA))
+    ap.add_argument("--keys", default="cv_floor,otsu", help="decision keys, comma-separated")
+    ap.add_argument("--out", default=str(ROOT / "results" / "study_annotations.json"))
+    args = ap.parse_args(argv)
+    samples = [s for s in find_samples(args.data) if s.complete]
+    shares: dict[str, float] = {}
+    glare: dict[str, float] = {}
+    for s in tqdm(samples, desc="masks"):
+        m = read_image(s.mask)
+        shares[s.id] = white_share(m)
+        glare[s.id] = float(np.mean(m.max(axis=2) > 127))
+    groups = {i: group_of(v) for i, v in shares.items()}
+    res: dict[str, Any] = {
+        "rule": {"red_below": RED_BELOW, "white_from": WHITE_FROM},
+        "groups": {
+            g: {
+                "images": sum(v == g for v in groups.values()),
+                "median_glare_share": round(
+                    float(np.median([glare[i] for i, v in groups.items() if v == g])), 4
+                ),
+                "ids": [i for i, v in sorted(groups.items()) if v == g],
+            }
+            for g in GROUPS
+        },
+        "results": {},
+    }
+    for f in args.results:
+        records = json.loads(Path(f).read_text())["images"]
+        res["results"][f] = {k: summary(records, groups, k) for k in args.keys.split(",")}
+    write_json(Path(args.out), res)
+    for g, row in res["groups"].items():
+        ids = row["ids"]
+        print(
+            f"{g}: {row['images']} masks, {ids[0]} to {ids[-1]}, median glare share "
+            f"{row['median_glare_share']}"
+        )
+    for f, by_key in res["results"].items():
+        for k, s in by_key.items():
+            print(f"{f} [{k}]")
+            for g, row in s.items():
+                print(f"  {g:6s} {row}")
+    print(f"wrote {args.out}")
+    return res
+
+
+if __name__ == "__main__":
+    main()
