@@ -54,8 +54,9 @@ def group_of(share: float) -> str:
 
 
 def summary(records: Sequence[dict[str, Any]], groups: dict[str, str], key: str) -> dict:
-    """Per group (and ``all``): images, mean precision / recall / F1 under ``key``, and the
-    median ratio of predicted to true glare area."""
+    """Per group (and ``all``): images, mean precision / recall / F1 under ``key``, the
+    median ratio of predicted to true glare area, and for ``mixed`` and ``red`` how much
+    higher the mean F1 over all would be if the group scored the white masks' mean."""
     out: dict[str, Any] = {}
     for g in (*GROUPS, "all"):
         rs = [r[key] for r in records if g == "all" or groups[r["id"]] == g]
@@ -70,6 +71,10 @@ def summary(records: Sequence[dict[str, Any]], groups: dict[str, str], key: str)
             },
             "median_predicted_to_true_area": round(float(np.median(ratio)), 3),
         }
+    for g in ("mixed", "red"):
+        if g in out and "white" in out:  # what the group's shortfall costs the mean over all
+            lost = out[g]["images"] * (out["white"]["f1"] - out[g]["f1"]) / out["all"]["images"]
+            out[g]["mean_f1_lost_against_white"] = round(float(lost), 4)
     return out
 
 

@@ -48,3 +48,4 @@ def test_summary_means_and_area_ratio_per_group():
     assert out["red"]["median_predicted_to_true_area"] == pytest.approx(3.5)  # 3 and 4
     assert out["white"]["median_predicted_to_true_area"] == pytest.approx(0.5)
     assert out["all"]["images"] == 3 and "mixed" not in out
+    assert out["red"]["mean_f1_lost_against_white"] == pytest.approx(2 * (0.9 - 0.3) / 3)
