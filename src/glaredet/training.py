@@ -286,8 +286,9 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_DEFAULT_TRAIN, crop=208, seed=2, channels_last=True, thin_weight=4.0),
     ),
     # and seed 3 (as default-r256-s3): a third training to settle whether the weight moves
-    # the out-of-fold F1 at all, alone and as a three-seed ensemble against the plain three
-    # (results/cv_default_r256_thin_s3)
+    # the out-of-fold F1 at all: +0.0007 against default-r256-s3, and the three thin
+    # networks averaged +0.0053 (se 0.0062) against the three plain seeds; plain Otsu lower
+    # every time (results/cv_default_r256_thin_s3; README). Not shipped.
     "default-r256-thin-s3": (
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=3, channels_last=True, thin_weight=4.0),
