@@ -29,7 +29,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
 
-from glaredet.dataset import find_samples, read_image  # noqa: E402
+from glaredet.dataset import binarize_mask, find_samples, read_image  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
 
 RED_BELOW = 0.05
@@ -41,7 +41,7 @@ def white_share(mask_rgb: np.ndarray) -> float:
     """Of the glare pixels of a mask (``(H, W, 3) uint8``; glare: largest channel > 127),
     the share that are white (smallest channel > 127); 0 for a mask with no glare."""
     m = np.asarray(mask_rgb)
-    glare = m.max(axis=2) > 127
+    glare = binarize_mask(m)
     n = int(np.count_nonzero(glare))
     return float(np.count_nonzero(m.min(axis=2)[glare] > 127)) / n if n else 0.0
 
@@ -93,7 +93,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     for s in tqdm(samples, desc="masks"):
         m = read_image(s.mask)
         shares[s.id] = white_share(m)
-        glare[s.id] = float(np.mean(m.max(axis=2) > 127))
+        glare[s.id] = float(np.mean(binarize_mask(m)))
     groups = {i: group_of(v) for i, v in shares.items()}
     res: dict[str, Any] = {
         "rule": {"red_below": RED_BELOW, "white_from": WHITE_FROM},
@@ -101,7 +101,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             g: {
                 "images": sum(v == g for v in groups.values()),
                 "median_glare_share": round(
-                    float(np.median([glare[i] for i, v in groups.items() if v == g])), 4
+                    float(np.median([glare[i] for i, v in groups.items() if v == g] or [0.0])), 4
                 ),
                 "ids": [i for i, v in sorted(groups.items()) if v == g],
             }
@@ -114,7 +114,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         res["results"][f] = {k: summary(records, groups, k) for k in args.keys.split(",")}
     write_json(Path(args.out), res)
     for g, row in res["groups"].items():
-        ids = row["ids"]
+        ids = row["ids"] or ["-"]
         print(
             f"{g}: {row['images']} masks, {ids[0]} to {ids[-1]}, median glare share "
             f"{row['median_glare_share']}"

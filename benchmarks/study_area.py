@@ -32,12 +32,12 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
 from glaredet import selection  # noqa: E402
+from glaredet.decision import upsample  # noqa: E402
 from glaredet.experiments import combo_name  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
 from glaredet.metrics import counts, scores  # noqa: E402
@@ -83,9 +83,7 @@ def image_table(it: selection.OutOfFold, fitted_share: float) -> np.ndarray:
     ``fitted_share``: the share the fitted line predicts for this image."""
     truth = it.truth.astype(bool)
     h, w = truth.shape
-    up = np.clip(
-        cv2.resize(it.prob.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR), 0, 1
-    )
+    up = upsample(it.prob, (w, h))
     mean = float(np.mean(it.prob))
     shares = [c * mean for c in SCALES] + [fitted_share, float(truth.mean())]
     cuts = [area_cut(it.prob, s) for s in shares]

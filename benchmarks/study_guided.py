@@ -38,7 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from glaredet import selection  # noqa: E402
 from glaredet.dataset import find_samples, load_sample  # noqa: E402
-from glaredet.decision import DecisionConfig, cut, threshold_for  # noqa: E402
+from glaredet.decision import DecisionConfig, cut, threshold_for, upsample  # noqa: E402
 from glaredet.experiments import combo_name  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
 from glaredet.metrics import counts, scores  # noqa: E402
@@ -87,9 +87,7 @@ def image_table(it: selection.OutOfFold, image: np.ndarray) -> np.ndarray:
     the mask's size."""
     truth = it.truth.astype(bool)
     h, w = truth.shape
-    up = np.clip(
-        cv2.resize(it.prob.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR), 0, 1
-    )
+    up = upsample(it.prob, (w, h))
     gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32) / 255.0
     maps = [up] + [guided_filter(gray, up, max(1, round(s * max(h, w))), e) for s, e in VARIANTS]
     table = np.zeros((len(P_MIN_GRID), len(maps)))

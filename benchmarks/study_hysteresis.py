@@ -35,7 +35,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 from glaredet import selection  # noqa: E402
-from glaredet.decision import threshold_for  # noqa: E402
+from glaredet.decision import threshold_for, upsample  # noqa: E402
 from glaredet.experiments import combo_name  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
 from glaredet.metrics import counts, scores  # noqa: E402
@@ -73,9 +73,7 @@ def image_table(it: selection.OutOfFold) -> np.ndarray:
     (column 0) and grown to each of ``GROWTHS`` (columns 1..)."""
     truth = it.truth.astype(bool)
     h, w = truth.shape
-    up = np.clip(
-        cv2.resize(it.prob.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR), 0, 1
-    )
+    up = upsample(it.prob, (w, h))
     table = np.zeros((len(P_MIN_GRID), 1 + len(GROWTHS)))
     for a, q in enumerate(P_MIN_GRID):
         d = selection.with_gate(replace(it.base, p_min=q), selection.FLOOR_ONLY)

@@ -276,3 +276,19 @@ def test_white_level_lets_a_camera_that_clips_low_pass_the_checks():
         img[disc] = top
         assert not decide(prob, rule, image=img).has_glare  # nothing reaches 245
         assert decide(prob, replace(rule, white_level=235), image=img).has_glare is found_at_235
+
+
+def test_upsample_is_the_bilinear_map_clipped_to_unit_range():
+    """Overshoot is impossible for bilinear weights, so the clip only guards inputs outside
+    [0, 1]; the values inside match a plain float64 bilinear reference of a 2x2 map."""
+    from glaredet.decision import upsample
+
+    prob = np.array([[0.0, 1.0], [1.0, 0.0]], np.float32)
+    up = upsample(prob, (4, 4))
+    assert up.shape == (4, 4) and up.dtype == np.float32
+    # cv2's half-pixel centres: output x = 0..3 samples input x = (x + 0.5) / 2 - 0.5
+    xs = np.clip((np.arange(4) + 0.5) / 2 - 0.5, 0, 1)
+    ref = (1 - xs)[:, None] * xs[None, :] + xs[:, None] * (1 - xs)[None, :]
+    np.testing.assert_allclose(up, ref, atol=1e-6)
+    wild = upsample(np.array([[-0.5, 2.0]], np.float32), (3, 2))
+    assert wild.min() >= 0.0 and wild.max() <= 1.0

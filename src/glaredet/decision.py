@@ -44,6 +44,7 @@ __all__ = [
     "rescale_white",
     "saturated_regions",
     "standout_regions",
+    "upsample",
     "washed_out_map",
 ]
 
@@ -269,6 +270,17 @@ def threshold_for(prob: np.ndarray, config: DecisionConfig) -> tuple[float, floa
     return max(t_otsu, config.p_min), t_otsu
 
 
+def upsample(prob: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """``prob (h, w)`` resized bilinearly to ``size`` = ``(W, H)`` and clipped to [0, 1]:
+    the map :func:`decide` thresholds at the output size. ``-> (H, W) float32``."""
+    p = np.asarray(
+        cv2.resize(np.asarray(prob, np.float32), tuple(size), interpolation=cv2.INTER_LINEAR),
+        np.float32,
+    )
+    np.clip(p, 0.0, 1.0, out=p)
+    return p
+
+
 def cut(prob: np.ndarray, t: float, t_otsu: float, method: str) -> np.ndarray:
     """``prob (H, W) float32 -> (H, W) bool``: the pixels that the thresholds of
     :func:`threshold_for` keep under ``method`` (above Otsu's for ``otsu``; at or above
@@ -371,8 +383,7 @@ def decide(
             # grow by 2 px so that upsampled edges of kept regions are not cut
             keep = cv2.dilate(kept.astype(np.uint8), np.ones((5, 5), np.uint8))
     if out_size is not None and (p.shape[1], p.shape[0]) != tuple(out_size):
-        p = np.asarray(cv2.resize(p, tuple(out_size), interpolation=cv2.INTER_LINEAR), np.float32)
-        np.clip(p, 0.0, 1.0, out=p)
+        p = upsample(p, out_size)
         if keep is not None:
             keep = cv2.resize(keep, tuple(out_size), interpolation=cv2.INTER_NEAREST)
     mask = cut(p, t, t_otsu, config.method)
