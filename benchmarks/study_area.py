@@ -38,12 +38,16 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from glaredet import selection  # noqa: E402
 from glaredet.decision import upsample  # noqa: E402
-from glaredet.experiments import combo_name  # noqa: E402
-from glaredet.io import write_json  # noqa: E402
 from glaredet.metrics import counts, scores  # noqa: E402
 from glaredet.training import P_MIN_GRID  # noqa: E402
 from study_decision import paired  # noqa: E402  (benchmarks/ is on the path when run)
-from study_floor import ensemble_items, ensemble_parser  # noqa: E402
+from study_floor import (  # noqa: E402
+    ensemble_items,
+    ensemble_parser,
+    means_by_floor,
+    study_header,
+    write_study,
+)
 from study_guided import floor_mask  # noqa: E402
 from study_rays import nested_choice  # noqa: E402
 
@@ -130,9 +134,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     lx, ly = np.log(np.clip(means, SHARE_MIN, 1)), np.log(np.clip(shares, SHARE_MIN, 1))
     a, b = fit_share(means, shares)
     res = {
-        "members": args.members,
-        "combo": combo_name(args.representations.split(",")),
-        "images": len(items),
+        **study_header(args, items),
         "plain_floor_out_of_fold": round(float(plain.mean()), 4),
         "nested": rules,
         "share_vs_map_mean": {
@@ -140,15 +142,10 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             "line_on_all_images": {"a": round(a, 4), "b": round(b, 4)},
             "median_ratio_share_to_mean": round(float(np.median(shares / means)), 4),
         },
-        "mean_f1_on_all_images": {
-            f"{n} floor={q}": round(float(m), 4)
-            for a_, q in enumerate(P_MIN_GRID)
-            for n, m in zip(COLUMNS, t.mean(axis=0)[a_], strict=True)
-        },
+        "mean_f1_on_all_images": means_by_floor(t, COLUMNS),
     }
+    out = write_study(args, "study_area", res)
     name = "+".join(args.members)
-    out = Path(args.out) if args.out else ROOT / "results" / f"study_area_{name}.json"
-    write_json(out, res)
     print(f"{name}: plain floor {res['plain_floor_out_of_fold']:.4f}")
     for n, r in rules.items():
         print(

@@ -40,7 +40,7 @@ from glaredet.dataset import find_samples, load_folds  # noqa: E402
 from glaredet.decision import otsu_threshold  # noqa: E402
 from glaredet.experiments import combo_name, fold_dir, has_model  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
-from glaredet.training import recipe  # noqa: E402
+from glaredet.training import P_MIN_GRID, recipe  # noqa: E402
 from study_decision import paired  # noqa: E402  (benchmarks/ is on the path when run)
 
 FLOORS = tuple(round(float(t), 2) for t in np.arange(0.3, 0.951, 0.05))
@@ -116,6 +116,35 @@ def ensemble_items(args: argparse.Namespace) -> list[selection.OutOfFold]:
         members.append(dirs)
     samples = {s.id: s for s in find_samples(args.data) if s.complete}
     return selection.average(selection.collect_members(samples, folds, members))
+
+
+def study_header(args: argparse.Namespace, items: Sequence[selection.OutOfFold]) -> dict:
+    """The first keys of an ensemble study's results: members, combo, images."""
+    return {
+        "members": args.members,
+        "combo": combo_name(args.representations.split(",")),
+        "images": len(items),
+    }
+
+
+def means_by_floor(tables: np.ndarray, names: Sequence[str]) -> dict[str, float]:
+    """``tables`` ``(images, floors, columns)`` of per-image F1 at each ``P_MIN_GRID``
+    floor (rows) and column (``names``): the mean over the images, keyed
+    ``"<name> floor=<q>"``, floors outer."""
+    means = tables.mean(axis=0)
+    return {
+        f"{n} floor={q}": round(float(means[a, b]), 4)
+        for a, q in enumerate(P_MIN_GRID)
+        for b, n in enumerate(names)
+    }
+
+
+def write_study(args: argparse.Namespace, study: str, res: dict[str, Any]) -> Path:
+    """Write ``res`` to ``--out``, or to ``results/<study>_<members joined by +>.json``."""
+    name = "+".join(args.members)
+    out = Path(args.out) if args.out else ROOT / "results" / f"{study}_{name}.json"
+    write_json(out, res)
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:

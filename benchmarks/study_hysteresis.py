@@ -36,12 +36,16 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from glaredet import selection  # noqa: E402
 from glaredet.decision import threshold_for, upsample  # noqa: E402
-from glaredet.experiments import combo_name  # noqa: E402
-from glaredet.io import write_json  # noqa: E402
 from glaredet.metrics import counts, scores  # noqa: E402
 from glaredet.training import P_MIN_GRID  # noqa: E402
 from study_decision import paired  # noqa: E402  (benchmarks/ is on the path when run)
-from study_floor import ensemble_items, ensemble_parser  # noqa: E402
+from study_floor import (  # noqa: E402
+    ensemble_items,
+    ensemble_parser,
+    means_by_floor,
+    study_header,
+    write_study,
+)
 from study_guided import floor_mask  # noqa: E402
 from study_rays import nested_choice  # noqa: E402
 
@@ -99,24 +103,15 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         name: paired(nested_choice(t, folds, [0, b]), plain, "minus_plain_floor")
         for b, name in enumerate(GROWTHS, start=1)
     }
-    names = ["plain", *GROWTHS]
-    means = t.mean(axis=0)
     res = {
-        "members": args.members,
-        "combo": combo_name(args.representations.split(",")),
-        "images": len(items),
+        **study_header(args, items),
         "plain_floor_out_of_fold": round(float(plain.mean()), 4),
         "hysteresis_nested": paired(grown, plain, "minus_plain_floor"),
         "each_growth_nested": per_growth,
-        "mean_f1_on_all_images": {
-            f"{n} floor={q}": round(float(means[a, b]), 4)
-            for a, q in enumerate(P_MIN_GRID)
-            for b, n in enumerate(names)
-        },
+        "mean_f1_on_all_images": means_by_floor(t, ["plain", *GROWTHS]),
     }
+    out = write_study(args, "study_hysteresis", res)
     name = "+".join(args.members)
-    out = Path(args.out) if args.out else ROOT / "results" / f"study_hysteresis_{name}.json"
-    write_json(out, res)
     g = res["hysteresis_nested"]
     best = max(res["mean_f1_on_all_images"].items(), key=lambda kv: kv[1])
     print(
