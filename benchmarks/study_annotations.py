@@ -8,7 +8,7 @@ images by mask colour — ``red`` (under ``RED_BELOW`` of the glare pixels white
 channel is > 127 (SPEC's rule: the largest > 127 makes it glare) — and gives, per group,
 the stored per-image scores of CV result files under one decision key, the glare's median
 share of the frame and the median ratio of predicted to true glare area
-(``(tp + fp) / (tp + fn)``).
+(``(tp + fp) / (tp + fn)``). The groups are :func:`glaredet.dataset.mask_style`'s.
 
 Needs only the dataset and committed CV files (no models). Run:
 ``python benchmarks/study_annotations.py results/cv_default_r256/rgb+photometric.json
@@ -29,28 +29,19 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
 
-from glaredet.dataset import binarize_mask, find_samples, read_image  # noqa: E402
+from glaredet.dataset import (  # noqa: E402
+    MASK_STYLES,
+    RED_BELOW,
+    WHITE_FROM,
+    binarize_mask,
+    find_samples,
+    mask_style,
+    mask_white_share,
+    read_image,
+)
 from glaredet.io import write_json  # noqa: E402
 
-RED_BELOW = 0.05
-WHITE_FROM = 0.95
-GROUPS = ("white", "mixed", "red")
-
-
-def white_share(mask_rgb: np.ndarray) -> float:
-    """Of the glare pixels of a mask (``(H, W, 3) uint8``; glare: largest channel > 127),
-    the share that are white (smallest channel > 127); 0 for a mask with no glare."""
-    m = np.asarray(mask_rgb)
-    glare = binarize_mask(m)
-    n = int(np.count_nonzero(glare))
-    return float(np.count_nonzero(m.min(axis=2)[glare] > 127)) / n if n else 0.0
-
-
-def group_of(share: float) -> str:
-    """``"red"``, ``"mixed"`` or ``"white"`` for a mask's :func:`white_share`."""
-    if share < RED_BELOW:
-        return "red"
-    return "white" if share >= WHITE_FROM else "mixed"
+GROUPS = MASK_STYLES
 
 
 def summary(records: Sequence[dict[str, Any]], groups: dict[str, str], key: str) -> dict:
@@ -92,9 +83,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     glare: dict[str, float] = {}
     for s in tqdm(samples, desc="masks"):
         m = read_image(s.mask)
-        shares[s.id] = white_share(m)
+        shares[s.id] = mask_white_share(m)
         glare[s.id] = float(np.mean(binarize_mask(m)))
-    groups = {i: group_of(v) for i, v in shares.items()}
+    groups = {i: mask_style(v) for i, v in shares.items()}
     res: dict[str, Any] = {
         "rule": {"red_below": RED_BELOW, "white_from": WHITE_FROM},
         "groups": {

@@ -16,6 +16,8 @@ from glaredet.dataset import (
     load_mask,
     load_sample,
     make_folds,
+    mask_style,
+    mask_white_share,
 )
 from glaredet.errors import DatasetError
 from glaredet.io import write_image
@@ -120,3 +122,31 @@ def test_committed_folds_cover_every_pair_once(real_report):
     assert len(flat) == len(set(flat)) == 199
     assert set(flat) == set(real_report.usable)
     assert folds == make_folds(flat, k=8, seed=json.loads(FOLDS.read_text())["seed"])
+
+
+def _mask(white: int, red: int, pink: int = 0) -> np.ndarray:
+    """A 10x10 mask with ``white`` white, ``red`` pure red and ``pink`` (255, 160, 160)
+    pixels, JPEG-like noise on the background (never above 127)."""
+    m = np.random.default_rng(0).integers(0, 60, (10, 10, 3)).astype(np.uint8)
+    flat = m.reshape(-1, 3)
+    flat[:white] = (250, 252, 248)
+    flat[white : white + red] = (255, 3, 1)
+    flat[white + red : white + red + pink] = (255, 160, 160)
+    return m
+
+
+def test_white_share_counts_white_among_glare_pixels():
+    assert mask_white_share(_mask(30, 0)) == 1.0
+    assert mask_white_share(_mask(0, 40)) == 0.0
+    assert mask_white_share(_mask(10, 30)) == pytest.approx(0.25)
+    assert mask_white_share(_mask(0, 10, pink=10)) == pytest.approx(0.5)  # pink: all > 127
+    assert mask_white_share(np.zeros((4, 4, 3), np.uint8)) == 0.0
+    gray = np.zeros((4, 4), np.uint8)
+    gray[0, :2] = 200  # a single-channel mask draws its glare white
+    assert mask_white_share(gray) == 1.0
+
+
+def test_mask_styles_by_white_share():
+    assert mask_style(0.0) == "red" and mask_style(0.049) == "red"
+    assert mask_style(0.05) == "mixed" and mask_style(0.94) == "mixed"
+    assert mask_style(0.95) == "white" and mask_style(1.0) == "white"

@@ -163,6 +163,7 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
         "ema",
         "channels_last",
         "thin_weight",
+        "drop_red_masks",
     )
     old = {k: v for k, v in TrainConfig(threads=2).to_dict().items() if k not in new_fields}
     assert recipe_identity(old) == TrainConfig().identity()  # stored before the field existed
@@ -171,6 +172,7 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
     assert TrainConfig(ema=0.99).identity() != TrainConfig().identity()
     assert TrainConfig(channels_last=True).identity() != TrainConfig().identity()
     assert TrainConfig(thin_weight=4.0).identity() != TrainConfig().identity()
+    assert TrainConfig(drop_red_masks=True).identity() != TrainConfig().identity()
     model, tc = _tiny(1)
     tc = replace(tc, hard_negatives=0.5, negative_crops=0.5)
     train(tiny_data, model, tc, tmp_path / "m", progress=False)
@@ -380,3 +382,37 @@ def test_train_cli_without_recipe_trains_the_shipped_defaults(tiny_data, tmp_pat
     assert main(["train", "--data", str(tiny_data), "--out", str(tmp_path / "m")]) == 0
     model, tcfg = recipe(training.SHIPPED_DEFAULT_RECIPE)
     assert seen == {"model": model, "train": tcfg, "name": "default-r256"}
+
+
+def test_drop_red_masks_leaves_red_masks_out_of_training_and_validation(tmp_path):
+    from PIL import Image
+
+    from glaredet.io import write_image
+    from glaredet.modelio import read_model_files
+
+    root = make_synthetic_dataset(tmp_path / "data", n=6)
+    red = ("try_001", "try_004")
+    for i in red:  # the same glare, drawn in pure red as a third of the release's masks
+        path = root / "RGB" / i / "masks" / f"{i}_GT.jpg"
+        m = np.asarray(Image.open(path).convert("L"))
+        rgb = np.zeros((*m.shape, 3), np.uint8)
+        rgb[..., 0] = m
+        write_image(path, rgb)
+    shares = {p.id: p.white_share for p in prepare(find_samples(root), 48, progress=False)}
+    assert [i for i, v in sorted(shares.items()) if v < 0.05] == list(red)
+    model, tc = _tiny(1)
+    said: list[str] = []
+    dropping = replace(tc, drop_red_masks=True)
+    res = train(root, model, dropping, tmp_path / "m", progress=False, log=said.append)
+    info = read_model_files(res.out_dir).training
+    assert info["train_ids"] + len(info["val_ids"]) == 4
+    assert not set(info["val_ids"]) & set(red)
+    assert any("left out 2 images with red masks: try_001, try_004" in s for s in said)
+    # given held-out ids lose their red ones too; without the option every image trains
+    res = train(
+        root, model, dropping, tmp_path / "v", progress=False, val_ids=["try_000", "try_001"]
+    )
+    assert read_model_files(res.out_dir).training["val_ids"] == ["try_000"]
+    res = train(root, model, tc, tmp_path / "all", progress=False)
+    info = read_model_files(res.out_dir).training
+    assert info["train_ids"] + len(info["val_ids"]) == 6

@@ -40,6 +40,8 @@ __all__ = [
     "load_mask",
     "load_sample",
     "make_folds",
+    "mask_style",
+    "mask_white_share",
     "save_folds",
 ]
 
@@ -147,6 +149,35 @@ def binarize_mask(mask: np.ndarray) -> np.ndarray:
     if m.ndim == 3:
         m = m.max(axis=2)
     return m > 127
+
+
+# A mask's style by the share of its glare pixels drawn white (mask_white_share): "red"
+# masks (under RED_BELOW) draw only a light's core, the sun's disc without its bloom
+# (results/study_annotations.json); "white" from WHITE_FROM; "mixed" between.
+RED_BELOW = 0.05
+WHITE_FROM = 0.95
+MASK_STYLES = ("white", "mixed", "red")
+
+
+def mask_white_share(mask: np.ndarray) -> float:
+    """Of the glare pixels of a mask (``(H, W, 3)`` or ``(H, W)`` uint8; glare by
+    :func:`binarize_mask`), the share drawn white (smallest channel > 127; every glare
+    pixel of a single-channel mask); 0.0 for a mask without glare."""
+    m = np.asarray(mask)
+    glare = binarize_mask(m)
+    n = int(np.count_nonzero(glare))
+    if n == 0:
+        return 0.0
+    if m.ndim == 2:
+        return 1.0
+    return float(np.count_nonzero(m.min(axis=2)[glare] > 127)) / n
+
+
+def mask_style(share: float) -> str:
+    """``"red"``, ``"mixed"`` or ``"white"`` for a mask's :func:`mask_white_share`."""
+    if share < RED_BELOW:
+        return "red"
+    return "white" if share >= WHITE_FROM else "mixed"
 
 
 def load_mask(path: str | os.PathLike[str], size: tuple[int, int] | None = None) -> np.ndarray:

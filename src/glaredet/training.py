@@ -22,10 +22,10 @@ from typing import Any
 import cv2
 import numpy as np
 
-from glaredet.dataset import Sample, find_samples, load_sample
+from glaredet.dataset import Sample, find_samples, load_sample, mask_style, mask_white_share
 from glaredet.decision import DecisionConfig, decide, washed_out_map
 from glaredet.errors import DatasetError, GlareDetError, ModelFileError, UnknownNameError
-from glaredet.io import atomic_open
+from glaredet.io import atomic_open, read_image
 from glaredet.losses import LOSSES, training_loss
 from glaredet.metrics import counts, scores
 from glaredet.model import ModelConfig, build_model
@@ -98,6 +98,10 @@ class TrainConfig:
             with channels-first to float rounding, but rounding compounds over a training
             run, so it is part of the recipe: the recipes whose results were stored
             before it existed keep channels-first and reproduce them.
+        drop_red_masks: leave out of training and validation the images whose mask is
+            drawn red (:func:`glaredet.dataset.mask_style`): in the release those draw only
+            a light's core, where the others draw its bloom too, so the network learns one
+            convention. Test images are scored whatever their mask.
         seed: seeds the split, the shuffling, the augmentation and the initial weights.
         threads: torch CPU threads (None: torch's default).
     """
@@ -118,6 +122,7 @@ class TrainConfig:
     ema: float = 0.0
     val_fraction: float = 0.1
     channels_last: bool = False
+    drop_red_masks: bool = False
     seed: int = 0
     threads: int | None = None
 
@@ -159,6 +164,7 @@ _NEUTRAL = {
     "ema": 0.0,
     "channels_last": False,
     "thin_weight": 0.0,
+    "drop_red_masks": False,
 }
 
 
@@ -293,6 +299,14 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=3, channels_last=True, thin_weight=4.0),
     ),
+    # default-r256 (seed 1) trained without the 15 images whose masks are drawn red: those
+    # draw only a light's core where the rest draw its bloom too, and out of fold the
+    # networks draw three times their area (results/study_annotations.json). Does one
+    # convention help the other 184? Scored on all 199 (results/cv_default_r256_white)
+    "default-r256-white": (
+        replace(_SEPARABLE_16, input_size=256),
+        replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, drop_red_masks=True),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
@@ -335,15 +349,19 @@ def recipe(
 
 @dataclass
 class Prepared:
-    """A sample at network scale: ``image (h, w, 3) uint8`` and ``mask (h, w) bool``."""
+    """A sample at network scale: ``image (h, w, 3) uint8`` and ``mask (h, w) bool``;
+    ``white_share`` in [0, 1] is its mask file's :func:`glaredet.dataset.mask_white_share`
+    (which :attr:`TrainConfig.drop_red_masks` reads)."""
 
     id: str
     image: np.ndarray
     mask: np.ndarray
+    white_share: float = 1.0
 
 
 def prepare(samples: Sequence[Sample], long_side: int, progress: bool = True) -> list[Prepared]:
-    """Load complete samples and bring them to network scale (mask by area, then > 0.5)."""
+    """Load complete samples and bring them to network scale (mask by area, then > 0.5),
+    with the share of each mask's glare drawn white."""
     from tqdm import tqdm
 
     out = []
@@ -353,7 +371,8 @@ def prepare(samples: Sequence[Sample], long_side: int, progress: bool = True) ->
         m = cv2.resize(
             mask.astype(np.float32), (small.shape[1], small.shape[0]), interpolation=cv2.INTER_AREA
         )
-        out.append(Prepared(s.id, small, m > 0.5))
+        share = mask_white_share(read_image(s.mask))  # load_sample checked it exists
+        out.append(Prepared(s.id, small, m > 0.5, share))
     return out
 
 
@@ -736,6 +755,13 @@ def train_prepared(
         raise GlareDetError(
             f"{ckpt} exists; pass resume (--resume) to continue it or use another --out"
         )
+    say = log or (lambda s: None)
+    if train.drop_red_masks:
+        red = {d.id for d in data if mask_style(d.white_share) == "red"}
+        data = [d for d in data if d.id not in red]
+        if val_ids is not None:
+            val_ids = [i for i in val_ids if i not in red]
+        say(f"drop_red_masks: left out {len(red)} images with red masks: {', '.join(sorted(red))}")
     if len(data) < 2:
         raise DatasetError(f"need at least 2 training images, got {len(data)}")
     if train.threads:
@@ -789,7 +815,6 @@ def train_prepared(
                 "(or none) as the run that made it, or use another --out"
             )
     aug = _augmenter(train.crop)
-    say = log or (lambda s: None)
     bar = tqdm(
         total=train.epochs,
         initial=state["epoch"],
