@@ -416,3 +416,21 @@ def test_drop_red_masks_leaves_red_masks_out_of_training_and_validation(tmp_path
     res = train(root, model, tc, tmp_path / "all", progress=False)
     info = read_model_files(res.out_dir).training
     assert info["train_ids"] + len(info["val_ids"]) == 6
+
+
+def test_train_cli_drop_red_masks_sets_the_recipe_field(tiny_data, tmp_path, monkeypatch):
+    import glaredet.training as training
+    from glaredet.cli import main
+
+    seen = {}
+
+    def fake_train(data_dir, model, train_config, out_dir, **kw):
+        seen["train"] = train_config
+        return training.TrainResult(Path(out_dir), 1, 0.5, training.TRAIN_DECISION, [])
+
+    monkeypatch.setattr(training, "train", fake_train)
+    args = ["train", "--data", str(tiny_data), "--recipe", "tiny"]
+    assert main([*args, "--out", str(tmp_path / "m"), "--drop-red-masks"]) == 0
+    assert seen["train"] == replace(RECIPES["tiny"][1], drop_red_masks=True)
+    assert main([*args, "--out", str(tmp_path / "n")]) == 0
+    assert seen["train"] == RECIPES["tiny"][1]

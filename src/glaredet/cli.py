@@ -264,6 +264,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         tcfg = replace(tcfg, threads=args.threads)
     if args.seed is not None:
         tcfg = replace(tcfg, seed=args.seed)
+    if args.drop_red_masks:
+        tcfg = replace(tcfg, drop_red_masks=True)
     log = _logger(args.log)
     log(f"train recipe={name} model={model.to_dict()} train={tcfg.to_dict()}")
     res = train(
@@ -591,6 +593,12 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--seed", type=int, default=None)
     tr.add_argument("--threads", type=int, default=None)
     tr.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    tr.add_argument(
+        "--drop-red-masks",
+        action="store_true",
+        help="leave out the images whose mask is drawn red (the release's core-only "
+        "convention; glaredet.dataset.mask_style) from training and validation",
+    )
     tr.add_argument(
         "--val-like",
         default=None,
