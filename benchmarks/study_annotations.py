@@ -8,7 +8,10 @@ images by mask colour — ``red`` (under ``RED_BELOW`` of the glare pixels white
 channel is > 127 (SPEC's rule: the largest > 127 makes it glare) — and gives, per group,
 the stored per-image scores of CV result files under one decision key, the glare's median
 share of the frame and the median ratio of predicted to true glare area
-(``(tp + fp) / (tp + fn)``). The groups are :func:`glaredet.dataset.mask_style`'s.
+(``(tp + fp) / (tp + fn)``). The groups are :func:`glaredet.dataset.mask_style`'s. All red
+and mixed masks are among the first 100 ids, so the same is given per batch of ids (up to
+``--batch-split`` and after), to tell the colour from the batch: do the white masks of the
+two batches draw the same extent?
 
 Needs only the dataset and committed CV files (no models). Run:
 ``python benchmarks/study_annotations.py results/cv_default_r256/rgb+photometric.json
@@ -69,6 +72,12 @@ def summary(records: Sequence[dict[str, Any]], groups: dict[str, str], key: str)
     return out
 
 
+def batch_of(image_id: str, split: int) -> str:
+    """``"up to 100"`` or ``"after 100"`` (``split`` 100): the batch an id (``try_NNN``) is in."""
+    n = int("".join(c for c in image_id if c.isdigit()))
+    return f"up to {split}" if n <= split else f"after {split}"
+
+
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     from tqdm import tqdm
 
@@ -76,6 +85,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ap.add_argument("results", nargs="+", help="CV result files (glaredet cv / cv-ensemble)")
     ap.add_argument("--data", default=str(DEFAULT_DATA))
     ap.add_argument("--keys", default="cv_floor,otsu", help="decision keys, comma-separated")
+    ap.add_argument("--batch-split", type=int, default=100, help="last id of the first batch")
     ap.add_argument("--out", default=str(ROOT / "results" / "study_annotations.json"))
     args = ap.parse_args(argv)
     samples = [s for s in find_samples(args.data) if s.complete]
@@ -99,10 +109,21 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             for g in GROUPS
         },
         "results": {},
+        "batches": {},
     }
     for f in args.results:
         records = json.loads(Path(f).read_text())["images"]
         res["results"][f] = {k: summary(records, groups, k) for k in args.keys.split(",")}
+        batches = sorted({batch_of(r["id"], args.batch_split) for r in records}, reverse=True)
+        res["batches"][f] = {
+            b: {
+                k: summary(
+                    [r for r in records if batch_of(r["id"], args.batch_split) == b], groups, k
+                )
+                for k in args.keys.split(",")
+            }
+            for b in batches
+        }
     write_json(Path(args.out), res)
     for g, row in res["groups"].items():
         ids = row["ids"] or ["-"]
@@ -115,6 +136,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             print(f"{f} [{k}]")
             for g, row in s.items():
                 print(f"  {g:6s} {row}")
+            for b, by_batch in res["batches"][f].items():
+                for g, row in by_batch[k].items():
+                    print(f"  ids {b}, {g:6s} {row}")
     print(f"wrote {args.out}")
     return res
 

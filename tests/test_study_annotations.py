@@ -23,3 +23,9 @@ def test_summary_means_and_area_ratio_per_group():
     assert out["white"]["median_predicted_to_true_area"] == pytest.approx(0.5)
     assert out["all"]["images"] == 3 and "mixed" not in out
     assert out["red"]["mean_f1_lost_against_white"] == pytest.approx(2 * (0.9 - 0.3) / 3)
+
+
+def test_batches_split_by_the_id_number():
+    assert sa.batch_of("try_001", 100) == "up to 100" == sa.batch_of("try_100", 100)
+    assert sa.batch_of("try_101", 100) == "after 100" == sa.batch_of("try_200", 100)
+    assert sa.batch_of("try_050", 49) == "after 49"
