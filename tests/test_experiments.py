@@ -9,6 +9,7 @@ import pytest
 import glaredet.experiments as ex
 from glaredet.dataset import make_folds, save_folds
 from glaredet.metrics import summarize
+from glaredet.modelio import read_model_files
 from glaredet.report import (
     decision_table,
     load_paper_table,
@@ -348,3 +349,27 @@ def test_committed_cv_files_match_their_recipes_as_committed(doc):
 
 def test_the_committed_cv_files_are_found():
     assert len(_committed_cv_files()) >= 30  # every recipe's and the ablation's
+
+
+def test_cv_without_a_validation_set_trains_on_every_training_image(setup, tmp_path):
+    """val_fraction=0: every training-fold image trains, the last epoch is kept, and the
+    stored records are strict JSON (no NaN for the absent validation F1)."""
+    root, data = setup
+    train = replace(_tiny_train(), val_fraction=0.0, epochs=2)
+    doc = ex.run_cv(
+        data,
+        "rgb",
+        "tiny",
+        root / "folds.json",
+        tmp_path / "results",
+        tmp_path / "work",
+        progress=False,
+        train_override=train,
+    )
+    assert doc is not None and len(doc["images"]) == 6
+    for part in sorted((tmp_path / "results" / "parts" / "rgb").glob("fold_*.json")):
+        stored = json.loads(part.read_text(), parse_constant=pytest.fail)
+        assert stored["best_epoch"] == 2
+    info = read_model_files(tmp_path / "work" / "tiny" / "rgb" / "fold_0").training
+    assert info["val_ids"] == [] and info["train_ids"] == 3
+    json.loads((tmp_path / "results" / "rgb.json").read_text(), parse_constant=pytest.fail)

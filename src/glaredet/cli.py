@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import replace
@@ -279,10 +280,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
         extra={"recipe_name": name, "dataset_version": dataset_version(args.data)},
         val_ids=val_ids,
     )
-    print(
-        f"model written to {res.out_dir}/ (best epoch {res.best_epoch}, "
-        f"validation F1 {res.best_val_f1:.4f}, p_min {res.decision.p_min})"
+    judged = (
+        f"best epoch {res.best_epoch}, validation F1 {res.best_val_f1:.4f}"
+        if math.isfinite(res.best_val_f1)
+        else f"no validation images: the last epoch, {res.best_epoch}"
     )
+    print(f"model written to {res.out_dir}/ ({judged}, p_min {res.decision.p_min})")
     return 0
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -205,7 +206,7 @@ def run_cv(
             "recipe": identity,
             "test_ids": test_ids,
             "best_epoch": res.best_epoch,
-            "val_f1": res.best_val_f1,
+            "val_f1": res.best_val_f1 if math.isfinite(res.best_val_f1) else None,
             "decision": files.decision.to_dict(),
             "seconds": round(time.perf_counter() - t0, 1),
             "images": images,

@@ -307,6 +307,14 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, drop_red_masks=True),
     ),
+    # default-r256 (seed 1) with no validation images (val_fraction 0): all 174 or so
+    # training-fold images train, the last epoch is kept, and the floor comes out of fold
+    # anyway. Leaving 13 images out cost 0.02 F1 (default-r256-white); does adding the 17
+    # held-out ones gain as much? (results/cv_default_r256_all)
+    "default-r256-all": (
+        replace(_SEPARABLE_16, input_size=256),
+        replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, val_fraction=0.0),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
@@ -837,7 +845,7 @@ def train_prepared(
         rec = {
             "epoch": epoch + 1,
             "loss": loss,
-            "val_f1": val_f1,
+            "val_f1": val_f1 if va else None,  # strict JSON: no NaN without a validation set
             "p_min": decision.p_min,
             "seconds": time.perf_counter() - t0,
         }
@@ -850,7 +858,7 @@ def train_prepared(
             info = {
                 "recipe": train.to_dict(),
                 "epoch": epoch + 1,
-                "val_f1": val_f1,
+                "val_f1": rec["val_f1"],
                 "val_p_min_table": table,
                 "train_ids": len(tr),
                 "val_ids": val_ids,
