@@ -302,7 +302,8 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # default-r256 (seed 1) trained without the 15 images whose masks are drawn red: those
     # draw only a light's core where the rest draw its bloom too, and out of fold the
     # networks draw three times their area (results/study_annotations.json). Does one
-    # convention help the other 184? Scored on all 199 (results/cv_default_r256_white)
+    # convention help the other 184? Scored on all 199: no, -0.020 (se 0.007) at the
+    # out-of-fold floor, lower on the white masks too (results/cv_default_r256_white; README)
     "default-r256-white": (
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, drop_red_masks=True),
