@@ -44,15 +44,13 @@ from glaredet.dataset import (  # noqa: E402
 )
 from glaredet.io import write_json  # noqa: E402
 
-GROUPS = MASK_STYLES
-
 
 def summary(records: Sequence[dict[str, Any]], groups: dict[str, str], key: str) -> dict:
     """Per group (and ``all``): images, mean precision / recall / F1 under ``key``, the
     median ratio of predicted to true glare area, and for ``mixed`` and ``red`` how much
     higher the mean F1 over all would be if the group scored the white masks' mean."""
     out: dict[str, Any] = {}
-    for g in (*GROUPS, "all"):
+    for g in (*MASK_STYLES, "all"):
         rs = [r[key] for r in records if g == "all" or groups[r["id"]] == g]
         if not rs:
             continue
@@ -106,7 +104,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                 ),
                 "ids": [i for i, v in sorted(groups.items()) if v == g],
             }
-            for g in GROUPS
+            for g in MASK_STYLES
         },
         "results": {},
         "batches": {},

@@ -140,7 +140,7 @@ def test_white_share_counts_white_among_glare_pixels():
     assert mask_white_share(_mask(0, 40)) == 0.0
     assert mask_white_share(_mask(10, 30)) == pytest.approx(0.25)
     assert mask_white_share(_mask(0, 10, pink=10)) == pytest.approx(0.5)  # pink: all > 127
-    assert mask_white_share(np.zeros((4, 4, 3), np.uint8)) == 0.0
+    assert mask_white_share(np.zeros((4, 4, 3), np.uint8)) == 1.0  # glare-free: not red
     gray = np.zeros((4, 4), np.uint8)
     gray[0, :2] = 200  # a single-channel mask draws its glare white
     assert mask_white_share(gray) == 1.0

@@ -162,13 +162,12 @@ MASK_STYLES = ("white", "mixed", "red")
 def mask_white_share(mask: np.ndarray) -> float:
     """Of the glare pixels of a mask (``(H, W, 3)`` or ``(H, W)`` uint8; glare by
     :func:`binarize_mask`), the share drawn white (smallest channel > 127; every glare
-    pixel of a single-channel mask); 0.0 for a mask without glare."""
+    pixel of a single-channel mask); 1.0 for a mask without glare (nothing is drawn red,
+    so a glare-free image is never taken for a red mask)."""
     m = np.asarray(mask)
     glare = binarize_mask(m)
     n = int(np.count_nonzero(glare))
-    if n == 0:
-        return 0.0
-    if m.ndim == 2:
+    if n == 0 or m.ndim == 2:
         return 1.0
     return float(np.count_nonzero(m.min(axis=2)[glare] > 127)) / n
 

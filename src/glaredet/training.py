@@ -101,7 +101,8 @@ class TrainConfig:
         drop_red_masks: leave out of training and validation the images whose mask is
             drawn red (:func:`glaredet.dataset.mask_style`): in the release those draw only
             a light's core, where the others draw its bloom too, so the network learns one
-            convention. Test images are scored whatever their mask.
+            convention. Test images are scored whatever their mask. On the release it
+            lowers F1 for every kind of mask (``default-r256-white``, README).
         seed: seeds the split, the shuffling, the augmentation and the initial weights.
         threads: torch CPU threads (None: torch's default).
     """
