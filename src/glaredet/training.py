@@ -311,7 +311,7 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     ),
     # default-r256 (seed 1) with no validation images (val_fraction 0): all 174 or so
     # training-fold images train, the last epoch is kept, and the floor comes out of fold
-    # anyway. Leaving 13 images out cost 0.02 F1 (default-r256-white); does adding the 17
+    # anyway. Leaving 11-15 images out cost 0.02 F1 (default-r256-white); does adding the 17
     # held-out ones gain as much? (results/cv_default_r256_all)
     "default-r256-all": (
         replace(_SEPARABLE_16, input_size=256),
