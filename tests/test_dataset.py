@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from glaredet.dataset import (
     MaskSizeWarning,
@@ -15,6 +16,7 @@ from glaredet.dataset import (
     load_folds,
     load_mask,
     load_sample,
+    load_sample_and_style,
     make_folds,
     mask_style,
     mask_white_share,
@@ -150,3 +152,12 @@ def test_mask_styles_by_white_share():
     assert mask_style(0.0) == "red" and mask_style(0.049) == "red"
     assert mask_style(0.05) == "mixed" and mask_style(0.94) == "mixed"
     assert mask_style(0.95) == "white" and mask_style(1.0) == "white"
+
+
+def test_load_sample_and_style_is_load_sample_plus_the_white_share(tmp_path):
+    root = _make_dataset(tmp_path)
+    for s in find_samples(root):
+        image, mask, share = load_sample_and_style(s)
+        i2, m2 = load_sample(s)
+        assert np.array_equal(image, i2) and np.array_equal(mask, m2)
+        assert share == mask_white_share(np.asarray(Image.open(s.mask).convert("RGB")))

@@ -39,6 +39,7 @@ __all__ = [
     "load_folds",
     "load_mask",
     "load_sample",
+    "load_sample_and_style",
     "make_folds",
     "mask_style",
     "mask_white_share",
@@ -187,25 +188,41 @@ def load_mask(path: str | os.PathLike[str], size: tuple[int, int] | None = None)
         size: ``(width, height)`` of its image; a mask of another size is resized to it
             with nearest-neighbour and a :class:`MaskSizeWarning`.
     """
-    m = binarize_mask(read_image(path))
+    return _fit_mask(read_image(path), size, path)
+
+
+def _fit_mask(raw: np.ndarray, size: tuple[int, int] | None, path: object) -> np.ndarray:
+    """:func:`load_mask` of an already read mask file ``raw``."""
+    m = binarize_mask(raw)
     if size is not None and (m.shape[1], m.shape[0]) != tuple(size):
         warnings.warn(
             f"{path}: mask is {m.shape[1]}x{m.shape[0]} but its image is {size[0]}x{size[1]}; "
             "resized with nearest-neighbour",
             MaskSizeWarning,
-            stacklevel=2,
+            stacklevel=3,
         )
         m = cv2.resize(m.astype(np.uint8), tuple(size), interpolation=cv2.INTER_NEAREST) > 0
     return m
 
 
-def load_sample(sample: Sample) -> tuple[np.ndarray, np.ndarray]:
-    """Image ``(H, W, 3) uint8`` RGB and mask ``(H, W) bool`` of a complete sample."""
+def _read_pair(sample: Sample) -> tuple[np.ndarray, np.ndarray]:
+    """The image and the mask file of a complete sample, as read."""
     if sample.image is None or sample.mask is None:
         raise DatasetError(f"{sample.id}: incomplete sample (image or mask missing)")
-    image = read_image(sample.image)
-    mask = load_mask(sample.mask, (image.shape[1], image.shape[0]))
-    return image, mask
+    return read_image(sample.image), read_image(sample.mask)
+
+
+def load_sample(sample: Sample) -> tuple[np.ndarray, np.ndarray]:
+    """Image ``(H, W, 3) uint8`` RGB and mask ``(H, W) bool`` of a complete sample."""
+    image, raw = _read_pair(sample)
+    return image, _fit_mask(raw, (image.shape[1], image.shape[0]), sample.mask)
+
+
+def load_sample_and_style(sample: Sample) -> tuple[np.ndarray, np.ndarray, float]:
+    """:func:`load_sample` and the mask file's :func:`mask_white_share`, from one read."""
+    image, raw = _read_pair(sample)
+    mask = _fit_mask(raw, (image.shape[1], image.shape[0]), sample.mask)
+    return image, mask, mask_white_share(raw)
 
 
 def _image_size(path: Path) -> tuple[int, int]:

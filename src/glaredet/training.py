@@ -22,10 +22,10 @@ from typing import Any
 import cv2
 import numpy as np
 
-from glaredet.dataset import Sample, find_samples, load_sample, mask_style, mask_white_share
+from glaredet.dataset import Sample, find_samples, load_sample_and_style, mask_style
 from glaredet.decision import DecisionConfig, decide, washed_out_map
 from glaredet.errors import DatasetError, GlareDetError, ModelFileError, UnknownNameError
-from glaredet.io import atomic_open, read_image
+from glaredet.io import atomic_open
 from glaredet.losses import LOSSES, training_loss
 from glaredet.metrics import counts, scores
 from glaredet.model import ModelConfig, build_model
@@ -376,12 +376,11 @@ def prepare(samples: Sequence[Sample], long_side: int, progress: bool = True) ->
 
     out = []
     for s in tqdm(samples, desc="loading", unit="img", disable=not progress, leave=False):
-        image, mask = load_sample(s)
+        image, mask, share = load_sample_and_style(s)
         small = resize_long_side(image, long_side)
         m = cv2.resize(
             mask.astype(np.float32), (small.shape[1], small.shape[0]), interpolation=cv2.INTER_AREA
         )
-        share = mask_white_share(read_image(s.mask))  # load_sample checked it exists
         out.append(Prepared(s.id, small, m > 0.5, share))
     return out
 
