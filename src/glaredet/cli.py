@@ -684,6 +684,7 @@ def build_parser() -> argparse.ArgumentParser:
             "results/cv_default_r256_thin_s2",
             "results/cv_default_r256_thin_s3",
             "results/cv_default_r256_white",
+            "results/cv_default_r256_all",
             "results/cv_fast_rerun",
             "results/cv_ablation",
             "results/cv_ensemble",

@@ -312,10 +312,19 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # default-r256 (seed 1) with no validation images (val_fraction 0): all 174 or so
     # training-fold images train, the last epoch is kept, and the floor comes out of fold
     # anyway. Leaving 11-15 images out cost 0.02 F1 (default-r256-white); does adding the 17
-    # held-out ones gain as much? (results/cv_default_r256_all)
+    # held-out ones gain as much? No: -0.0005 (se 0.0059) at the out-of-fold floor; the
+    # last epoch is no better than the chosen one (results/cv_default_r256_all; README)
     "default-r256-all": (
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, val_fraction=0.0),
+    ),
+    # default-r256 (seed 1) with the soft Dice term weighted 3x (dice_weight 3): Dice is a
+    # soft F1 per crop, the metric itself, so more of it should make each map's own cut
+    # (Otsu + floor) closer to the image's best one, where the gap to 0.60 lies
+    # (results/cv_default_r256_dice3)
+    "default-r256-dice3": (
+        replace(_SEPARABLE_16, input_size=256),
+        replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, dice_weight=3.0),
     ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
