@@ -8,6 +8,7 @@ import pytest
 
 import glaredet.experiments as ex
 from glaredet.dataset import make_folds, save_folds
+from glaredet.errors import GlareDetError
 from glaredet.metrics import summarize
 from glaredet.modelio import read_model_files
 from glaredet.report import (
@@ -373,3 +374,34 @@ def test_cv_without_a_validation_set_trains_on_every_training_image(setup, tmp_p
     info = read_model_files(tmp_path / "work" / "tiny" / "rgb" / "fold_0").training
     assert info["val_ids"] == [] and info["train_ids"] == 3
     json.loads((tmp_path / "results" / "rgb.json").read_text(), parse_constant=pytest.fail)
+
+
+def test_cv_distils_from_the_teachers_models_of_the_same_fold(setup, tmp_path, monkeypatch):
+    """A distilled recipe's fold k learns from its teachers' fold-k models (trained without
+    fold k's test images), and asks for them when they are not there."""
+    root, data = setup
+    teacher = replace(_tiny_train(), epochs=1)
+    student = replace(teacher, distill_weight=1.0, teachers="tiny")
+    monkeypatch.setitem(RECIPES, "tiny-student", (RECIPES["tiny"][0], student))
+    work = tmp_path / "work"
+
+    def cv(recipe_name):
+        return ex.run_cv(
+            data,
+            "rgb",
+            recipe_name,
+            root / "folds.json",
+            tmp_path / recipe_name,
+            work,
+            progress=False,
+        )
+
+    with pytest.raises(GlareDetError, match=r"no teacher model .*--recipe tiny"):
+        cv("tiny-student")
+    monkeypatch.setitem(RECIPES, "tiny", (RECIPES["tiny"][0], teacher))
+    assert cv("tiny") is not None
+    doc = cv("tiny-student")
+    assert doc is not None and len(doc["images"]) == 6
+    for k in range(2):
+        info = read_model_files(work / "tiny-student" / "rgb" / f"fold_{k}").training
+        assert info["teacher_dirs"] == [str(work / "tiny" / "rgb" / f"fold_{k}")]

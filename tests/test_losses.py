@@ -13,6 +13,7 @@ from glaredet.losses import (
     LOSSES,
     dice_loss,
     lovasz_hinge,
+    soft_bce,
     thin_parts,
     training_loss,
     weighted_bce,
@@ -141,3 +142,20 @@ def test_thin_weight_weighs_a_ray_and_leaves_a_disc_alone():
     assert float(training_loss(logits, t, "wce+dice", 3.0, 1.0, 4.0)) == pytest.approx(
         float(weighted_bce(logits, t, 3.0, 4.0)) + float(dice_loss(logits, t))
     )
+
+
+def test_soft_bce_by_hand_and_smallest_at_the_targets():
+    g = torch.Generator().manual_seed(1)
+    logits = torch.randn(2, 1, 6, 6, generator=g)
+    q = torch.rand(2, 1, 6, 6, generator=g)
+    p = torch.sigmoid(logits)
+    by_hand = -(q * torch.log(p) + (1 - q) * torch.log(1 - p)).mean()
+    assert float(soft_bce(logits, q)) == pytest.approx(float(by_hand), rel=1e-5)
+    # at p == q it is the targets' mean entropy, and any other map scores more
+    at_q = torch.logit(q.clamp(1e-4, 1 - 1e-4))
+    entropy = -(q * torch.log(q) + (1 - q) * torch.log(1 - q)).mean()
+    assert float(soft_bce(at_q, q)) == pytest.approx(float(entropy), abs=1e-3)
+    assert float(soft_bce(logits, q)) > float(soft_bce(at_q, q))
+    # on a mask it is the plain (unweighted) cross-entropy
+    mask = (q > 0.5).float()
+    assert float(soft_bce(logits, mask)) == pytest.approx(float(weighted_bce(logits, mask, 1.0)))

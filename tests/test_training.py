@@ -164,6 +164,8 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
         "channels_last",
         "thin_weight",
         "drop_red_masks",
+        "distill_weight",
+        "teachers",
     )
     old = {k: v for k, v in TrainConfig(threads=2).to_dict().items() if k not in new_fields}
     assert recipe_identity(old) == TrainConfig().identity()  # stored before the field existed
@@ -173,6 +175,9 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
     assert TrainConfig(channels_last=True).identity() != TrainConfig().identity()
     assert TrainConfig(thin_weight=4.0).identity() != TrainConfig().identity()
     assert TrainConfig(drop_red_masks=True).identity() != TrainConfig().identity()
+    distilled = TrainConfig(distill_weight=1.0, teachers="a+b")
+    assert distilled.identity() != TrainConfig().identity()
+    assert distilled.teacher_recipes == ["a", "b"] and TrainConfig().teacher_recipes == []
     model, tc = _tiny(1)
     tc = replace(tc, hard_negatives=0.5, negative_crops=0.5)
     train(tiny_data, model, tc, tmp_path / "m", progress=False)
@@ -434,3 +439,140 @@ def test_train_cli_drop_red_masks_sets_the_recipe_field(tiny_data, tmp_path, mon
     assert seen["train"] == replace(RECIPES["tiny"][1], drop_red_masks=True)
     assert main([*args, "--out", str(tmp_path / "n")]) == 0
     assert seen["train"] == RECIPES["tiny"][1]
+
+
+# ------------------------------------------------------------------ distillation
+def test_distill_fields_are_validated():
+    with pytest.raises(ValueError, match="needs teachers"):
+        TrainConfig(distill_weight=1.0)
+    with pytest.raises(ValueError, match="needs teachers"):
+        TrainConfig(teachers="default-r256")
+    with pytest.raises(ValueError, match="distill_weight must be >= 0"):
+        TrainConfig(distill_weight=-1.0, teachers="a")
+    _, tc = recipe("default-r256-distill")
+    assert tc.teacher_recipes == ["default-r256", "default-r256-s2", "default-r256-s3"]
+    assert all(t in RECIPES for t in tc.teacher_recipes)
+
+
+def test_soft_targets_move_with_the_mask_and_fall_back_to_it(tiny_data):
+    """The teachers' map is warped and cropped with the mask (a map equal to the mask
+    stays equal to it), and glare-free or brightened crops take the mask as target."""
+    from glaredet.training import Prepared, _augmenter, _batch
+
+    model, tc = _tiny(1)
+    rs = np.random.default_rng(0)
+    data = []
+    for i in range(4):  # 96 px with glare in one corner: room for glare-free windows
+        mask = np.zeros((96, 96), bool)
+        mask[: 20 + 5 * i, :24] = True
+        image = rs.integers(0, 200, (96, 96, 3), dtype=np.uint8)
+        image[mask] = 255
+        data.append(Prepared(f"p{i}", image, mask))
+    as_mask = {d.id: d.mask.astype(np.float32) for d in data}
+    aug = _augmenter(tc.crop)
+    for cfg in (replace(tc, negative_crops=0.0), replace(tc, negative_crops=1.0)):
+        _, y, q = _batch(data, model, cfg, aug, np.random.default_rng(0), as_mask)
+        assert q is not None and q.shape == y.shape and np.array_equal(q, y)
+    # a map unlike the mask: taken on the image's own crops, never on glare-free ones
+    half = {d.id: np.full(d.mask.shape, 0.5, np.float32) for d in data}
+    rng = np.random.default_rng
+    _, y, q = _batch(data, model, replace(tc, negative_crops=0.0), aug, rng(0), half)
+    assert q is not None and np.all(q == 0.5)
+    _, y, q = _batch(data, model, replace(tc, negative_crops=1.0), aug, rng(0), half)
+    assert q is not None
+    negative = [i for i in range(len(q)) if np.array_equal(q[i], y[i])]
+    assert negative and all(not y[i].any() for i in negative)  # glare-free windows
+    assert all(np.all(q[i] == 0.5) for i in range(len(q)) if i not in negative)
+    brightened = replace(tc, negative_crops=0.0, overexpose=1.0)
+    _, y, q = _batch(data, model, brightened, aug, rng(0), half)
+    assert q is not None and np.array_equal(q, y)
+    # soft targets do not change the crops: recipes without teachers train as before
+    aug.set_random_seed(7)
+    x0, y0, q0 = _batch(data, model, tc, aug, rng(5))
+    aug.set_random_seed(7)
+    x1, y1, _ = _batch(data, model, tc, aug, rng(5), half)
+    assert q0 is None and np.array_equal(x0, x1) and np.array_equal(y0, y1)
+
+
+def test_teacher_maps_average_the_teachers_and_check_their_input(tiny_data, tmp_path):
+    from glaredet.distill import teacher_maps
+    from glaredet.modelio import load_network, read_model_files
+
+    model, tc = _tiny(1)
+    train(tiny_data, model, tc, tmp_path / "t1", progress=False)
+    train(tiny_data, model, replace(tc, seed=3), tmp_path / "t2", progress=False)
+    data = prepare([s for s in find_samples(tiny_data) if s.complete], model.input_size, False)
+    maps = teacher_maps(data, model, [tmp_path / "t1", tmp_path / "t2"], progress=False)
+    assert sorted(maps) == sorted(d.id for d in data)
+    # the mean of the two networks' own probabilities, computed here on its own
+    from glaredet.training import predict_probabilities
+
+    each = []
+    for t in ("t1", "t2"):
+        files = read_model_files(tmp_path / t)
+        each.append(predict_probabilities(load_network(files), [d.image for d in data], model))
+    for i, d in enumerate(data):
+        assert maps[d.id].shape == d.mask.shape and maps[d.id].dtype == np.float32
+        np.testing.assert_allclose(maps[d.id], (each[0][i] + each[1][i]) / 2, atol=1e-6)
+    other = replace(model, input_size=40)
+    with pytest.raises(GlareDetError, match="input_size is 48, the student's 40"):
+        teacher_maps(data, other, [tmp_path / "t1"], progress=False)
+    with pytest.raises(GlareDetError, match="at least one teacher"):
+        teacher_maps(data, model, [], progress=False)
+
+
+def test_distilled_training_needs_its_teachers_and_records_them(tiny_data, tmp_path):
+    model, tc = _tiny(1)
+    train(tiny_data, model, tc, tmp_path / "t", progress=False)
+    student = replace(tc, distill_weight=1.0, teachers="tiny")
+    with pytest.raises(GlareDetError, match=r"learns from teachers \(tiny\)"):
+        train(tiny_data, model, student, tmp_path / "s0", progress=False)
+    with pytest.raises(GlareDetError, match=r"1 teachers .* but 2 were given"):
+        train(
+            tiny_data,
+            model,
+            student,
+            tmp_path / "s1",
+            progress=False,
+            teacher_dirs=[tmp_path / "t", tmp_path / "t"],
+        )
+    with pytest.raises(GlareDetError, match="does not distil"):
+        train(tiny_data, model, tc, tmp_path / "s2", progress=False, teacher_dirs=[tmp_path / "t"])
+    res = train(
+        tiny_data, model, student, tmp_path / "s", progress=False, teacher_dirs=[tmp_path / "t"]
+    )
+    cfg = json.loads((res.out_dir / "config.json").read_text())
+    assert cfg["training"]["teacher_dirs"] == [str(tmp_path / "t")]
+    assert cfg["training"]["recipe"]["teachers"] == "tiny"
+    # the soft term changes what is learned
+    plain = train(tiny_data, model, tc, tmp_path / "p", progress=False)
+    a, b = _weights(res.out_dir), _weights(plain.out_dir)
+    assert not all(np.array_equal(a[k], b[k]) for k in a)
+
+
+def test_train_cli_teacher(tiny_data, tmp_path, monkeypatch):
+    from glaredet import cli
+
+    seen = {}
+
+    def fake_train(data_dir, model, train_config, out_dir, **kw):
+        seen.update(kw)
+        raise GlareDetError("stop here")
+
+    monkeypatch.setattr("glaredet.training.train", fake_train)
+    rc = cli.main(
+        [
+            "train",
+            "--data",
+            str(tiny_data),
+            "--out",
+            str(tmp_path / "m"),
+            "--recipe",
+            "default-r256-distill",
+            "--teacher",
+            "a",
+            "--teacher",
+            "b",
+        ]
+    )
+    assert rc != 0 and seen["teacher_dirs"] == ["a", "b"]

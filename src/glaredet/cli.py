@@ -279,6 +279,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         log=log,
         extra={"recipe_name": name, "dataset_version": dataset_version(args.data)},
         val_ids=val_ids,
+        teacher_dirs=args.teacher,
     )
     judged = (
         f"best epoch {res.best_epoch}, validation F1 {res.best_val_f1:.4f}"
@@ -608,6 +609,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="MODEL_DIR",
         help="hold out the same validation images as this trained model (an ensemble of "
         "the two keeps a common held-out set)",
+    )
+    tr.add_argument(
+        "--teacher",
+        action="append",
+        default=None,
+        metavar="MODEL_DIR",
+        help="a trained model whose maps the recipe distils (repeat, one per recipe of the "
+        "recipe's teachers; trained on the same images, e.g. by glaredet train --recipe NAME)",
     )
     tr.add_argument("--log", default=None, help="append progress lines to this file")
     tr.set_defaults(func=_cmd_train)

@@ -186,6 +186,7 @@ def run_cv(
         train_ids = sorted(i for j, f in enumerate(folds) if j != k for i in f)
         assert not set(test_ids) & set(train_ids), "a test image is in the training set"
         say(f"{combo} fold {k}: train {len(train_ids)}, test {len(test_ids)}")
+        teachers = fold_teachers(tcfg, work_dir, combo, k, test_ids)
         res = train_prepared(
             [by_id[i] for i in train_ids],
             model,
@@ -194,6 +195,7 @@ def run_cv(
             resume=True,
             progress=progress,
             log=say,
+            teacher_dirs=teachers,
         )
         files = read_model_files(res.out_dir)
         val_ids = set(files.training.get("val_ids", []))
@@ -229,6 +231,30 @@ def run_cv(
         "decisions": DECISIONS,
     }
     return _assemble_cv(out, combo, parts, items, meta)
+
+
+def fold_teachers(
+    train: TrainConfig,
+    work_dir: str | os.PathLike[str],
+    combo: str,
+    k: int,
+    test_ids: Sequence[str],
+) -> list[Path]:
+    """The fold-``k`` models of the recipes ``train.teachers`` names (empty without
+    distillation): trained, by :func:`run_cv` with the same ``work_dir``, on the same
+    training folds, so no teacher has seen a test image. Raises :class:`GlareDetError` when
+    one is not there, or when one held out a test image for validation (another fold file)."""
+    dirs = [fold_dir(work_dir, t, combo, k) for t in train.teacher_recipes]
+    for t, d in zip(train.teacher_recipes, dirs, strict=True):
+        if not has_model(d):
+            raise GlareDetError(
+                f"no teacher model at {d}: run `glaredet cv --recipe {t} --representations "
+                f"{combo.replace('+', ',')} --work {work_dir}` first (its folds teach this "
+                "recipe's)"
+            )
+        seen = set(read_model_files(d).training.get("val_ids", [])) & set(test_ids)
+        assert not seen, f"teacher {d} validated on test images {sorted(seen)[:3]}"
+    return dirs
 
 
 def run_ensemble_cv(

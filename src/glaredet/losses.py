@@ -11,6 +11,9 @@
   crop's mask as the decision will cut it, so a crop with a large glare region and one with
   a small one weigh alike, whatever the share of pixels they hold. On a crop without glare
   it reduces to the hinge error of its most glare-like pixel.
+- distillation (:func:`soft_bce`): the mean per-pixel cross-entropy against a teacher's
+  probabilities ``q`` in [0, 1] instead of a mask, ``-(q log p + (1 - q) log(1 - p))``;
+  it is smallest where ``p = q``.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ __all__ = [
     "THIN_RADIUS",
     "dice_loss",
     "lovasz_hinge",
+    "soft_bce",
     "thin_parts",
     "training_loss",
     "weighted_bce",
@@ -99,6 +103,15 @@ def lovasz_hinge(logits: Any, target: Any) -> Any:
         jaccard = 1.0 - intersection / union
         weights = torch.cat([jaccard[:, :1], jaccard[:, 1:] - jaccard[:, :-1]], dim=1)
     return (F.relu(errors_sorted) * weights).sum(dim=1).mean()
+
+
+def soft_bce(logits: Any, soft: Any) -> Any:
+    """Mean per-pixel binary cross-entropy of ``logits`` ``(B, 1, H, W)`` against soft
+    targets ``soft`` of the same shape in [0, 1] (a teacher's probabilities); >= 0, and at
+    its minimum (the targets' own entropy) where ``sigmoid(logits) == soft``."""
+    import torch.nn.functional as F
+
+    return F.binary_cross_entropy_with_logits(logits, soft)
 
 
 def training_loss(

@@ -14,7 +14,7 @@ import json
 import math
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -24,9 +24,10 @@ import numpy as np
 
 from glaredet.dataset import Sample, find_samples, load_sample_and_style, mask_style
 from glaredet.decision import DecisionConfig, decide, washed_out_map
+from glaredet.distill import teacher_maps
 from glaredet.errors import DatasetError, GlareDetError, ModelFileError, UnknownNameError
 from glaredet.io import atomic_open
-from glaredet.losses import LOSSES, training_loss
+from glaredet.losses import LOSSES, soft_bce, training_loss
 from glaredet.metrics import counts, scores
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import read_model_files, save_model
@@ -103,6 +104,14 @@ class TrainConfig:
             a light's core, where the others draw its bloom too, so the network learns one
             convention. Test images are scored whatever their mask. On the release it
             lowers F1 for every kind of mask (``default-r256-white``, README).
+        distill_weight: weight of the distillation term added to the loss
+            (:func:`glaredet.losses.soft_bce`; :mod:`glaredet.distill`): its target is the
+            teachers' mean probability on crops of an image as the teachers saw it, and the
+            mask on glare-free, painted or brightened crops. 0 turns it off.
+        teachers: the recipes whose trained networks teach, joined by ``+``
+            (``"default-r256+default-r256-s2"``): the cross-validation takes each fold's
+            models of those recipes; ``glaredet train`` needs their model directories
+            (``--teacher DIR``). Empty when ``distill_weight`` is 0.
         seed: seeds the split, the shuffling, the augmentation and the initial weights.
         threads: torch CPU threads (None: torch's default).
     """
@@ -124,6 +133,8 @@ class TrainConfig:
     val_fraction: float = 0.1
     channels_last: bool = False
     drop_red_masks: bool = False
+    distill_weight: float = 0.0
+    teachers: str = ""
     seed: int = 0
     threads: int | None = None
 
@@ -143,6 +154,18 @@ class TrainConfig:
             raise ValueError(f"ema must be in [0, 1), got {self.ema}")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+        if self.distill_weight < 0:
+            raise ValueError(f"distill_weight must be >= 0, got {self.distill_weight}")
+        if (self.distill_weight > 0) != bool(self.teachers):
+            raise ValueError(
+                "distill_weight > 0 needs teachers (recipe names joined by '+'), and "
+                "teachers need distill_weight > 0"
+            )
+
+    @property
+    def teacher_recipes(self) -> list[str]:
+        """The recipe names in :attr:`teachers` (empty without distillation)."""
+        return [t for t in self.teachers.split("+") if t]
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -166,6 +189,8 @@ _NEUTRAL = {
     "channels_last": False,
     "thin_weight": 0.0,
     "drop_red_masks": False,
+    "distill_weight": 0.0,
+    "teachers": "",
 }
 
 
@@ -325,6 +350,21 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     "default-r256-dice3": (
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, dice_weight=3.0),
+    ),
+    # default-r256 (seed 1) distilled from the three plain 256-px seeds averaged (0.5587 at
+    # the out-of-fold floor against one network's 0.5432): trained towards their mean map as
+    # well as the masks (glaredet.distill). Can one network keep the ensemble's gain at a
+    # third of its cost? (results/cv_default_r256_distill)
+    "default-r256-distill": (
+        replace(_SEPARABLE_16, input_size=256),
+        replace(
+            _DEFAULT_TRAIN,
+            crop=208,
+            seed=1,
+            channels_last=True,
+            distill_weight=1.0,
+            teachers="default-r256+default-r256-s2+default-r256-s3",
+        ),
     ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
@@ -496,30 +536,49 @@ def _batch(
     train: TrainConfig,
     aug: Any,
     rng: np.random.Generator,
-) -> tuple[np.ndarray, np.ndarray]:
-    xs, ys = [], []
+    soft: Mapping[str, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Network inputs ``(B, C, crop, crop) float32``, masks ``(B, 1, crop, crop) float32``
+    in {0, 1} and, with ``soft`` (the teachers' maps by image id, :mod:`glaredet.distill`),
+    soft targets of the same shape in [0, 1]: the teachers' map warped and cropped with the
+    mask, or the mask itself on glare-free, painted and brightened crops (the teachers saw
+    none of those)."""
+    xs, ys, qs = [], [], []
     for s in items:
         image, mask = s.image, s.mask
+        own = True  # the crop is the image itself, as the teachers saw it
         if rng.random() < train.negative_crops:
             hard = train.hard_negatives > 0 and rng.random() < train.hard_negatives
             neg = _negative_crop(s, train.crop, rng, hard)
             if neg is not None:
                 image, mask = neg
-        out = aug(image=image, mask=mask.astype(np.uint8))
+                own = False
+        if soft is not None and own:
+            out = aug(image=image, mask=mask.astype(np.uint8), masks=[soft[s.id]])
+        else:
+            out = aug(image=image, mask=mask.astype(np.uint8))
         if train.lookalikes > 0 and rng.random() < train.lookalikes:
             out["image"] = with_lookalike(out["image"], out["mask"] > 0, rng)
+            own = False
         if train.overexpose > 0 and rng.random() < train.overexpose:
             out["image"] = overexposed(out["image"], float(rng.uniform(*OVEREXPOSE_GAIN)))
+            own = False
         xs.append(network_input(out["image"], model, resize=False))
         ys.append(out["mask"][None].astype(np.float32))
-    return np.stack(xs), np.stack(ys)
+        if soft is not None:
+            q = out["masks"][0] if own else out["mask"]
+            qs.append(np.asarray(q, np.float32)[None])
+    return np.stack(xs), np.stack(ys), (np.stack(qs) if soft is not None else None)
 
 
 # ------------------------------------------------------------------ loss, schedule
-def _loss(logits: Any, target: Any, train: TrainConfig) -> Any:
-    return training_loss(
+def _loss(logits: Any, target: Any, train: TrainConfig, soft: Any = None) -> Any:
+    value = training_loss(
         logits, target, train.loss, train.pos_weight, train.dice_weight, train.thin_weight
     )
+    if soft is not None and train.distill_weight > 0:
+        value = value + train.distill_weight * soft_bce(logits, soft)
+    return value
 
 
 def lr_at(step: int, total: int, train: TrainConfig) -> float:
@@ -704,6 +763,7 @@ def _one_epoch(
     aug: Any,
     progress: bool,
     average: WeightAverage | None = None,
+    soft: Mapping[str, np.ndarray] | None = None,
 ) -> float:
     import torch
     from tqdm import tqdm
@@ -727,14 +787,15 @@ def _one_epoch(
         idx = order[b * train.batch_size : (b + 1) * train.batch_size]
         if len(idx) < 2 and len(order) >= 2:  # batch norm needs 2+ samples
             idx = np.concatenate([idx, order[:1]])
-        x, y = _batch([data[i] for i in idx], model, train, aug, rng)
+        x, y, q = _batch([data[i] for i in idx], model, train, aug, rng, soft)
         for g in optimizer.param_groups:
             g["lr"] = lr_at(epoch * steps + b, total, train)
         optimizer.zero_grad(set_to_none=True)
         xt = torch.from_numpy(x)
         if train.channels_last:
             xt = xt.contiguous(memory_format=torch.channels_last)
-        loss = _loss(network(xt), torch.from_numpy(y), train)
+        qt = torch.from_numpy(q) if q is not None else None
+        loss = _loss(network(xt), torch.from_numpy(y), train, qt)
         loss.backward()
         optimizer.step()
         if average is not None:
@@ -754,6 +815,7 @@ def train_prepared(
     log: Callable[[str], None] | None = None,
     extra_info: dict[str, Any] | None = None,
     val_ids: Sequence[str] | None = None,
+    teacher_dirs: Sequence[str | os.PathLike[str]] | None = None,
 ) -> TrainResult:
     """Train on prepared samples; write the best model (by validation F1) to ``out_dir``.
 
@@ -763,6 +825,10 @@ def train_prepared(
     set). ``out_dir`` receives ``config.json`` + ``model.safetensors`` (the model, updated when
     validation F1 improves) and ``checkpoint.safetensors`` (after every epoch, for
     ``resume``). Without ``resume`` an existing checkpoint is an error.
+
+    ``teacher_dirs``: the trained models that teach when ``train.distill_weight > 0`` (one
+    per recipe of ``train.teachers``, trained without this training's test images); their
+    maps of the training images are computed once, before the first epoch.
     """
     import torch
     from tqdm import tqdm
@@ -802,6 +868,26 @@ def train_prepared(
             raise DatasetError("every image is a validation image; nothing left to train on")
     tr = [by_id[i] for i in train_ids]
     va = [by_id[i] for i in val_ids]
+    soft = None
+    if train.distill_weight > 0:
+        if not teacher_dirs:
+            raise GlareDetError(
+                f"the recipe learns from teachers ({', '.join(train.teacher_recipes)}): give "
+                "their trained models (glaredet train --teacher DIR, one per teacher)"
+            )
+        if len(teacher_dirs) != len(train.teacher_recipes):
+            raise GlareDetError(
+                f"the recipe learns from {len(train.teacher_recipes)} teachers "
+                f"({', '.join(train.teacher_recipes)}) but {len(teacher_dirs)} were given; "
+                "give one trained model per teacher"
+            )
+        soft = teacher_maps(tr, model, teacher_dirs, progress=progress)
+        say(f"distillation: {len(teacher_dirs)} teachers' maps of {len(tr)} training images")
+    elif teacher_dirs:
+        raise GlareDetError(
+            "teacher models were given but the recipe does not distil (distill_weight 0); "
+            "use a recipe with teachers"
+        )
     torch.manual_seed(train.seed)
     network = build_model(model)
     if train.channels_last:
@@ -842,7 +928,7 @@ def train_prepared(
     )
     for epoch in range(state["epoch"], train.epochs):
         t0 = time.perf_counter()
-        loss = _one_epoch(network, optimizer, tr, model, train, epoch, aug, progress, average)
+        loss = _one_epoch(network, optimizer, tr, model, train, epoch, aug, progress, average, soft)
         judged = average.network if average is not None else network
         val_f1, decision = float("nan"), TRAIN_DECISION
         table: dict[str, float] = {}
@@ -872,6 +958,7 @@ def train_prepared(
                 "val_p_min_table": table,
                 "train_ids": len(tr),
                 "val_ids": val_ids,
+                **({"teacher_dirs": [str(t) for t in teacher_dirs or []]} if soft else {}),
                 **(extra_info or {}),
             }
             save_model(out, judged, decision, info)
@@ -905,9 +992,11 @@ def train(
     log: Callable[[str], None] | None = None,
     extra: dict[str, Any] | None = None,
     val_ids: Sequence[str] | None = None,
+    teacher_dirs: Sequence[str | os.PathLike[str]] | None = None,
 ) -> TrainResult:
     """Train on the complete pairs of a dataset folder (or only those in ``ids``),
-    validating on ``val_ids`` when given (see :func:`train_prepared`)."""
+    validating on ``val_ids`` when given, distilling from ``teacher_dirs`` when the recipe
+    does (see :func:`train_prepared`)."""
     samples = [s for s in find_samples(data_dir) if s.complete]
     if ids is not None:
         wanted = set(ids)
@@ -925,6 +1014,7 @@ def train(
         log=log,
         extra_info={"images": len(data), **(extra or {})},
         val_ids=val_ids,
+        teacher_dirs=teacher_dirs,
     )
 
 
