@@ -958,7 +958,11 @@ def train_prepared(
                 "val_p_min_table": table,
                 "train_ids": len(tr),
                 "val_ids": val_ids,
-                **({"teacher_dirs": [str(t) for t in teacher_dirs or []]} if soft else {}),
+                **(
+                    {"teacher_dirs": [str(t) for t in teacher_dirs or []]}
+                    if soft is not None
+                    else {}
+                ),
                 **(extra_info or {}),
             }
             save_model(out, judged, decision, info)
