@@ -345,8 +345,8 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     ),
     # default-r256 (seed 1) with the soft Dice term weighted 3x (dice_weight 3): Dice is a
     # soft F1 per crop, the metric itself, so more of it should make each map's own cut
-    # (Otsu + floor) closer to the image's best one, where the gap to 0.60 lies
-    # (results/cv_default_r256_dice3)
+    # (Otsu + floor) closer to the image's best one, where the gap to 0.60 lies. Its CV
+    # (results/cv_default_r256_dice3) is not run yet: stopped in fold 0 for distillation
     "default-r256-dice3": (
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, dice_weight=3.0),
