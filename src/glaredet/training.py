@@ -345,8 +345,9 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     ),
     # default-r256 (seed 1) with the soft Dice term weighted 3x (dice_weight 3): Dice is a
     # soft F1 per crop, the metric itself, so more of it should make each map's own cut
-    # (Otsu + floor) closer to the image's best one, where the gap to 0.60 lies. Its CV
-    # (results/cv_default_r256_dice3) is not run yet: stopped in fold 0 for distillation
+    # (Otsu + floor) closer to the image's best one, where the gap to 0.60 lies. No: on
+    # folds 0-1 it is 0.02-0.045 lower at every floor; stopped there
+    # (results/cv_default_r256_dice3/parts; docs/EXPERIMENTS.md)
     "default-r256-dice3": (
         replace(_SEPARABLE_16, input_size=256),
         replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, dice_weight=3.0),
@@ -354,7 +355,8 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # default-r256 (seed 1) distilled from the three plain 256-px seeds averaged (0.5587 at
     # the out-of-fold floor against one network's 0.5432): trained towards their mean map as
     # well as the masks (glaredet.distill). Can one network keep the ensemble's gain at a
-    # third of its cost? (results/cv_default_r256_distill)
+    # third of its cost? Not on the folds trained: -0.0145 (se 0.009) at floor 0.6 on
+    # folds 0-2 (results/cv_default_r256_distill/parts; docs/EXPERIMENTS.md)
     "default-r256-distill": (
         replace(_SEPARABLE_16, input_size=256),
         replace(
