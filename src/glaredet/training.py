@@ -355,8 +355,8 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # default-r256 (seed 1) distilled from the three plain 256-px seeds averaged (0.5587 at
     # the out-of-fold floor against one network's 0.5432): trained towards their mean map as
     # well as the masks (glaredet.distill). Can one network keep the ensemble's gain at a
-    # third of its cost? Not on the folds trained: -0.0145 (se 0.009) at floor 0.6 on
-    # folds 0-2 (results/cv_default_r256_distill/parts; docs/EXPERIMENTS.md)
+    # third of its cost? Not on the folds trained: -0.011 (se 0.009) at floor 0.6 on
+    # folds 0-3, lower at every floor (results/cv_default_r256_distill/parts; docs)
     "default-r256-distill": (
         replace(_SEPARABLE_16, input_size=256),
         replace(
