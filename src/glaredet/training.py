@@ -222,6 +222,11 @@ _FAST_TRAIN = TrainConfig(epochs=40, batch_size=8, crop=128)
 # trains unless told otherwise
 SHIPPED_DEFAULT_RECIPE = "default-r256"
 
+# the default-r256 family: the separable network on a 256-px input, 208-px crops,
+# channels-last, seed 1; each recipe of it below varies the seed or one field
+_SEPARABLE_16_256 = replace(_SEPARABLE_16, input_size=256)
+_R256_TRAIN = replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True)
+
 # Named recipes: a model config and a training config. "default-r256" trains the shipped
 # "default" model, "fast" the shipped "fast", "default-r256" and "default-r256-s2" the two
 # members of "accurate"; "default" is the shipped default before default-r256 (its RGB + HSV
@@ -280,50 +285,50 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # out-of-fold floor and the white-clipping checks ahead on F1 and false alarms: the
     # shipped default; README)
     "default-r256": (
-        replace(_SEPARABLE_16, input_size=256),
-        replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True),
+        _SEPARABLE_16_256,
+        _R256_TRAIN,
     ),
     # the same with seed 2, to pair with default-s2: is the 256-pixel gain more than one
     # training's luck? On folds 0-3 (results/cv_default_r256_s2): +0.012 (se 0.009)
     "default-r256-s2": (
-        replace(_SEPARABLE_16, input_size=256),
-        replace(_DEFAULT_TRAIN, crop=208, seed=2, channels_last=True),
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, seed=2),
     ),
     # and a third seed: does a third network add to accurate's two? Alone as good as they
     # (results/cv_default_r256_s3); the mean of the three +0.004 (se 0.002) over the two
     # (results/cv_ensemble): not shipped (README, Ensembles)
     "default-r256-s3": (
-        replace(_SEPARABLE_16, input_size=256),
-        replace(_DEFAULT_TRAIN, crop=208, seed=3, channels_last=True),
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, seed=3),
     ),
     # default-r256 (seed 1) with the global-context path (ModelConfig.context): can a
     # feature of the whole frame set each image's output so that one cut suits every image
     # (the gap between Otsu + floor and the best cut per image)? (results/cv_default_r256_gc)
     "default-r256-gc": (
-        replace(_SEPARABLE_16, input_size=256, context=True),
-        replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True),
+        replace(_SEPARABLE_16_256, context=True),
+        _R256_TRAIN,
     ),
     # default-r256 (seed 1) with the rays and streaks of the masks (thin parts) weighted 5x
     # in the cross-entropy: out of fold the maps draw a flare's core as a blob and miss its
     # rays, worth +0.043 F1 (benchmarks/study_rays.py; results/cv_default_r256_thin)
     "default-r256-thin": (
-        replace(_SEPARABLE_16, input_size=256),
-        replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, thin_weight=4.0),
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, thin_weight=4.0),
     ),
     # the same with seed 2 (as default-r256-s2): does the gain hold for another training?
     # Barely: +0.0014 against default-r256-s2 at the out-of-fold floor, where seed 1 gave
     # +0.0142 (results/cv_default_r256_thin_s2; README). Neither is shipped.
     "default-r256-thin-s2": (
-        replace(_SEPARABLE_16, input_size=256),
-        replace(_DEFAULT_TRAIN, crop=208, seed=2, channels_last=True, thin_weight=4.0),
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, seed=2, thin_weight=4.0),
     ),
     # and seed 3 (as default-r256-s3): a third training to settle whether the weight moves
     # the out-of-fold F1 at all: +0.0007 against default-r256-s3, and the three thin
     # networks averaged +0.0053 (se 0.0062) against the three plain seeds; plain Otsu lower
     # every time (results/cv_default_r256_thin_s3; README). Not shipped.
     "default-r256-thin-s3": (
-        replace(_SEPARABLE_16, input_size=256),
-        replace(_DEFAULT_TRAIN, crop=208, seed=3, channels_last=True, thin_weight=4.0),
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, seed=3, thin_weight=4.0),
     ),
     # default-r256 (seed 1) trained without the 15 images whose masks are drawn red: those
     # draw only a light's core where the rest draw its bloom too, and out of fold the
@@ -331,8 +336,8 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # convention help the other 184? Scored on all 199: no, -0.020 (se 0.007) at the
     # out-of-fold floor, lower on the white masks too (results/cv_default_r256_white; README)
     "default-r256-white": (
-        replace(_SEPARABLE_16, input_size=256),
-        replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, drop_red_masks=True),
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, drop_red_masks=True),
     ),
     # default-r256 (seed 1) with no validation images (val_fraction 0): all 174 or so
     # training-fold images train, the last epoch is kept, and the floor comes out of fold
@@ -340,8 +345,8 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # held-out ones gain as much? No: -0.0005 (se 0.0059) at the out-of-fold floor; the
     # last epoch is no better than the chosen one (results/cv_default_r256_all; README)
     "default-r256-all": (
-        replace(_SEPARABLE_16, input_size=256),
-        replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, val_fraction=0.0),
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, val_fraction=0.0),
     ),
     # default-r256 (seed 1) with the soft Dice term weighted 3x (dice_weight 3): Dice is a
     # soft F1 per crop, the metric itself, so more of it should make each map's own cut
@@ -349,8 +354,8 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # folds 0-1 it is 0.02-0.045 lower at every floor; stopped there
     # (results/cv_default_r256_dice3/parts; docs/EXPERIMENTS.md)
     "default-r256-dice3": (
-        replace(_SEPARABLE_16, input_size=256),
-        replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True, dice_weight=3.0),
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, dice_weight=3.0),
     ),
     # default-r256 (seed 1) distilled from the three plain 256-px seeds averaged (0.5587 at
     # the out-of-fold floor against one network's 0.5432): trained towards their mean map as
@@ -358,12 +363,9 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # third of its cost? Not on the folds trained: -0.011 (se 0.009) at floor 0.6 on
     # folds 0-3, lower at every floor (results/cv_default_r256_distill/parts; docs)
     "default-r256-distill": (
-        replace(_SEPARABLE_16, input_size=256),
+        _SEPARABLE_16_256,
         replace(
-            _DEFAULT_TRAIN,
-            crop=208,
-            seed=1,
-            channels_last=True,
+            _R256_TRAIN,
             distill_weight=1.0,
             teachers="default-r256+default-r256-s2+default-r256-s3",
         ),
