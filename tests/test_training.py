@@ -166,6 +166,7 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
         "drop_red_masks",
         "distill_weight",
         "teachers",
+        "paste_glare",
     )
     old = {k: v for k, v in TrainConfig(threads=2).to_dict().items() if k not in new_fields}
     assert recipe_identity(old) == TrainConfig().identity()  # stored before the field existed
@@ -576,3 +577,24 @@ def test_train_cli_teacher(tiny_data, tmp_path, monkeypatch):
         ]
     )
     assert rc != 0 and seen["teacher_dirs"] == ["a", "b"]
+
+
+def test_paste_glare_draws_only_when_enabled_and_adds_glare(tiny_data):
+    """paste_glare=0 leaves the random draws (older recipes' weights) unchanged; 1 pastes
+    glare onto the crops of an image, whose masks gain glare pixels and never lose any."""
+    from glaredet.training import _augmenter, _batch
+
+    model, tc = _tiny(1)
+    tc = replace(tc, negative_crops=0.0)
+    items = prepare(find_samples(tiny_data), model.input_size, progress=False)
+
+    def batch(train):
+        return _batch(items, model, train, _augmenter(train.crop), np.random.default_rng(0))
+
+    a, b = batch(tc), batch(replace(tc, paste_glare=0.0))
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    c = batch(replace(tc, paste_glare=1.0))
+    assert c[1].sum() > a[1].sum()
+    assert TrainConfig(paste_glare=0.5).identity() != TrainConfig().identity()
+    with pytest.raises(ValueError, match="paste_glare"):
+        TrainConfig(paste_glare=1.5)

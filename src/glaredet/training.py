@@ -22,6 +22,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from glaredet.copypaste import paste_glare
 from glaredet.dataset import Sample, find_samples, load_sample_and_style, mask_style
 from glaredet.decision import DecisionConfig, decide, washed_out_map
 from glaredet.distill import teacher_maps
@@ -88,6 +89,10 @@ class TrainConfig:
             ``OVEREXPOSE_GAIN`` and clipped at 255, as an over-exposed camera records
             them: white clouds, snow and white cars clip, and stay "not glare" in the
             mask, so that the network cannot take clipping alone for glare.
+        paste_glare: share of the crops of an image (not the glare-free ones) onto which one
+            glare region of another image of the batch is pasted, screen-blended, its mask
+            added to the crop's (:func:`glaredet.copypaste.paste_glare`): the same kinds
+            of light over other scenes.
         ema: decay per step of an exponential moving average of the weights (and batch-norm
             statistics); 0 turns it off. When on, validation, checkpoint selection and the
             saved model use the averaged weights, which vary less from epoch to epoch than
@@ -129,6 +134,7 @@ class TrainConfig:
     hard_negatives: float = 0.0
     overexpose: float = 0.0
     lookalikes: float = 0.0
+    paste_glare: float = 0.0
     ema: float = 0.0
     val_fraction: float = 0.1
     channels_last: bool = False
@@ -143,10 +149,17 @@ class TrainConfig:
             raise UnknownNameError("loss", self.loss, tuple(LOSSES))
         if self.epochs < 1 or self.batch_size < 1 or self.crop < 16:
             raise ValueError("epochs and batch_size must be >= 1 and crop >= 16")
-        shares = (self.negative_crops, self.hard_negatives, self.overexpose, self.lookalikes)
+        shares = (
+            self.negative_crops,
+            self.hard_negatives,
+            self.overexpose,
+            self.lookalikes,
+            self.paste_glare,
+        )
         if not all(0.0 <= x <= 1.0 for x in shares):
             raise ValueError(
-                "negative_crops, hard_negatives, overexpose and lookalikes must be in [0, 1]"
+                "negative_crops, hard_negatives, overexpose, lookalikes and paste_glare must "
+                "be in [0, 1]"
             )
         if self.thin_weight < 0:
             raise ValueError(f"thin_weight must be >= 0, got {self.thin_weight}")
@@ -185,6 +198,7 @@ _NEUTRAL = {
     "hard_negatives": 0.0,
     "overexpose": 0.0,
     "lookalikes": 0.0,
+    "paste_glare": 0.0,
     "ema": 0.0,
     "channels_last": False,
     "thin_weight": 0.0,
@@ -370,6 +384,13 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
             teachers="default-r256+default-r256-s2+default-r256-s3",
         ),
     ),
+    # default-r256 (seed 1) with copy-paste: half the crops of an image get one glare
+    # region of another training image screen-blended onto them (glaredet.copypaste), so
+    # each kind of light is seen over more than its one background
+    "default-r256-paste": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, paste_glare=0.5),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
@@ -548,7 +569,7 @@ def _batch(
     mask, or the mask itself on glare-free, painted and brightened crops (the teachers saw
     none of those)."""
     xs, ys, qs = [], [], []
-    for s in items:
+    for i, s in enumerate(items):
         image, mask = s.image, s.mask
         own = True  # the crop is the image itself, as the teachers saw it
         if rng.random() < train.negative_crops:
@@ -561,6 +582,12 @@ def _batch(
             out = aug(image=image, mask=mask.astype(np.uint8), masks=[soft[s.id]])
         else:
             out = aug(image=image, mask=mask.astype(np.uint8))
+        if own and train.paste_glare > 0 and rng.random() < train.paste_glare:
+            others = [d for j, d in enumerate(items) if j != i] or [s]
+            donor = others[int(rng.integers(len(others)))]
+            pasted, pmask = paste_glare(out["image"], out["mask"] > 0, donor.image, donor.mask, rng)
+            out["image"], out["mask"] = pasted, pmask.astype(np.uint8)
+            own = False
         if train.lookalikes > 0 and rng.random() < train.lookalikes:
             out["image"] = with_lookalike(out["image"], out["mask"] > 0, rng)
             own = False
