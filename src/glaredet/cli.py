@@ -694,6 +694,7 @@ def build_parser() -> argparse.ArgumentParser:
             "results/cv_default_r256_thin_s3",
             "results/cv_default_r256_white",
             "results/cv_default_r256_all",
+            "results/cv_default_r256_paste",
             "results/cv_fast_rerun",
             "results/cv_ablation",
             "results/cv_ensemble",
