@@ -391,6 +391,12 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, paste_glare=0.5),
     ),
+    # the same with seed 2, against default-r256-s2: is the paste's gain more than one
+    # training's luck?
+    "default-r256-paste-s2": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, seed=2, paste_glare=0.5),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
