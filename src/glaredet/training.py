@@ -386,16 +386,12 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     ),
     # default-r256 (seed 1) with copy-paste: half the crops of an image get one glare
     # region of another training image screen-blended onto them (glaredet.copypaste), so
-    # each kind of light is seen over more than its one background
+    # each kind of light is seen over more than its one background. No: -0.007 (se 0.008)
+    # at the out-of-fold floor, plain Otsu -0.025, the shipped rule's checks +0.002 at 4.6%
+    # false alarms against 2.9% (results/cv_default_r256_paste; docs/EXPERIMENTS.md)
     "default-r256-paste": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, paste_glare=0.5),
-    ),
-    # the same with seed 2, against default-r256-s2: is the paste's gain more than one
-    # training's luck?
-    "default-r256-paste-s2": (
-        _SEPARABLE_16_256,
-        replace(_R256_TRAIN, seed=2, paste_glare=0.5),
     ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
