@@ -112,7 +112,7 @@ class TrainConfig:
         distill_weight: weight of the distillation term added to the loss
             (:func:`glaredet.losses.soft_bce`; :mod:`glaredet.distill`): its target is the
             teachers' mean probability on crops of an image as the teachers saw it, and the
-            mask on glare-free, painted or brightened crops. 0 turns it off.
+            mask on glare-free, pasted, painted or brightened crops. 0 turns it off.
         teachers: the recipes whose trained networks teach, joined by ``+``
             (``"default-r256+default-r256-s2"``): the cross-validation takes each fold's
             models of those recipes; ``glaredet train`` needs their model directories
@@ -568,7 +568,7 @@ def _batch(
     """Network inputs ``(B, C, crop, crop) float32``, masks ``(B, 1, crop, crop) float32``
     in {0, 1} and, with ``soft`` (the teachers' maps by image id, :mod:`glaredet.distill`),
     soft targets of the same shape in [0, 1]: the teachers' map warped and cropped with the
-    mask, or the mask itself on glare-free, painted and brightened crops (the teachers saw
+    mask, or the mask itself on glare-free, pasted, painted and brightened crops (the teachers saw
     none of those)."""
     xs, ys, qs = [], [], []
     for i, s in enumerate(items):
