@@ -34,6 +34,7 @@ from glaredet.decision import upsample  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
 from glaredet.metrics import counts, scores  # noqa: E402
 from glaredet.preprocess import scaled_size  # noqa: E402
+from glaredet.training import network_mask  # noqa: E402
 
 SIZES = (128, 160, 192, 256, 320, 512)
 EXTENT_SIZE = 256
@@ -41,10 +42,9 @@ EXTENT_STEPS = (-3, -2, -1, 1, 2, 3)
 
 
 def network_target(mask: np.ndarray, long_side: int) -> np.ndarray:
-    """``mask (H, W) bool`` at network scale as training sees it: ``(h, w) bool``."""
-    w, h = scaled_size(mask.shape[1], mask.shape[0], long_side)
-    small = cv2.resize(mask.astype(np.float32), (w, h), interpolation=cv2.INTER_AREA)
-    return np.asarray(small > 0.5)
+    """``mask (H, W) bool`` at network scale as training sees it
+    (:func:`glaredet.training.network_mask`): ``(h, w) bool``."""
+    return network_mask(mask, scaled_size(mask.shape[1], mask.shape[0], long_side))
 
 
 def changed_extent(small: np.ndarray, step: int) -> np.ndarray:

@@ -42,6 +42,7 @@ __all__ = [
     "TrainConfig",
     "TrainResult",
     "held_out_ids",
+    "network_mask",
     "predict_probabilities",
     "prepare",
     "recipe_identity",
@@ -445,19 +446,24 @@ class Prepared:
     white_share: float = 1.0
 
 
+def network_mask(mask: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """``mask (H, W) bool`` brought to network scale ``size`` = ``(w, h)`` as training
+    learns it: area-averaged, then > 0.5. ``-> (h, w) bool``."""
+    m = cv2.resize(mask.astype(np.float32), tuple(size), interpolation=cv2.INTER_AREA)
+    return np.asarray(m > 0.5)
+
+
 def prepare(samples: Sequence[Sample], long_side: int, progress: bool = True) -> list[Prepared]:
-    """Load complete samples and bring them to network scale (mask by area, then > 0.5),
-    with the share of each mask's glare drawn white."""
+    """Load complete samples and bring them to network scale (:func:`network_mask`), with
+    the share of each mask's glare drawn white."""
     from tqdm import tqdm
 
     out = []
     for s in tqdm(samples, desc="loading", unit="img", disable=not progress, leave=False):
         image, mask, share = load_sample_and_style(s)
         small = resize_long_side(image, long_side)
-        m = cv2.resize(
-            mask.astype(np.float32), (small.shape[1], small.shape[0]), interpolation=cv2.INTER_AREA
-        )
-        out.append(Prepared(s.id, small, m > 0.5, share))
+        small_mask = network_mask(mask, (small.shape[1], small.shape[0]))
+        out.append(Prepared(s.id, small, small_mask, share))
     return out
 
 
