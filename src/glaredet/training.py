@@ -394,6 +394,15 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, paste_glare=0.5),
     ),
+    # default-r256 (seed 1) with the glare class weighted as the rest in the
+    # cross-entropy (pos_weight 1 instead of 3): out of fold the maps spread their
+    # probability wider than the glare (small glare drawn about 6x too large, recall above
+    # precision under Otsu + floor), and the 3x weight pushes a light's ambiguous halo
+    # towards glare. Does an unweighted loss draw tighter regions? (results/cv_default_r256_pw1)
+    "default-r256-pw1": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, pos_weight=1.0),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
