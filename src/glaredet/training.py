@@ -403,6 +403,13 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, pos_weight=1.0),
     ),
+    # and the other way, the glare class weighted 6x: pos_weight 1 cost recall far more
+    # than it bought precision on the folds it ran, so does more weight than 3 buy recall
+    # for little precision? (results/cv_default_r256_pw6/parts)
+    "default-r256-pw6": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, pos_weight=6.0),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
