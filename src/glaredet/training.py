@@ -398,14 +398,18 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # cross-entropy (pos_weight 1 instead of 3): out of fold the maps spread their
     # probability wider than the glare (small glare drawn about 6x too large, recall above
     # precision under Otsu + floor), and the 3x weight pushes a light's ambiguous halo
-    # towards glare. Does an unweighted loss draw tighter regions? (results/cv_default_r256_pw1)
+    # towards glare. Does an unweighted loss draw tighter regions? No: on folds 0-3, each
+    # fold's own floor, -0.029 (se 0.012), lower on all four; precision +0.031, recall
+    # -0.075; stopped there (results/cv_default_r256_pw1/parts; docs/EXPERIMENTS.md)
     "default-r256-pw1": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, pos_weight=1.0),
     ),
     # and the other way, the glare class weighted 6x: pos_weight 1 cost recall far more
     # than it bought precision on the folds it ran, so does more weight than 3 buy recall
-    # for little precision? (results/cv_default_r256_pw6/parts)
+    # for little precision? No: on folds 0-2, each fold's own floor, -0.037 (se 0.014),
+    # lower on all three; recall +0.023, precision -0.064; stopped there
+    # (results/cv_default_r256_pw6/parts; docs/EXPERIMENTS.md)
     "default-r256-pw6": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, pos_weight=6.0),
