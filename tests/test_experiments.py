@@ -12,6 +12,7 @@ from glaredet.errors import GlareDetError
 from glaredet.metrics import summarize
 from glaredet.modelio import read_model_files
 from glaredet.report import (
+    REPORTED_RESULTS,
     decision_table,
     load_paper_table,
     load_results,
@@ -152,6 +153,21 @@ def test_report_reproduces_summary(setup, tmp_path):
         figures_from=tmp_path / "empty",
     )
     assert (tmp_path / "R2.md").read_text() == text and not (tmp_path / "fig2").exists()
+
+
+def test_reported_results_are_the_full_cross_validations():
+    """`glaredet report` reads, by default, every committed results/cv* folder that holds
+    an assembled CV file, and none of the stopped probes (fold records under parts/ only):
+    a finished CV cannot be left out of results/REPORT.md."""
+    from pathlib import Path
+
+    results = Path(__file__).resolve().parents[1] / "results"
+    full = {
+        f"results/{d.name}" for d in results.glob("cv*") if d.is_dir() and any(d.glob("*.json"))
+    }
+    assert full, "no committed cross-validation results found"
+    assert set(REPORTED_RESULTS) == full
+    assert len(REPORTED_RESULTS) == len(full)  # each once
 
 
 def test_cli_report(setup, tmp_path, capsys):

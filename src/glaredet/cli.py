@@ -397,7 +397,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from glaredet.report import SHIPPED_CV_FILES, write_report
+    from glaredet.report import REPORTED_RESULTS, SHIPPED_CV_FILES, write_report
 
     sized: dict[str, str] = {}
     if args.by_size is None:  # the default: the shipped models' CV files that are here
@@ -408,7 +408,12 @@ def _cmd_report(args: argparse.Namespace) -> int:
             raise _Usage(f"--by-size takes NAME=FILE (e.g. fast=results/cv/x.json), got {spec!r}")
         sized[name] = path
     text = write_report(
-        args.results, args.paper, args.out, args.figures, args.figures_from, by_size=sized
+        args.results or list(REPORTED_RESULTS),
+        args.paper,
+        args.out,
+        args.figures,
+        args.figures_from,
+        by_size=sized,
     )
     print(text)
     return 0
@@ -677,29 +682,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument(
         "results",
         nargs="*",
-        default=[
-            "results/cv_default",
-            "results/cv_fast",
-            "results/cv_plain256",
-            "results/cv_fast_hn",
-            "results/cv_default_hn",
-            "results/cv_default_s1",
-            "results/cv_default_s2",
-            "results/cv_default_r256",
-            "results/cv_default_r256_s2",
-            "results/cv_default_r256_s3",
-            "results/cv_default_r256_gc",
-            "results/cv_default_r256_thin",
-            "results/cv_default_r256_thin_s2",
-            "results/cv_default_r256_thin_s3",
-            "results/cv_default_r256_white",
-            "results/cv_default_r256_all",
-            "results/cv_default_r256_paste",
-            "results/cv_fast_rerun",
-            "results/cv_ablation",
-            "results/cv_ensemble",
-            "results/cv",
-        ],
+        help="results folders (default: the full cross-validations, "
+        "glaredet.report.REPORTED_RESULTS)",
     )
     rp.add_argument("--paper", default="../shared/paper/table1.csv")
     rp.add_argument("--out", default="results/REPORT.md")

@@ -16,6 +16,7 @@ from glaredet.metrics import frames_flagged, summarize
 
 __all__ = [
     "PAPER_NAMES",
+    "REPORTED_RESULTS",
     "SHIPPED_CV_FILES",
     "load_paper_table",
     "load_results",
@@ -46,6 +47,32 @@ SHIPPED_CV_FILES = {
     "ensemble-default-r256.rgb+photometric-default-r256-s2.rgb+photometric.json",
     "fast": "results/cv_fast_rerun/rgb+photometric.json",
 }
+# the results folders `glaredet report` reads unless told others: every full
+# cross-validation (the stopped probes, with fold records under parts/ only, are compared
+# with `glaredet compare` instead)
+REPORTED_RESULTS = (
+    "results/cv_default",
+    "results/cv_fast",
+    "results/cv_plain256",
+    "results/cv_fast_hn",
+    "results/cv_default_hn",
+    "results/cv_default_s1",
+    "results/cv_default_s2",
+    "results/cv_default_r256",
+    "results/cv_default_r256_s2",
+    "results/cv_default_r256_s3",
+    "results/cv_default_r256_gc",
+    "results/cv_default_r256_thin",
+    "results/cv_default_r256_thin_s2",
+    "results/cv_default_r256_thin_s3",
+    "results/cv_default_r256_white",
+    "results/cv_default_r256_all",
+    "results/cv_default_r256_paste",
+    "results/cv_fast_rerun",
+    "results/cv_ablation",
+    "results/cv_ensemble",
+    "results/cv",
+)
 BAR = 0.2  # bar width in the figures (the paper's bar and three of ours per combination)
 # (bar offset, rule, legend, colour) of our bars in the figures, beside the paper's
 FIGURE_RULES = (
