@@ -12,6 +12,7 @@ from hypothesis.extra.numpy import arrays
 from glaredet.losses import (
     LOSSES,
     dice_loss,
+    edge_parts,
     lovasz_hinge,
     soft_bce,
     thin_parts,
@@ -141,6 +142,57 @@ def test_thin_weight_weighs_a_ray_and_leaves_a_disc_alone():
     assert float(weighted_bce(logits, t, 3.0, 4.0)) == pytest.approx(np.log(2) * weights.mean())
     assert float(training_loss(logits, t, "wce+dice", 3.0, 1.0, 4.0)) == pytest.approx(
         float(weighted_bce(logits, t, 3.0, 4.0)) + float(dice_loss(logits, t))
+    )
+
+
+def _edge_by_hand(mask: np.ndarray, radius: int) -> np.ndarray:
+    """Pixels with both a glare and a background pixel within ``radius`` (chessboard
+    distance), looking only inside the frame."""
+    h, w = mask.shape
+    out = np.zeros_like(mask)
+    for y in range(h):
+        for x in range(w):
+            win = mask[max(0, y - radius) : y + radius + 1, max(0, x - radius) : x + radius + 1]
+            out[y, x] = win.any() and not win.all()
+    return out
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.bool_, st.tuples(st.integers(1, 12), st.integers(1, 12))), st.integers(1, 2))
+def test_edge_parts_are_the_pixels_near_both_classes(mask, radius):
+    got = edge_parts(_as_batch(mask).float(), radius)[0, 0].numpy()
+    assert set(np.unique(got)) <= {0.0, 1.0}
+    np.testing.assert_array_equal(got > 0.5, _edge_by_hand(mask, radius))
+
+
+def test_edge_weight_weighs_the_ring_round_a_region_and_multiplies_with_thin():
+    truth = np.zeros((20, 20), bool)
+    truth[5:15, 5:15] = True
+    t = _as_batch(truth).float()
+    edge = edge_parts(t)[0, 0].numpy() > 0.5
+    # a 2-px ring: the region's outermost pixels and the background touching them
+    ring = np.zeros_like(truth)
+    ring[4:16, 4:16] = True
+    ring[6:14, 6:14] = False
+    np.testing.assert_array_equal(edge, ring)
+    logits = torch.zeros_like(t)
+    assert float(weighted_bce(logits, t, 3.0, 0.0, 0.0)) == float(weighted_bce(logits, t, 3.0))
+    weights = np.where(truth, 3.0, 1.0) * np.where(edge, 5.0, 1.0)
+    got = float(weighted_bce(logits, t, 3.0, 0.0, 4.0))
+    assert got == pytest.approx(np.log(2) * weights.mean())
+    # a frame-filling mask has no edge, the frame's border included
+    full = torch.ones(1, 1, 6, 6)
+    assert float(edge_parts(full).sum()) == 0.0
+    # with a ray, the thin and edge factors multiply
+    truth[18, 2:18] = True
+    t = _as_batch(truth).float()
+    thin = thin_parts(t)[0, 0].numpy() > 0.5
+    edge = edge_parts(t)[0, 0].numpy() > 0.5
+    weights = np.where(truth, 3.0, 1.0) * np.where(thin, 3.0, 1.0) * np.where(edge, 5.0, 1.0)
+    got = float(weighted_bce(logits, t, 3.0, 2.0, 4.0))
+    assert got == pytest.approx(np.log(2) * weights.mean())
+    assert float(training_loss(logits, t, "wce+dice", 3.0, 1.0, 2.0, 4.0)) == pytest.approx(
+        got + float(dice_loss(logits, t))
     )
 
 

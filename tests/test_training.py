@@ -167,6 +167,7 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
         "distill_weight",
         "teachers",
         "paste_glare",
+        "edge_weight",
     )
     old = {k: v for k, v in TrainConfig(threads=2).to_dict().items() if k not in new_fields}
     assert recipe_identity(old) == TrainConfig().identity()  # stored before the field existed
@@ -175,6 +176,7 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
     assert TrainConfig(ema=0.99).identity() != TrainConfig().identity()
     assert TrainConfig(channels_last=True).identity() != TrainConfig().identity()
     assert TrainConfig(thin_weight=4.0).identity() != TrainConfig().identity()
+    assert TrainConfig(edge_weight=4.0).identity() != TrainConfig().identity()
     assert TrainConfig(drop_red_masks=True).identity() != TrainConfig().identity()
     distilled = TrainConfig(distill_weight=1.0, teachers="a+b")
     assert distilled.identity() != TrainConfig().identity()
@@ -297,6 +299,13 @@ def test_thin_weight_is_validated_and_round_trips():
     with pytest.raises(ValueError, match="thin_weight"):
         TrainConfig(thin_weight=-1.0)
     t = TrainConfig(thin_weight=4.0)
+    assert TrainConfig.from_dict(t.to_dict()) == t
+
+
+def test_edge_weight_is_validated_and_round_trips():
+    with pytest.raises(ValueError, match="edge_weight"):
+        TrainConfig(edge_weight=-0.5)
+    t = TrainConfig(edge_weight=4.0)
     assert TrainConfig.from_dict(t.to_dict()) == t
 
 

@@ -2,7 +2,8 @@
 
 - weighted cross-entropy (the paper's loss): per pixel, the glare class weighted by
   ``pos_weight``; optionally the glare pixels of thin structures (the rays and streaks of
-  a flare, :func:`thin_parts`) weighted ``1 + thin_weight`` times more;
+  a flare, :func:`thin_parts`) weighted ``1 + thin_weight`` times more, and the pixels at
+  the mask's edge (either side, :func:`edge_parts`) ``1 + edge_weight`` times more;
 - soft Dice, per crop: ``1 - (2 sum(p y) + 1) / (sum(p) + sum(y) + 1)`` with
   ``p = sigmoid(logits)``;
 - Lovasz hinge, per crop (Berman, Rannen Triki and Blaschko, CVPR 2018): the Lovasz
@@ -23,7 +24,9 @@ from typing import Any
 __all__ = [
     "LOSSES",
     "THIN_RADIUS",
+    "EDGE_RADIUS",
     "dice_loss",
+    "edge_parts",
     "lovasz_hinge",
     "soft_bce",
     "thin_parts",
@@ -33,6 +36,9 @@ __all__ = [
 
 # half-side (px) of the square that a glare structure must hold to be thick, not thin
 THIN_RADIUS = 2
+
+# how far (px, chessboard distance) from the mask's edge a pixel counts as an edge pixel
+EDGE_RADIUS = 1
 
 # the loss names a recipe may give, and the terms each adds up
 LOSSES: dict[str, tuple[str, ...]] = {
@@ -56,15 +62,41 @@ def thin_parts(target: Any, radius: int = THIN_RADIUS) -> Any:
     return target * (1 - opened)
 
 
-def weighted_bce(logits: Any, target: Any, pos_weight: float, thin_weight: float = 0.0) -> Any:
-    """Mean per-pixel binary cross-entropy, glare pixels weighted by ``pos_weight``, and
-    the glare pixels of thin structures (:func:`thin_parts`) ``1 + thin_weight`` times
-    more."""
+def edge_parts(target: Any, radius: int = EDGE_RADIUS) -> Any:
+    """The pixels of ``target`` ``(B, 1, H, W)`` in {0, 1} within ``radius`` px (chessboard
+    distance) of the mask's edge, on either side: the morphological gradient, dilation minus
+    erosion by a ``(2 radius + 1)``-px square. The frame's border is no edge (the squares
+    see only pixels inside the frame). Same shape and dtype, in {0, 1}; all 0 for a crop
+    that is all glare or all background."""
+    import torch.nn.functional as F
+
+    k = 2 * radius + 1
+    dilated = F.max_pool2d(target, k, stride=1, padding=radius)
+    eroded = -F.max_pool2d(-target, k, stride=1, padding=radius)
+    return dilated - eroded
+
+
+def weighted_bce(
+    logits: Any,
+    target: Any,
+    pos_weight: float,
+    thin_weight: float = 0.0,
+    edge_weight: float = 0.0,
+) -> Any:
+    """Mean per-pixel binary cross-entropy, glare pixels weighted by ``pos_weight``, the
+    glare pixels of thin structures (:func:`thin_parts`) ``1 + thin_weight`` times more, and
+    the pixels at the mask's edge (:func:`edge_parts`) ``1 + edge_weight`` times more (the
+    two factors multiply where both apply)."""
     import torch
     import torch.nn.functional as F
 
     pw = torch.tensor(pos_weight, dtype=logits.dtype)
-    weight = None if thin_weight == 0 else 1 + thin_weight * thin_parts(target)
+    weight = None
+    if thin_weight != 0:
+        weight = 1 + thin_weight * thin_parts(target)
+    if edge_weight != 0:
+        edge = 1 + edge_weight * edge_parts(target)
+        weight = edge if weight is None else weight * edge
     return F.binary_cross_entropy_with_logits(logits, target, weight=weight, pos_weight=pw)
 
 
@@ -121,12 +153,13 @@ def training_loss(
     pos_weight: float,
     overlap_weight: float,
     thin_weight: float = 0.0,
+    edge_weight: float = 0.0,
 ) -> Any:
     """The loss ``loss`` (a key of :data:`LOSSES`): weighted cross-entropy (thin structures
-    weighted by ``thin_weight`` more) plus, for the combined losses, ``overlap_weight``
-    times the Dice or Lovasz term."""
+    weighted by ``thin_weight`` more, the mask's edge by ``edge_weight`` more) plus, for the
+    combined losses, ``overlap_weight`` times the Dice or Lovasz term."""
     terms = LOSSES[loss]
-    value = weighted_bce(logits, target, pos_weight, thin_weight)
+    value = weighted_bce(logits, target, pos_weight, thin_weight, edge_weight)
     if "dice" in terms:
         value = value + overlap_weight * dice_loss(logits, target)
     if "lovasz" in terms:

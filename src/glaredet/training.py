@@ -77,6 +77,10 @@ class TrainConfig:
         thin_weight: extra weight in the cross-entropy of the glare pixels of thin
             structures (rays, streaks: :func:`glaredet.losses.thin_parts`), which the masks
             draw and the networks miss; 0 weighs them as any glare pixel.
+        edge_weight: extra weight in the cross-entropy of the pixels within
+            ``glaredet.losses.EDGE_RADIUS`` px of the mask's edge, inside and outside
+            (:func:`glaredet.losses.edge_parts`): where the cut between glare and its
+            surround is drawn, which decides most of a region's F1; 0 weighs them as any.
         negative_crops: share of crops drawn to contain no glare (the released images all
             contain glare; these teach the network that bright is not glare).
         hard_negatives: share of those glare-free crops taken as the most washed-out of
@@ -131,6 +135,7 @@ class TrainConfig:
     pos_weight: float = 3.0
     dice_weight: float = 1.0
     thin_weight: float = 0.0
+    edge_weight: float = 0.0
     negative_crops: float = 0.3
     hard_negatives: float = 0.0
     overexpose: float = 0.0
@@ -164,6 +169,8 @@ class TrainConfig:
             )
         if self.thin_weight < 0:
             raise ValueError(f"thin_weight must be >= 0, got {self.thin_weight}")
+        if self.edge_weight < 0:
+            raise ValueError(f"edge_weight must be >= 0, got {self.edge_weight}")
         if not 0.0 <= self.ema < 1.0:
             raise ValueError(f"ema must be in [0, 1), got {self.ema}")
         if not 0.0 <= self.val_fraction < 1.0:
@@ -203,6 +210,7 @@ _NEUTRAL = {
     "ema": 0.0,
     "channels_last": False,
     "thin_weight": 0.0,
+    "edge_weight": 0.0,
     "drop_red_masks": False,
     "distill_weight": 0.0,
     "teachers": "",
@@ -413,6 +421,14 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     "default-r256-pw6": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, pos_weight=6.0),
+    ),
+    # default-r256 (seed 1) with the pixels at the mask's edge (1 px either side at network
+    # scale) weighted 5x in the cross-entropy: the mask's extent moved by one network pixel
+    # all round costs 0.06-0.09 F1 (study_resolution), so does weighting where the cut falls
+    # place it better? (results/cv_default_r256_edge)
+    "default-r256-edge": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, edge_weight=4.0),
     ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
@@ -633,7 +649,13 @@ def _batch(
 # ------------------------------------------------------------------ loss, schedule
 def _loss(logits: Any, target: Any, train: TrainConfig, soft: Any = None) -> Any:
     value = training_loss(
-        logits, target, train.loss, train.pos_weight, train.dice_weight, train.thin_weight
+        logits,
+        target,
+        train.loss,
+        train.pos_weight,
+        train.dice_weight,
+        train.thin_weight,
+        train.edge_weight,
     )
     if soft is not None and train.distill_weight > 0:
         value = value + train.distill_weight * soft_bce(logits, soft)
