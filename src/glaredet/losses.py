@@ -22,9 +22,9 @@ from __future__ import annotations
 from typing import Any
 
 __all__ = [
+    "EDGE_RADIUS",
     "LOSSES",
     "THIN_RADIUS",
-    "EDGE_RADIUS",
     "dice_loss",
     "edge_parts",
     "lovasz_hinge",
