@@ -430,6 +430,13 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, edge_weight=4.0),
     ),
+    # default-r256 (seed 1) with the weighted cross-entropy alone (the paper's loss), no
+    # Dice term: the Dice term weighted 3x cost 0.045 F1 on two folds (default-r256-dice3),
+    # so does the term at weight 1 help at all? (results/cv_default_r256_wce)
+    "default-r256-wce": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, loss="wce", dice_weight=0.0),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
