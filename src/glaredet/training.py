@@ -437,6 +437,13 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, loss="wce", dice_weight=0.0),
     ),
+    # default-r256 (seed 1) at half the learning rate (1e-3): every recipe since "default"
+    # trains at 2e-3, and 80 epochs instead of 40 did not help (default-e80), so is the
+    # rate too high for the last epochs to settle? (results/cv_default_r256_lr1)
+    "default-r256-lr1": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, lr=1e-3),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
