@@ -425,14 +425,18 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # default-r256 (seed 1) with the pixels at the mask's edge (1 px either side at network
     # scale) weighted 5x in the cross-entropy: the mask's extent moved by one network pixel
     # all round costs 0.06-0.09 F1 (study_resolution), so does weighting where the cut falls
-    # place it better? (results/cv_default_r256_edge)
+    # place it better? No: on folds 0-2, each fold's own floor, -0.009 (se 0.013); the
+    # regions grow (recall +0.045, precision -0.059); stopped there
+    # (results/cv_default_r256_edge/parts; docs/EXPERIMENTS.md)
     "default-r256-edge": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, edge_weight=4.0),
     ),
     # default-r256 (seed 1) with the weighted cross-entropy alone (the paper's loss), no
     # Dice term: the Dice term weighted 3x cost 0.045 F1 on two folds (default-r256-dice3),
-    # so does the term at weight 1 help at all? (results/cv_default_r256_wce)
+    # so does the term at weight 1 help at all? Yes: without it, on folds 0-2, each fold's
+    # own floor, -0.034 (se 0.017); the maps spread (precision -0.117, recall +0.077);
+    # stopped there (results/cv_default_r256_wce/parts; docs/EXPERIMENTS.md)
     "default-r256-wce": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, loss="wce", dice_weight=0.0),
