@@ -443,7 +443,9 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     ),
     # default-r256 (seed 1) at half the learning rate (1e-3): every recipe since "default"
     # trains at 2e-3, and 80 epochs instead of 40 did not help (default-e80), so is the
-    # rate too high for the last epochs to settle? (results/cv_default_r256_lr1)
+    # rate too high for the last epochs to settle? No: on folds 0-2, each fold's own floor,
+    # -0.021 (se 0.019), precision -0.063; stopped there (results/cv_default_r256_lr1/parts;
+    # docs/EXPERIMENTS.md)
     "default-r256-lr1": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, lr=1e-3),
