@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
 
 from glaredet.cli import main
-from glaredet.compare import compare, load_records
+from glaredet.compare import compare, load_records, seed_spread
 from glaredet.errors import GlareDetError
 
 
@@ -110,3 +111,73 @@ def test_cli_prints_the_table(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "| default | 2 | 0.3000 | 0.4500 | +0.1500 |" in out
     assert "2 / 0 / 0" in out and "0:+0.100 1:+0.200" in out
+
+
+def _trainings(tmp_path, name, rows):
+    """One CV file per row of per-image F1s (Otsu's the same), named NAME_<j>.json."""
+    return [_cv_file(tmp_path / f"{name}_{j}.json", f1s, f1s) for j, f1s in enumerate(rows)]
+
+
+def test_seed_spread_matches_numpy(tmp_path):
+    """B's trainings against A's: the means, the spread over trainings and the per-fold
+    range, computed again with numpy (ddof 1), for one training of B and for three."""
+    rng = np.random.default_rng(7)
+    a_rows, b_rows = rng.uniform(0, 1, (3, 10)), rng.uniform(0, 1, (3, 10))
+    a = _trainings(tmp_path, "a", a_rows)
+    b = _trainings(tmp_path, "b", b_rows)
+    am, bm = a_rows.mean(axis=1), b_rows.mean(axis=1)
+    for nb in (1, 3):
+        rows = {c.rule: c for c in seed_spread(a, b[:nb])}
+        assert set(rows) == {"default", "otsu"}
+        c = rows["default"]
+        assert c.n == 10 and c.a_means == pytest.approx(tuple(am))
+        assert c.mean_a == pytest.approx(am.mean()) and c.a_std == pytest.approx(am.std(ddof=1))
+        assert c.mean_b == pytest.approx(bm[:nb].mean())
+        if nb == 1:
+            se = am.std(ddof=1) * np.sqrt(1 / 3 + 1)
+        else:
+            se = np.sqrt(am.var(ddof=1) / 3 + bm.var(ddof=1) / 3)
+        assert c.se == pytest.approx(se) and c.z == pytest.approx(c.diff / se)
+        for f in (0, 1):
+            fa, fb = a_rows[:, f::2].mean(axis=1), b_rows[:nb, f::2].mean(axis=1)
+            lo, hi, x = c.per_fold[f]
+            assert (lo, hi, x) == pytest.approx(
+                (fa.min() - fa.mean(), fa.max() - fa.mean(), fb.mean() - fa.mean())
+            )
+        assert c.within == (am.min() <= c.mean_b <= am.max())
+
+
+def test_seed_spread_pairs_only_images_every_training_scored(tmp_path):
+    a = _trainings(tmp_path, "a", [[0.2, 0.4, 0.6], [0.4, 0.6, 0.8]])
+    doc = json.loads(a[1].read_text())
+    doc["images"] = doc["images"][:2]
+    a[1].write_text(json.dumps(doc))
+    (b,) = _trainings(tmp_path, "b", [[0.5, 0.5, 0.0]])
+    (c,) = [c for c in seed_spread(a, [b]) if c.rule == "default"]
+    assert c.n == 2 and c.a_means == pytest.approx((0.3, 0.5)) and c.mean_b == 0.5
+    assert c.within  # B's mean equals A's highest
+
+
+def test_seed_spread_of_identical_trainings(tmp_path):
+    a = _trainings(tmp_path, "a", [[0.3, 0.5]] * 2)
+    (same,) = _trainings(tmp_path, "s", [[0.3, 0.5]])
+    (up,) = _trainings(tmp_path, "u", [[0.4, 0.6]])
+    assert math.isnan(seed_spread(a, [same])[0].z)
+    assert seed_spread(a, [up])[0].z == math.inf
+
+
+def test_seed_spread_errors_and_cli(tmp_path, capsys):
+    a = _trainings(tmp_path, "a", [[0.2, 0.4], [0.3, 0.5]])
+    b = _trainings(tmp_path, "b", [[0.4, 0.6], [0.5, 0.5]])
+    with pytest.raises(GlareDetError, match="at least two trainings of A"):
+        seed_spread(a[:1], b)
+    with pytest.raises(GlareDetError, match="unknown metric"):
+        seed_spread(a, b, metric="dice")
+    assert main(["compare", str(a[0]), str(b[0]), "--b-seeds", str(b[1])]) == 1
+    assert "--b-seeds needs --seeds" in capsys.readouterr().err
+    argv = ["compare", str(a[0]), str(b[0]), "--seeds", str(a[1]), "--b-seeds", str(b[1])]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    # A: 0.30, 0.40 (std 0.0707); B: 0.50, 0.50 (std 0): se = 0.0707 / sqrt(2) = 0.05
+    assert "| default | 2 | 0.3000, 0.4000 | 0.3500 | 0.0707 | 0.5000, 0.5000 | 0.5000 |" in out
+    assert "+0.1500 | 0.0500 | +3.0 | no |" in out

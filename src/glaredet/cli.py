@@ -390,9 +390,15 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from glaredet.compare import compare, markdown
+    from glaredet.compare import compare, markdown, seed_markdown, seed_spread
 
     print(markdown(compare(args.a, args.b, args.metric), args.a, args.b))
+    if args.seeds:
+        a, b = [args.a, *args.seeds], [args.b, *(args.b_seeds or [])]
+        print()
+        print(seed_markdown(seed_spread(a, b, args.metric), a, b))
+    elif args.b_seeds:
+        raise GlareDetError("--b-seeds needs --seeds: the spread is measured on A's trainings")
     return 0
 
 
@@ -676,6 +682,19 @@ def build_parser() -> argparse.ArgumentParser:
     cm.add_argument("a", help="CV file (results/<dir>/<combo>.json) or fold-records folder")
     cm.add_argument("b", help="the same kind as A; differences are B - A")
     cm.add_argument("--metric", default="f1", help="f1, precision, recall, iou or accuracy")
+    cm.add_argument(
+        "--seeds",
+        nargs="+",
+        metavar="RESULT",
+        help="other trainings of A's recipe (other seeds, the same kind as A): also set B "
+        "against A's mean over trainings, with a standard error from their spread",
+    )
+    cm.add_argument(
+        "--b-seeds",
+        nargs="+",
+        metavar="RESULT",
+        help="other trainings of B's recipe (with --seeds): B's mean over them all",
+    )
     cm.set_defaults(func=_cmd_compare)
 
     rp = sub.add_parser("report", help="tables and figures from stored results")

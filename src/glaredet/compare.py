@@ -11,6 +11,12 @@ shipped rule at the top level and the other rules under their names) or a folder
 fold records (``results/<dir>/parts/<combo>/``: ``fold_<k>.json``, scored with each
 fold's own tuned decision, rule ``"fold"``), so that a CV that ran only some folds can be
 compared on those.
+
+The paired standard error counts the images' noise, not the training's: two trainings of
+one recipe that differ only in the seed land apart by more than it on a few folds
+(``docs/EXPERIMENTS.md``, "How far apart two seeds land"). :func:`seed_spread` therefore
+sets one or more trainings of B against several trainings of the baseline A (its seeds):
+the difference of their means, with a standard error from the spread between trainings.
 """
 
 from __future__ import annotations
@@ -25,7 +31,16 @@ from typing import Any
 from glaredet.errors import GlareDetError
 from glaredet.report import RULES
 
-__all__ = ["METRICS", "Comparison", "compare", "load_records", "markdown"]
+__all__ = [
+    "METRICS",
+    "Comparison",
+    "SeedSpread",
+    "compare",
+    "load_records",
+    "markdown",
+    "seed_markdown",
+    "seed_spread",
+]
 
 METRICS = ("f1", "precision", "recall", "iou", "accuracy")
 # The rules a CV file's records may hold besides the shipped one (top level, "default").
@@ -111,6 +126,147 @@ def compare(
             raise GlareDetError(f"{a} and {b} share no test image")
         out.append(_paired(rule, metric, [xa[i] for i in ids], [xb[i] for i in ids]))
     return out
+
+
+@dataclass(frozen=True)
+class SeedSpread:
+    """B's trainings against k >= 2 trainings of a baseline A (seeds), under one rule,
+    over the ``n`` images that every one of them scored.
+
+    ``a_means`` and ``b_means`` are each training's mean per-image metric, ``mean_a`` and
+    ``mean_b`` their means, ``a_std`` the standard deviation (ddof 1) of A's: how far one
+    training of the baseline recipe lands from another. ``diff`` is ``mean_b - mean_a``
+    and ``se`` its standard error over trainings: ``sqrt(a_std**2 / k + b_std**2 / m)``
+    for m >= 2 trainings of B (each recipe its own spread), and ``a_std * sqrt(1/k + 1)``
+    for one (B taken to spread as A does). ``z`` is ``diff / se`` (``inf`` or ``nan``
+    when every training agrees exactly). ``per_fold`` maps each fold to ``(lowest A,
+    highest A, mean of B)``, each minus A's mean on that fold."""
+
+    rule: str
+    metric: str
+    n: int
+    a_means: tuple[float, ...]
+    b_means: tuple[float, ...]
+    mean_a: float
+    mean_b: float
+    a_std: float
+    diff: float
+    se: float
+    z: float
+    per_fold: dict[int, tuple[float, float, float]]
+
+    @property
+    def within(self) -> bool:
+        """Whether B's mean lies within A's range (lowest to highest training)."""
+        return min(self.a_means) <= self.mean_b <= max(self.a_means)
+
+
+Result = str | os.PathLike[str]
+
+
+def seed_spread(a: list[Result], b: list[Result], metric: str = "f1") -> list[SeedSpread]:
+    """One :class:`SeedSpread` per rule that every training holds (in a fixed order).
+
+    ``a``: at least two results of the baseline recipe trained with different seeds, ``b``
+    one or more of the recipe set against it (CV files or fold-record folders, as
+    :func:`compare` takes, all of one kind)."""
+    if metric not in METRICS:
+        raise GlareDetError(f"unknown metric {metric!r}; choose from {', '.join(METRICS)}")
+    if len(a) < 2 or not b:
+        raise GlareDetError(
+            "a seed spread needs at least two trainings of A (A and --seeds) and one of B"
+        )
+    ra, rb = [load_records(x) for x in a], [load_records(x) for x in b]
+    every = ra + rb
+    rules = [r for r in ("default", *_NESTED_RULES, "fold") if all(r in x for x in every)]
+    if not rules:
+        raise GlareDetError(
+            "the trainings share no decision rule: give all CV files or all folders of fold records"
+        )
+    out = []
+    for rule in rules:
+        ids = sorted(set(every[0][rule]).intersection(*(x[rule] for x in every[1:])))
+        if not ids:
+            raise GlareDetError("the trainings share no test image")
+        out.append(
+            _spread(
+                rule,
+                metric,
+                [[x[rule][i] for i in ids] for x in ra],
+                [[x[rule][i] for i in ids] for x in rb],
+            )
+        )
+    return out
+
+
+def _std(xs: list[float]) -> float:
+    m = sum(xs) / len(xs)
+    return math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1))
+
+
+def _spread(
+    rule: str, metric: str, a: list[list[dict[str, Any]]], b: list[list[dict[str, Any]]]
+) -> SeedSpread:
+    n = len(a[0])
+    va = [[float(r[metric]) for r in t] for t in a]
+    vb = [[float(r[metric]) for r in t] for t in b]
+    am, bm = [sum(v) / n for v in va], [sum(v) / n for v in vb]
+    mean_a, mean_b = sum(am) / len(am), sum(bm) / len(bm)
+    a_std = _std(am)
+    if len(bm) >= 2:
+        se = math.sqrt(a_std**2 / len(am) + _std(bm) ** 2 / len(bm))
+    else:
+        se = a_std * math.sqrt(1 / len(am) + 1)
+    diff = mean_b - mean_a
+    z = diff / se if se > 0 else (math.nan if diff == 0 else math.copysign(math.inf, diff))
+    folds: dict[int, list[int]] = {}
+    for j, r in enumerate(a[0]):
+        folds.setdefault(int(r["fold"]), []).append(j)
+    per_fold = {}
+    for f, idx in sorted(folds.items()):
+        fa = [sum(v[j] for j in idx) / len(idx) for v in va]
+        fb = [sum(v[j] for j in idx) / len(idx) for v in vb]
+        c = sum(fa) / len(fa)
+        per_fold[f] = (min(fa) - c, max(fa) - c, sum(fb) / len(fb) - c)
+    return SeedSpread(
+        rule=rule,
+        metric=metric,
+        n=n,
+        a_means=tuple(am),
+        b_means=tuple(bm),
+        mean_a=mean_a,
+        mean_b=mean_b,
+        a_std=a_std,
+        diff=diff,
+        se=se,
+        z=z,
+        per_fold=per_fold,
+    )
+
+
+def seed_markdown(rows: list[SeedSpread], a: list[str], b: list[str]) -> str:
+    """A Markdown table of :func:`seed_spread`'s rows, the trainings named above it."""
+    metric = rows[0].metric if rows else "f1"
+    lines = [
+        f"A's trainings: {', '.join(f'`{x}`' for x in a)}; B's: "
+        f"{', '.join(f'`{x}`' for x in b)}; per-image {metric}, B - A over trainings",
+        "",
+        "| rule | images | A (each) | A | A's std | B (each) | B | B - A | std. error "
+        "(trainings) | z | B within A's range | per fold: lowest A .. highest A, B |",
+        "|---|---:|---|---:|---:|---|---:|---:|---:|---:|---|---|",
+    ]
+    for c in rows:
+        each_a = ", ".join(f"{x:.4f}" for x in c.a_means)
+        each_b = ", ".join(f"{x:.4f}" for x in c.b_means)
+        folds = " ".join(
+            f"{f}:{lo:+.3f}..{hi:+.3f},{x:+.3f}" for f, (lo, hi, x) in c.per_fold.items()
+        )
+        lines.append(
+            f"| {c.rule} | {c.n} | {each_a} | {c.mean_a:.4f} | {c.a_std:.4f} | {each_b} | "
+            f"{c.mean_b:.4f} | {c.diff:+.4f} | {c.se:.4f} | {c.z:+.1f} | "
+            f"{'yes' if c.within else 'no'} | {folds} |"
+        )
+    return "\n".join(lines)
 
 
 def _paired(

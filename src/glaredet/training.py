@@ -450,6 +450,12 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, lr=1e-3),
     ),
+    # default-r256 (seed 1) at twice the learning rate (4e-3): half the rate lost
+    # (default-r256-lr1), so does a higher one gain? (results/cv_default_r256_lr4/parts)
+    "default-r256-lr4": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, lr=4e-3),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
