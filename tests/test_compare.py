@@ -119,29 +119,37 @@ def _trainings(tmp_path, name, rows):
 
 
 def test_seed_spread_matches_numpy(tmp_path):
-    """B's trainings against A's: the means, the spread over trainings and the per-fold
-    range, computed again with numpy (ddof 1), for one training of B and for three."""
+    """B's trainings against A's: the means, one training's spread from the folds' spread
+    between trainings and the per-fold range, computed again with numpy (ddof 1), for one
+    training of B and for three; 11 images, so the folds (i % 2) hold 6 and 5."""
     rng = np.random.default_rng(7)
-    a_rows, b_rows = rng.uniform(0, 1, (3, 10)), rng.uniform(0, 1, (3, 10))
+    a_rows, b_rows = rng.uniform(0, 1, (3, 11)), rng.uniform(0, 1, (3, 11))
     a = _trainings(tmp_path, "a", a_rows)
     b = _trainings(tmp_path, "b", b_rows)
     am, bm = a_rows.mean(axis=1), b_rows.mean(axis=1)
+    w2 = (6 / 11) ** 2 + (5 / 11) ** 2
+
+    def one_training_std(rows):
+        per_fold = [rows[:, f::2].mean(axis=1).var(ddof=1) for f in (0, 1)]
+        return np.sqrt(np.mean(per_fold) * w2)
+
     for nb in (1, 3):
         rows = {c.rule: c for c in seed_spread(a, b[:nb])}
         assert set(rows) == {"default", "otsu"}
         c = rows["default"]
-        assert c.n == 10 and c.a_means == pytest.approx(tuple(am))
-        assert c.mean_a == pytest.approx(am.mean()) and c.a_std == pytest.approx(am.std(ddof=1))
-        assert c.mean_b == pytest.approx(bm[:nb].mean())
+        assert c.n == 11 and c.a_means == pytest.approx(tuple(am))
+        assert c.mean_a == pytest.approx(am.mean()) and c.mean_b == pytest.approx(bm[:nb].mean())
+        assert c.a_std == pytest.approx(one_training_std(a_rows))
         if nb == 1:
-            se = am.std(ddof=1) * np.sqrt(1 / 3 + 1)
+            assert math.isnan(c.b_std)
+            se = one_training_std(a_rows) * np.sqrt(1 / 3 + 1)
         else:
-            se = np.sqrt(am.var(ddof=1) / 3 + bm.var(ddof=1) / 3)
+            assert c.b_std == pytest.approx(one_training_std(b_rows))
+            se = np.sqrt(one_training_std(a_rows) ** 2 / 3 + one_training_std(b_rows) ** 2 / 3)
         assert c.se == pytest.approx(se) and c.z == pytest.approx(c.diff / se)
         for f in (0, 1):
             fa, fb = a_rows[:, f::2].mean(axis=1), b_rows[:nb, f::2].mean(axis=1)
-            lo, hi, x = c.per_fold[f]
-            assert (lo, hi, x) == pytest.approx(
+            assert c.per_fold[f] == pytest.approx(
                 (fa.min() - fa.mean(), fa.max() - fa.mean(), fb.mean() - fa.mean())
             )
         assert c.within == (am.min() <= c.mean_b <= am.max())
@@ -178,6 +186,8 @@ def test_seed_spread_errors_and_cli(tmp_path, capsys):
     argv = ["compare", str(a[0]), str(b[0]), "--seeds", str(a[1]), "--b-seeds", str(b[1])]
     assert main(argv) == 0
     out = capsys.readouterr().out
-    # A: 0.30, 0.40 (std 0.0707); B: 0.50, 0.50 (std 0): se = 0.0707 / sqrt(2) = 0.05
-    assert "| default | 2 | 0.3000, 0.4000 | 0.3500 | 0.0707 | 0.5000, 0.5000 | 0.5000 |" in out
+    # one image a fold; A's fold means differ by 0.1 between trainings (variance 0.005),
+    # so one training's std is sqrt(0.005 * (0.25 + 0.25)) = 0.05; B's folds: 0.4, 0.5 and
+    # 0.6, 0.5 (variance 0.005 and 0.005): 0.05 too; se = sqrt(0.05**2 / 2 * 2) = 0.05
+    assert "| default | 2 | 0.3000, 0.4000 | 0.3500 | 0.0500 | 0.5000, 0.5000 | 0.5000 |" in out
     assert "+0.1500 | 0.0500 | +3.0 | no |" in out

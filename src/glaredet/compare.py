@@ -134,13 +134,19 @@ class SeedSpread:
     over the ``n`` images that every one of them scored.
 
     ``a_means`` and ``b_means`` are each training's mean per-image metric, ``mean_a`` and
-    ``mean_b`` their means, ``a_std`` the standard deviation (ddof 1) of A's: how far one
-    training of the baseline recipe lands from another. ``diff`` is ``mean_b - mean_a``
-    and ``se`` its standard error over trainings: ``sqrt(a_std**2 / k + b_std**2 / m)``
-    for m >= 2 trainings of B (each recipe its own spread), and ``a_std * sqrt(1/k + 1)``
-    for one (B taken to spread as A does). ``z`` is ``diff / se`` (``inf`` or ``nan``
-    when every training agrees exactly). ``per_fold`` maps each fold to ``(lowest A,
-    highest A, mean of B)``, each minus A's mean on that fold."""
+    ``mean_b`` their means. ``a_std`` is how far one training's mean lands from another's,
+    estimated from the folds: each fold is trained on its own, so a training's mean over
+    the images is a weighted sum of independent fold means, and its variance is
+    ``sum_f (n_f / n)**2 * s**2``, where ``s**2`` is the variance (ddof 1) of A's
+    fold means between trainings pooled over the folds (``(k - 1) * folds`` degrees of
+    freedom, far more than the ``k - 1`` of the trainings' means alone, which with three
+    seeds can agree or differ by luck). ``b_std`` is the same for B (``nan`` for one
+    training). ``diff`` is ``mean_b - mean_a`` and ``se`` its standard error over
+    trainings: ``sqrt(a_std**2 / k + b_std**2 / m)`` for m >= 2 trainings of B, and
+    ``a_std * sqrt(1/k + 1)`` for one (B taken to spread as A does). ``z`` is
+    ``diff / se`` (``inf`` or ``nan`` when every training agrees exactly). ``per_fold``
+    maps each fold to ``(lowest A, highest A, mean of B)``, each minus A's mean on that
+    fold."""
 
     rule: str
     metric: str
@@ -150,6 +156,7 @@ class SeedSpread:
     mean_a: float
     mean_b: float
     a_std: float
+    b_std: float
     diff: float
     se: float
     z: float
@@ -162,6 +169,8 @@ class SeedSpread:
 
 
 Result = str | os.PathLike[str]
+# below this, a spread or a difference of means is float rounding, not a difference
+_EXACT = 1e-12
 
 
 def seed_spread(a: list[Result], b: list[Result], metric: str = "f1") -> list[SeedSpread]:
@@ -199,9 +208,17 @@ def seed_spread(a: list[Result], b: list[Result], metric: str = "f1") -> list[Se
     return out
 
 
-def _std(xs: list[float]) -> float:
-    m = sum(xs) / len(xs)
-    return math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1))
+def _training_std(fold_means: dict[int, list[float]], sizes: dict[int, int]) -> float:
+    """Standard deviation of one training's mean over the images, from its folds.
+
+    ``fold_means``: each fold's mean under each of >= 2 trainings; ``sizes``: each fold's
+    number of images. The between-training variance is pooled over the folds."""
+    var = []
+    for v in fold_means.values():
+        m = sum(v) / len(v)
+        var.append(sum((x - m) ** 2 for x in v) / (len(v) - 1))
+    n = sum(sizes.values())
+    return math.sqrt(sum(var) / len(var) * sum((k / n) ** 2 for k in sizes.values()))
 
 
 def _spread(
@@ -212,22 +229,29 @@ def _spread(
     vb = [[float(r[metric]) for r in t] for t in b]
     am, bm = [sum(v) / n for v in va], [sum(v) / n for v in vb]
     mean_a, mean_b = sum(am) / len(am), sum(bm) / len(bm)
-    a_std = _std(am)
-    if len(bm) >= 2:
-        se = math.sqrt(a_std**2 / len(am) + _std(bm) ** 2 / len(bm))
-    else:
-        se = a_std * math.sqrt(1 / len(am) + 1)
-    diff = mean_b - mean_a
-    z = diff / se if se > 0 else (math.nan if diff == 0 else math.copysign(math.inf, diff))
     folds: dict[int, list[int]] = {}
     for j, r in enumerate(a[0]):
         folds.setdefault(int(r["fold"]), []).append(j)
+    sizes = {f: len(idx) for f, idx in folds.items()}
+    fa = {f: [sum(v[j] for j in idx) / len(idx) for v in va] for f, idx in folds.items()}
+    fb = {f: [sum(v[j] for j in idx) / len(idx) for v in vb] for f, idx in folds.items()}
+    a_std = _training_std(fa, sizes)
+    b_std = _training_std(fb, sizes) if len(bm) >= 2 else math.nan
+    if len(bm) >= 2:
+        se = math.sqrt(a_std**2 / len(am) + b_std**2 / len(bm))
+    else:
+        se = a_std * math.sqrt(1 / len(am) + 1)
+    diff = mean_b - mean_a
+    # every training agreeing exactly leaves float rounding (1e-17) in se and diff
+    if se > _EXACT:
+        z = diff / se
+    else:
+        se = 0.0
+        z = math.nan if abs(diff) <= _EXACT else math.copysign(math.inf, diff)
     per_fold = {}
-    for f, idx in sorted(folds.items()):
-        fa = [sum(v[j] for j in idx) / len(idx) for v in va]
-        fb = [sum(v[j] for j in idx) / len(idx) for v in vb]
-        c = sum(fa) / len(fa)
-        per_fold[f] = (min(fa) - c, max(fa) - c, sum(fb) / len(fb) - c)
+    for f in sorted(folds):
+        c = sum(fa[f]) / len(fa[f])
+        per_fold[f] = (min(fa[f]) - c, max(fa[f]) - c, sum(fb[f]) / len(fb[f]) - c)
     return SeedSpread(
         rule=rule,
         metric=metric,
@@ -237,6 +261,7 @@ def _spread(
         mean_a=mean_a,
         mean_b=mean_b,
         a_std=a_std,
+        b_std=b_std,
         diff=diff,
         se=se,
         z=z,
@@ -251,8 +276,9 @@ def seed_markdown(rows: list[SeedSpread], a: list[str], b: list[str]) -> str:
         f"A's trainings: {', '.join(f'`{x}`' for x in a)}; B's: "
         f"{', '.join(f'`{x}`' for x in b)}; per-image {metric}, B - A over trainings",
         "",
-        "| rule | images | A (each) | A | A's std | B (each) | B | B - A | std. error "
-        "(trainings) | z | B within A's range | per fold: lowest A .. highest A, B |",
+        "| rule | images | A (each) | A | one training's std | B (each) | B | B - A | "
+        "std. error (trainings) | z | B within A's range | per fold: lowest A .. highest A, "
+        "B |",
         "|---|---:|---|---:|---:|---|---:|---:|---:|---:|---|---|",
     ]
     for c in rows:

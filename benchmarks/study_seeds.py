@@ -1,0 +1,136 @@
+"""How far apart do two trainings of one recipe land, and which probe cleared that?
+
+Every probe of the default-r256 family changes one field of ``default-r256`` (seed 1) and
+is compared with it image by image (``glaredet compare``), whose standard error counts
+the images' noise, not the training's. ``default-r256`` was also trained with seeds 2 and
+3 (``default-r256-s2``, ``-s3``: the same recipe otherwise), on all eight folds. This
+study sets each probe against the three trainings (:func:`glaredet.compare.seed_spread`):
+the probe's mean minus theirs, with a standard error from how far one training lands from
+another, estimated from the folds (each fold is trained on its own). A probe with three
+seeds of its own (``default-r256-thin``, ``-thin-s2``, ``-thin-s3``) counts as one recipe.
+
+Scored under each fold's own floor (rule ``fold``, the fold records under ``parts/``; the
+only rule a probe of a few folds has) and, for the full cross-validations, under the
+headline Otsu + out-of-fold floor (``cv_floor``). Needs only the committed results (no
+dataset, no models; a second). Run: ``python benchmarks/study_seeds.py``. Writes
+``results/study_seeds.json`` and prints a Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+
+from glaredet.compare import SeedSpread, seed_spread  # noqa: E402
+from glaredet.io import write_json  # noqa: E402
+
+COMBO = "rgb+photometric"
+BASE = "cv_default_r256"
+# the baseline's trainings: default-r256 with seeds 1, 2 and 3
+SEEDS = (BASE, f"{BASE}_s2", f"{BASE}_s3")
+# a probe's other trainings, counted with it as one recipe
+PROBE_SEEDS = {"thin": ("thin_s2", "thin_s3")}
+RULES = ("fold", "cv_floor")
+
+
+def probes(results: Path) -> list[str]:
+    """The probes of the family stored under ``results``: ``cv_default_r256_<x>`` folders
+    with at least one fold record, less the baseline's seeds and the probes' other seeds."""
+    others = {s for v in PROBE_SEEDS.values() for s in v} | {"s2", "s3"}
+    out = []
+    for d in sorted(results.glob(f"{BASE}_*")):
+        name = d.name[len(BASE) + 1 :]
+        if name not in others and any((d / "parts" / COMBO).glob("fold_*.json")):
+            out.append(name)
+    return out
+
+
+def _row(c: SeedSpread) -> dict[str, Any]:
+    return {
+        "images": c.n,
+        "folds": sorted(c.per_fold),
+        "baseline_each": [round(x, 4) for x in c.a_means],
+        "baseline": round(c.mean_a, 4),
+        "one_training_std": round(c.a_std, 4),
+        "probe_each": [round(x, 4) for x in c.b_means],
+        "probe": round(c.mean_b, 4),
+        "difference": round(c.diff, 4),
+        "std_error": round(c.se, 4),
+        # None where every training agrees exactly (no spread to measure against)
+        "z": round(c.z, 2) if math.isfinite(c.z) else None,
+    }
+
+
+def spread(results: Path, name: str, rule: str) -> dict[str, Any] | None:
+    """One probe against the baseline's three trainings under ``rule``, or None when the
+    probe's results do not hold that rule (a probe of a few folds has no ``cv_floor``)."""
+    names = (name, *PROBE_SEEDS.get(name, ()))
+
+    def where(d: str) -> Path:
+        return results / d / ("parts/" + COMBO if rule == "fold" else COMBO + ".json")
+
+    a, b = [where(d) for d in SEEDS], [where(f"{BASE}_{x}") for x in names]
+    if not all(p.exists() for p in a + b):
+        return None
+    rows = [c for c in seed_spread(list(a), list(b)) if c.rule == rule]
+    return _row(rows[0]) if rows else None
+
+
+def markdown(res: dict[str, Any]) -> str:
+    lines = [
+        "| probe | rule | folds (images) | probe's F1 | the 3 seeds' F1 | minus the seeds | "
+        "std. error (trainings) | z |",
+        "|---|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for name, by_rule in res["probes"].items():
+        for rule, r in by_rule.items():
+            seeds = f" ({len(r['probe_each'])} seeds)" if len(r["probe_each"]) > 1 else ""
+            f = r["folds"]
+            if len(f) == 1:
+                folds = str(f[0])
+            elif f == list(range(f[0], f[-1] + 1)):
+                folds = f"{f[0]}-{f[-1]}"
+            else:
+                folds = ",".join(map(str, f))
+            lines.append(
+                f"| `default-r256-{name.replace('_', '-')}`{seeds} | {rule} | "
+                f"{folds} ({r['images']}) | "
+                f"{r['probe']:.4f} | {r['baseline']:.4f} | {r['difference']:+.4f} | "
+                f"{r['std_error']:.4f} | {'—' if r['z'] is None else format(r['z'], '+.1f')} |"
+            )
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--results", default=str(ROOT / "results"), help="the CV results")
+    ap.add_argument("--out", default=str(ROOT / "results" / "study_seeds.json"))
+    args = ap.parse_args(argv)
+    results = Path(args.results)
+
+    out: dict[str, dict[str, Any]] = {}
+    for name in probes(results):
+        by_rule = {r: x for r in RULES if (x := spread(results, name, r)) is not None}
+        if by_rule:
+            out[name] = by_rule
+    res = {
+        "combo": COMBO,
+        "baseline": [d.replace("cv_", "").replace("_", "-") for d in SEEDS],
+        "probe_seeds": {k: list(v) for k, v in PROBE_SEEDS.items()},
+        "probes": out,
+    }
+    write_json(Path(args.out), res)
+    print(json.dumps({k: v for k, v in res.items() if k != "probes"}, indent=1))
+    print(markdown(res))
+    print(f"wrote {args.out}")
+    return res
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,50 @@
+"""benchmarks/study_seeds.py on a hand-made results folder: which probes it finds, and its
+numbers against glaredet.compare.seed_spread's by hand."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+import study_seeds as ss
+
+
+def _parts(results: Path, name: str, by_fold: dict[int, list[float]]) -> None:
+    """Fold records of ``cv_default_r256<name>`` with these per-image F1s."""
+    d = results / f"cv_default_r256{name}" / "parts" / ss.COMBO
+    d.mkdir(parents=True)
+    for k, f1s in by_fold.items():
+        images = [{"id": f"try_{10 * k + i:03d}", "f1": x} for i, x in enumerate(f1s)]
+        (d / f"fold_{k}.json").write_text(json.dumps({"fold": k, "images": images}))
+
+
+def test_probes_and_their_spread(tmp_path, capsys):
+    # the baseline's three seeds on two folds of two images: fold means 0.4/0.5/0.6 and
+    # 0.2/0.2/0.2, so the pooled between-seed variance is (0.01 + 0) / 2 = 0.005 and one
+    # training's std sqrt(0.005 * (0.5**2 + 0.5**2)) = 0.05
+    _parts(tmp_path, "", {0: [0.4, 0.4], 1: [0.2, 0.2]})
+    _parts(tmp_path, "_s2", {0: [0.5, 0.5], 1: [0.2, 0.2]})
+    _parts(tmp_path, "_s3", {0: [0.6, 0.6], 1: [0.2, 0.2]})
+    _parts(tmp_path, "_x", {0: [0.7, 0.7], 1: [0.3, 0.3]})  # a probe, one training
+    _parts(tmp_path, "_y", {1: [0.2, 0.2]})  # a probe of fold 1 only
+    (tmp_path / "cv_default_r256_z" / "parts" / ss.COMBO).mkdir(parents=True)  # none yet
+    out = tmp_path / "study.json"
+    res = ss.main(["--results", str(tmp_path), "--out", str(out)])
+    assert ss.probes(tmp_path) == ["x", "y"]
+    assert json.loads(out.read_text()) == res
+    x = res["probes"]["x"]
+    assert set(x) == {"fold"}  # no CV files: no cv_floor
+    r = x["fold"]
+    assert r["baseline_each"] == [0.3, 0.35, 0.4] and r["probe"] == 0.5
+    assert r["one_training_std"] == pytest.approx(0.05)
+    assert r["difference"] == pytest.approx(0.15)
+    assert r["std_error"] == pytest.approx(round(0.05 * (1 / 3 + 1) ** 0.5, 4))
+    y = res["probes"]["y"]["fold"]  # on fold 1 the seeds agree exactly, as does y
+    assert y["folds"] == [1] and y["difference"] == 0.0 and y["std_error"] == 0.0
+    assert y["z"] is None
+    table = capsys.readouterr().out
+    assert "| `default-r256-x` | fold | 0-1 (4) | 0.5000 | 0.3500 | +0.1500 |" in table
