@@ -48,3 +48,11 @@ def test_probes_and_their_spread(tmp_path, capsys):
     assert y["z"] is None
     table = capsys.readouterr().out
     assert "| `default-r256-x` | fold | 0-1 (4) | 0.5000 | 0.3500 | +0.1500 |" in table
+
+
+def test_committed_study_is_the_committed_results(tmp_path):
+    """results/study_seeds.json is what the script makes of the committed CV results (rerun
+    `python benchmarks/study_seeds.py` after adding a probe's records)."""
+    out = tmp_path / "study.json"
+    res = ss.main(["--out", str(out)])
+    assert json.loads((ss.ROOT / "results" / "study_seeds.json").read_text()) == res
