@@ -111,6 +111,7 @@ def test_cli_prints_the_table(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "| default | 2 | 0.3000 | 0.4500 | +0.1500 |" in out
     assert "2 / 0 / 0" in out and "0:+0.100 1:+0.200" in out
+    assert "Give --seeds" in out  # one training of A: the hint on training noise
 
 
 def _trainings(tmp_path, name, rows):
@@ -182,7 +183,8 @@ def test_seed_spread_errors_and_cli(tmp_path, capsys):
     with pytest.raises(GlareDetError, match="unknown metric"):
         seed_spread(a, b, metric="dice")
     assert main(["compare", str(a[0]), str(b[0]), "--b-seeds", str(b[1])]) == 1
-    assert "--b-seeds needs --seeds" in capsys.readouterr().err
+    cap = capsys.readouterr()
+    assert "--b-seeds needs --seeds" in cap.err and cap.out == ""  # nothing printed first
     argv = ["compare", str(a[0]), str(b[0]), "--seeds", str(a[1]), "--b-seeds", str(b[1])]
     assert main(argv) == 0
     out = capsys.readouterr().out

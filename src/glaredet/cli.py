@@ -392,13 +392,19 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
 def _cmd_compare(args: argparse.Namespace) -> int:
     from glaredet.compare import compare, markdown, seed_markdown, seed_spread
 
-    print(markdown(compare(args.a, args.b, args.metric), args.a, args.b))
+    if args.b_seeds and not args.seeds:
+        raise GlareDetError("--b-seeds needs --seeds: the spread is measured on A's trainings")
+    paired = markdown(compare(args.a, args.b, args.metric), args.a, args.b)
     if args.seeds:
         a, b = [args.a, *args.seeds], [args.b, *(args.b_seeds or [])]
-        print()
-        print(seed_markdown(seed_spread(a, b, args.metric), a, b))
-    elif args.b_seeds:
-        raise GlareDetError("--b-seeds needs --seeds: the spread is measured on A's trainings")
+        print(paired + "\n\n" + seed_markdown(seed_spread(a, b, args.metric), a, b))
+    else:
+        print(paired)
+        print(
+            "\n(The standard error counts the images' noise, not the training's: another seed "
+            "of A's recipe can land as far off on a few folds. Give --seeds A2 [A3 ...], other "
+            "trainings of A's recipe, to set B against their spread.)"
+        )
     return 0
 
 
