@@ -451,7 +451,9 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_R256_TRAIN, lr=1e-3),
     ),
     # default-r256 (seed 1) at twice the learning rate (4e-3): half the rate lost
-    # (default-r256-lr1), so does a higher one gain? (results/cv_default_r256_lr4/parts)
+    # (default-r256-lr1), so does a higher one gain? No: all 8 folds, out-of-fold floor,
+    # 0.5388 against the three seeds' 0.5431 (-0.004, 0.5 standard errors over trainings;
+    # results/cv_default_r256_lr4, benchmarks/study_seeds.py, docs/EXPERIMENTS.md)
     "default-r256-lr4": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, lr=4e-3),
