@@ -140,7 +140,9 @@ class SeedSpread:
     ``sum_f (n_f / n)**2 * s**2``, where ``s**2`` is the variance (ddof 1) of A's
     fold means between trainings pooled over the folds (``(k - 1) * folds`` degrees of
     freedom, far more than the ``k - 1`` of the trainings' means alone, which with three
-    seeds can agree or differ by luck). ``b_std`` is the same for B (``nan`` for one
+    seeds can agree or differ by luck; a rule chosen across the folds, such as the
+    out-of-fold floor, couples them a little, and the estimate is then close rather than
+    exact). ``b_std`` is the same for B (``nan`` for one
     training). ``diff`` is ``mean_b - mean_a`` and ``se`` its standard error over
     trainings: ``sqrt(a_std**2 / k + b_std**2 / m)`` for m >= 2 trainings of B, and
     ``a_std * sqrt(1/k + 1)`` for one (B taken to spread as A does). ``z`` is
