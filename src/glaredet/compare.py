@@ -238,10 +238,11 @@ def _spread(
     fa = {f: [sum(v[j] for j in idx) / len(idx) for v in va] for f, idx in folds.items()}
     fb = {f: [sum(v[j] for j in idx) / len(idx) for v in vb] for f, idx in folds.items()}
     a_std = _training_std(fa, sizes)
-    b_std = _training_std(fb, sizes) if len(bm) >= 2 else math.nan
     if len(bm) >= 2:
+        b_std = _training_std(fb, sizes)
         se = math.sqrt(a_std**2 / len(am) + b_std**2 / len(bm))
-    else:
+    else:  # one training of B: taken to spread as A's do
+        b_std = math.nan
         se = a_std * math.sqrt(1 / len(am) + 1)
     diff = mean_b - mean_a
     # every training agreeing exactly leaves float rounding (1e-17) in se and diff
