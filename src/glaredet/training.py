@@ -458,6 +458,14 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, lr=4e-3),
     ),
+    # default-r256 (seed 1) with a fifth pooling (depth 5, the bottleneck at 8x8 of the
+    # 256-px input): out of fold, large glare is drawn too small (recall 0.39-0.57 above 10%
+    # of the frame) and a light's bloom spans more than depth 4's view, so does a wider
+    # view draw it whole? All 8 folds (results/cv_default_r256_d5)
+    "default-r256-d5": (
+        replace(_SEPARABLE_16_256, depth=5),
+        _R256_TRAIN,
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
