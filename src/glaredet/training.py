@@ -461,9 +461,19 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # default-r256 (seed 1) with a fifth pooling (depth 5, the bottleneck at 8x8 of the
     # 256-px input): out of fold, large glare is drawn too small (recall 0.39-0.57 above 10%
     # of the frame) and a light's bloom spans more than depth 4's view, so does a wider
-    # view draw it whole? All 8 folds (results/cv_default_r256_d5)
+    # view draw it whole? No: on folds 0-1, each fold's own floor, -0.050 against the three
+    # seeds of default-r256 (z -3.0), below every seed on both; stopped there
+    # (results/cv_default_r256_d5/parts; docs/EXPERIMENTS.md)
     "default-r256-d5": (
         replace(_SEPARABLE_16_256, depth=5),
+        _R256_TRAIN,
+    ),
+    # and the other way, three poolings (the bottleneck at 32x32, a quarter of the
+    # parameters): the wider view lost, and most, so does a narrower one, each pixel judged
+    # from its surround rather than the frame, gain? All 8 folds
+    # (results/cv_default_r256_d3)
+    "default-r256-d3": (
+        replace(_SEPARABLE_16_256, depth=3),
         _R256_TRAIN,
     ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
