@@ -469,8 +469,9 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _R256_TRAIN,
     ),
     # and the other way, three poolings (the bottleneck at 32x32, a quarter of the
-    # parameters): the wider view lost, and most, so does a narrower one, each pixel judged
-    # from its surround rather than the frame, gain? All 8 folds
+    # parameters): the wider view spread the maps (precision -0.115, recall +0.056), so
+    # does a narrower one, each pixel judged from its surround rather than the frame, draw
+    # tighter regions? All 8 folds
     # (results/cv_default_r256_d3)
     "default-r256-d3": (
         replace(_SEPARABLE_16_256, depth=3),
