@@ -471,10 +471,9 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # and the other way, three poolings (the bottleneck at 32x32, a quarter of the
     # parameters): the wider view spread the maps (precision -0.115, recall +0.056), so
     # does a narrower one, each pixel judged from its surround rather than the frame, draw
-    # tighter regions? On folds 0-6, each fold's own floor, -0.018 against the three seeds
-    # (z -1.9), precision -0.054; on folds 0-3 at every fixed floor at or above
-    # default-r256-lr4 (+0.011 at 0.6, benchmarks/study_partial.py); fold 7 to run
-    # (results/cv_default_r256_d3; docs/EXPERIMENTS.md)
+    # tighter regions? Over the 8 folds at the out-of-fold floor 0.5419 against the three
+    # seeds' 0.5431 (-0.001, z -0.1): level, with a quarter of the parameters; each fold's
+    # own floor -0.012 (z -1.4) (results/cv_default_r256_d3; docs/EXPERIMENTS.md)
     "default-r256-d3": (
         replace(_SEPARABLE_16_256, depth=3),
         _R256_TRAIN,
