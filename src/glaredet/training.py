@@ -478,6 +478,15 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_SEPARABLE_16_256, depth=3),
         _R256_TRAIN,
     ),
+    # default-r256 with 4 crops a step instead of 8: the same crops per epoch in twice the
+    # steps, each noisier (and batch-norm statistics from fewer crops). 80 epochs (twice
+    # the steps at 8) gained nothing, so this asks whether the noise of the smaller batch,
+    # not the number of steps, helps 174 training images (results/cv_default_r256_b4;
+    # docs/EXPERIMENTS.md)
+    "default-r256-b4": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, batch_size=4),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
