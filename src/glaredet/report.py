@@ -70,6 +70,7 @@ REPORTED_RESULTS = (
     "results/cv_default_r256_paste",
     "results/cv_default_r256_lr4",
     "results/cv_default_r256_d3",
+    "results/cv_default_r256_pw1",
     "results/cv_fast_rerun",
     "results/cv_ablation",
     "results/cv_ensemble",

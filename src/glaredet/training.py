@@ -406,9 +406,10 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # cross-entropy (pos_weight 1 instead of 3): out of fold the maps spread their
     # probability wider than the glare (small glare drawn about 6x too large, recall above
     # precision under Otsu + floor), and the 3x weight pushes a light's ambiguous halo
-    # towards glare. Does an unweighted loss draw tighter regions? No: on folds 0-3, each
-    # fold's own floor, -0.029 (se 0.012), lower on all four; precision +0.031, recall
-    # -0.075; stopped there (results/cv_default_r256_pw1/parts; docs/EXPERIMENTS.md)
+    # towards glare. Does an unweighted loss draw tighter regions? Under plain Otsu, yes
+    # (precision +0.086, recall -0.096 against the three seeds; F1 +0.006), but over the 8
+    # folds at the out-of-fold floor 0.5315 against the seeds' 0.5431 (-0.012, z -1.3):
+    # the floor did that job already (results/cv_default_r256_pw1; docs/EXPERIMENTS.md)
     "default-r256-pw1": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, pos_weight=1.0),
