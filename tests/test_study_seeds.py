@@ -55,4 +55,8 @@ def test_committed_study_is_the_committed_results(tmp_path):
     `python benchmarks/study_seeds.py` after adding a probe's records)."""
     out = tmp_path / "study.json"
     res = ss.main(["--out", str(out)])
-    assert json.loads((ss.ROOT / "results" / "study_seeds.json").read_text()) == res
+    committed = json.loads((ss.ROOT / "results" / "study_seeds.json").read_text())
+    assert committed == res, (
+        "results/study_seeds.json is stale: rerun `python benchmarks/study_seeds.py` "
+        f"(probes committed: {sorted(committed['probes'])}, found: {sorted(res['probes'])})"
+    )
