@@ -482,8 +482,9 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # default-r256 with 4 crops a step instead of 8: the same crops per epoch in twice the
     # steps, each noisier (and batch-norm statistics from fewer crops). 80 epochs (twice
     # the steps at 8) gained nothing, so this asks whether the noise of the smaller batch,
-    # not the number of steps, helps 174 training images (results/cv_default_r256_b4;
-    # docs/EXPERIMENTS.md)
+    # not the number of steps, helps 174 training images. No: over the 8 folds at the
+    # out-of-fold floor 0.5448 against the three seeds' 0.5431 (+0.002, z +0.2)
+    # (results/cv_default_r256_b4; docs/EXPERIMENTS.md)
     "default-r256-b4": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, batch_size=4),
