@@ -489,6 +489,20 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, batch_size=4),
     ),
+    # default-r256 with AdamW's weight decay at 1e-2 (its usual value) instead of 1e-4:
+    # 0.68 M parameters learn from 174 images, so does a stronger pull towards small weights
+    # give smoother maps whose Otsu cut sits nearer each image's best?
+    "default-r256-wd": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, weight_decay=1e-2),
+    ),
+    # default-r256 with half the crops glare-free (negative_crops 0.5 instead of 0.3): more
+    # bright scenes that are not glare, fewer glare crops; does it tighten the maps
+    # (precision) without losing the regions (recall)?
+    "default-r256-neg5": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, negative_crops=0.5),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
