@@ -17,7 +17,9 @@ with Otsu + floor's minimum area. Otsu + floor (column ``plain``) as the CV file
 it. For every fold the (floor, column) with the best mean per-image F1 on the other folds'
 images is chosen (nested, as ``cv_floor``) among the plain floors and one rule's (or all
 rules': ``any_ef1_rule``), and paired against the plain floor chosen the same way, on
-the images at the masks' native resolution.
+the images at the masks' native resolution. One rule needs no choice at all: ``c`` the
+members' training ``pos_weight`` (the weight that inflated the odds) at the lowest floor
+(``at_the_training_pos_weight_no_floor``), paired likewise.
 
 Needs the fold models that ``glaredet cv --work DIR`` leaves under
 ``DIR/<recipe>/<combo>/fold_<k>`` (not committed); several ``--members`` are averaged as
@@ -40,7 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 from glaredet import selection  # noqa: E402
 from glaredet.decision import upsample  # noqa: E402
 from glaredet.metrics import counts, scores  # noqa: E402
-from glaredet.training import P_MIN_GRID  # noqa: E402
+from glaredet.training import P_MIN_GRID, recipe  # noqa: E402
 from study_area import cut_mask  # noqa: E402  (benchmarks/ is on the path when run)
 from study_decision import paired  # noqa: E402
 from study_floor import (  # noqa: E402
@@ -128,10 +130,18 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     )
     # the rules at the grid's lowest floor, and the best of these cuts per image (a bound)
     lowest = int(np.argmin(P_MIN_GRID))
+    # the one rule with nothing chosen on the folds: the odds divided by the members'
+    # training pos_weight (the weight that inflated them), at the lowest floor
+    weights = {recipe(m, args.representations.split(","))[1].pos_weight for m in args.members}
+    fixed: dict[str, Any] = {}
+    if len(weights) == 1 and (w := weights.pop()) in ODDS_SCALES:
+        col = COLUMNS.index(f"ef1_c{w:g}")
+        fixed = {"c": w, **paired(t[:, lowest, col], plain, "minus_plain_floor")}
     res = {
         **study_header(args, items),
         "plain_floor_out_of_fold": round(float(plain.mean()), 4),
         "nested": rules,
+        "at_the_training_pos_weight_no_floor": fixed,
         "best_of_these_cuts_per_image_bound": round(float(t.max(axis=(1, 2)).mean()), 4),
         f"at_floor_{P_MIN_GRID[lowest]:g}": {
             n: round(float(t[:, lowest, b].mean()), 4) for b, n in enumerate(COLUMNS)
@@ -147,6 +157,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             f"higher {r['higher']}, lower {r['lower']})"
         )
     print(f"  at the lowest floor: {res[f'at_floor_{P_MIN_GRID[lowest]:g}']}")
+    print(f"  odds divided by the training pos_weight, no floor: {fixed}")
     print(f"wrote {out}")
     return res
 
