@@ -19,7 +19,9 @@ images is chosen (nested, as ``cv_floor``) among the plain floors and one rule's
 rules': ``any_ef1_rule``), and paired against the plain floor chosen the same way, on
 the images at the masks' native resolution. One rule needs no choice at all: ``c`` the
 members' training ``pos_weight`` (the weight that inflated the odds) at the lowest floor
-(``at_the_training_pos_weight_no_floor``), paired likewise.
+(``at_the_training_pos_weight_no_floor``), paired likewise, with the share of the
+glare-free crops cut from the images (as the CV files count false alarms) that it and
+Otsu + floor flag at each floor, neither with the shipped rule's checks.
 
 Needs the fold models that ``glaredet cv --work DIR`` leaves under
 ``DIR/<recipe>/<combo>/fold_<k>`` (not committed); several ``--members`` are averaged as
@@ -112,6 +114,21 @@ def image_table(it: selection.OutOfFold) -> np.ndarray:
     return table
 
 
+def crop_alarms(it: selection.OutOfFold, c: float) -> np.ndarray:
+    """How many of the image's glare-free crops are flagged (any pixel kept, at or above the
+    minimum area), at each floor (rows, ``P_MIN_GRID``), by Otsu + floor (column 0) and by
+    the plug-in cut with the odds divided by ``c`` (column 1). ``-> (floors, 2) int``."""
+    out = np.zeros((len(P_MIN_GRID), 2), int)
+    for p, _, size in it.crops:
+        up = upsample(p, size)
+        t = ef1_threshold(p, c)
+        for a, q in enumerate(P_MIN_GRID):
+            d = selection.with_gate(replace(it.base, p_min=q), selection.FLOOR_ONLY)
+            out[a, 0] += bool(floor_mask(p, up, d).any())
+            out[a, 1] += bool(cut_mask(up, max(t, q), d.min_area).any())
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     from tqdm import tqdm
 
@@ -137,6 +154,14 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     if len(weights) == 1 and (w := weights.pop()) in ODDS_SCALES:
         col = COLUMNS.index(f"ef1_c{w:g}")
         fixed = {"c": w, **paired(t[:, lowest, col], plain, "minus_plain_floor")}
+        n_crops = sum(len(it.crops) for it in items)
+        alarms = sum(crop_alarms(it, w) for it in tqdm(items, desc="glare-free crops"))
+        fixed["glare_free_crops"] = n_crops
+        fixed["false_alarm_rate_by_floor"] = {
+            f"{name} floor={q:g}": round(float(alarms[a, b]) / max(n_crops, 1), 4)
+            for b, name in enumerate(["plain", COLUMNS[col]])
+            for a, q in enumerate(P_MIN_GRID)
+        }
     res = {
         **study_header(args, items),
         "plain_floor_out_of_fold": round(float(plain.mean()), 4),

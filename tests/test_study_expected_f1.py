@@ -78,3 +78,27 @@ def test_ef1_threshold_is_on_the_raw_map():
     for t in cuts:
         assert np.isclose(prob, t, rtol=0, atol=1e-9).any()
     assert cuts[0] <= cuts[1] <= cuts[2]
+
+
+def test_crop_alarms_count_the_crops_each_rule_flags():
+    """A crop whose map stays under every floor is flagged by neither rule; a crop with a
+    bright block over the minimum area is flagged by both at every floor."""
+    from glaredet import selection
+    from glaredet.decision import DecisionConfig
+
+    quiet = np.full((32, 32), 0.05, np.float32)
+    loud = quiet.copy()
+    loud[:12, :12] = 0.95
+    small = np.zeros((32, 32, 3), np.uint8)
+    it = selection.OutOfFold(
+        id="x",
+        fold=0,
+        base=DecisionConfig(),
+        prob=quiet,
+        small=small,
+        truth=np.zeros((32, 32), bool),
+        crops=[(quiet, small, (64, 64)), (loud, small, (64, 64))],
+    )
+    out = se.crop_alarms(it, 3.0)
+    assert out.shape == (len(se.P_MIN_GRID), 2)
+    assert (out == 1).all()
