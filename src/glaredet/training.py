@@ -491,7 +491,10 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     ),
     # default-r256 with AdamW's weight decay at 1e-2 (its usual value) instead of 1e-4:
     # 0.68 M parameters learn from 174 images, so does a stronger pull towards small weights
-    # give smoother maps whose Otsu cut sits nearer each image's best?
+    # give smoother maps whose Otsu cut sits nearer each image's best? No: over the 8 folds
+    # at the out-of-fold floor 0.5442 against the three seeds' 0.5431 (+0.001, z +0.1), its
+    # precision higher and recall lower by as much (results/cv_default_r256_wd;
+    # docs/EXPERIMENTS.md)
     "default-r256-wd": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, weight_decay=1e-2),
