@@ -493,7 +493,7 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # 0.68 M parameters learn from 174 images, so does a stronger pull towards small weights
     # give smoother maps whose Otsu cut sits nearer each image's best? No: over the 8 folds
     # at the out-of-fold floor 0.5442 against the three seeds' 0.5431 (+0.001, z +0.1), its
-    # precision higher and recall lower by as much (results/cv_default_r256_wd;
+    # precision higher and recall lower by about as much (results/cv_default_r256_wd;
     # docs/EXPERIMENTS.md)
     "default-r256-wd": (
         _SEPARABLE_16_256,
