@@ -65,8 +65,9 @@ def test_odds_rescaling_round_trips(p, c):
     q = float(se.rescale_odds(np.array(p), c))
     assert 0.0 <= q <= 1.0
     assert abs(se.unscale_odds(q, c) - p) < 1e-9
-    if 0 < p < 1:
-        assert abs((q / (1 - q)) - (p / (1 - p)) / c) < 1e-6 * max(1.0, p / (1 - p))
+    if 1e-6 < p < 1 - 1e-6:  # away from 0 and 1, where 1 - q carries no digits
+        want = (p / (1 - p)) / c
+        assert abs(q / (1 - q) - want) < 1e-6 * want
 
 
 def test_ef1_threshold_is_on_the_raw_map():
