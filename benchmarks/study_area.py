@@ -90,14 +90,55 @@ def image_table(it: selection.OutOfFold, fitted_share: float) -> np.ndarray:
     up = upsample(it.prob, (w, h))
     mean = float(np.mean(it.prob))
     shares = [c * mean for c in SCALES] + [fitted_share, float(truth.mean())]
-    cuts = [area_cut(it.prob, s) for s in shares]
-    table = np.zeros((len(P_MIN_GRID), len(COLUMNS)))
+    return floor_and_cuts_table(it, up, [area_cut(it.prob, s) for s in shares])
+
+
+def floor_and_cuts_table(
+    it: selection.OutOfFold, up: np.ndarray, cuts: Sequence[float]
+) -> np.ndarray:
+    """F1 of the image at each floor (rows, ``P_MIN_GRID``): Otsu + floor (column 0), then
+    each threshold of ``cuts`` never below the floor, with Otsu + floor's minimum area
+    (columns 1..). ``up``: the map at the mask's size. ``-> (floors, 1 + len(cuts))``."""
+    truth = it.truth.astype(bool)
+    table = np.zeros((len(P_MIN_GRID), 1 + len(cuts)))
     for a, q in enumerate(P_MIN_GRID):
         d = selection.with_gate(replace(it.base, p_min=q), selection.FLOOR_ONLY)
         table[a, 0] = scores(counts(floor_mask(it.prob, up, d), truth))["f1"]
         for b, t in enumerate(cuts, start=1):
             table[a, b] = scores(counts(cut_mask(up, max(t, q), d.min_area), truth))["f1"]
     return table
+
+
+def nested_rules(
+    t: np.ndarray,
+    folds: np.ndarray,
+    names: Sequence[str],
+    any_name: str,
+    any_columns: Sequence[int],
+) -> tuple[np.ndarray, dict[str, dict[str, float]]]:
+    """``(plain, rules)``: per image, Otsu + floor with the floor chosen on the other folds
+    (column 0 of ``t`` ``(images, floors, columns)``); and for each column ``b >= 1``
+    (named ``names[b]``) the (floor, column) chosen the same way between the plain floors
+    and that column's, paired against ``plain``; ``any_name``: the choice among
+    ``any_columns``."""
+    plain = nested_choice(t, folds, [0])
+    rules = {
+        name: paired(nested_choice(t, folds, [0, b]), plain, "minus_plain_floor")
+        for b, name in enumerate(names)
+        if b > 0
+    }
+    rules[any_name] = paired(nested_choice(t, folds, any_columns), plain, "minus_plain_floor")
+    return plain, rules
+
+
+def print_rules(name: str, plain: np.ndarray, rules: dict[str, dict[str, float]]) -> None:
+    """One line for the plain floor, one for each of :func:`nested_rules`' rules."""
+    print(f"{name}: plain floor {float(plain.mean()):.4f}")
+    for n, r in rules.items():
+        print(
+            f"  {n}: {r['f1']:.4f} {r['minus_plain_floor']:+.4f} (se {r['standard_error']:.4f}; "
+            f"higher {r['higher']}, lower {r['lower']})"
+        )
 
 
 def fitted_shares(means: np.ndarray, shares: np.ndarray, folds: np.ndarray) -> np.ndarray:
@@ -122,15 +163,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     t = np.array(
         [image_table(it, f) for it, f in tqdm(zip(items, fitted, strict=True), desc="images")]
     )
-    plain = nested_choice(t, folds, [0])
-    rules = {
-        name: paired(nested_choice(t, folds, [0, b]), plain, "minus_plain_floor")
-        for b, name in enumerate(COLUMNS)
-        if b > 0
-    }
-    rules["any_area_rule"] = paired(
-        nested_choice(t, folds, range(len(COLUMNS) - 1)), plain, "minus_plain_floor"
-    )
+    plain, rules = nested_rules(t, folds, COLUMNS, "any_area_rule", range(len(COLUMNS) - 1))
     lx, ly = np.log(np.clip(means, SHARE_MIN, 1)), np.log(np.clip(shares, SHARE_MIN, 1))
     a, b = fit_share(means, shares)
     res = {
@@ -145,13 +178,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "mean_f1_on_all_images": means_by_floor(t, COLUMNS),
     }
     out = write_study(args, "study_area", res)
-    name = "+".join(args.members)
-    print(f"{name}: plain floor {res['plain_floor_out_of_fold']:.4f}")
-    for n, r in rules.items():
-        print(
-            f"  {n}: {r['f1']:.4f} {r['minus_plain_floor']:+.4f} (se {r['standard_error']:.4f}; "
-            f"higher {r['higher']}, lower {r['lower']})"
-        )
+    print_rules("+".join(args.members), plain, rules)
     print(f"  share against the map's mean: {res['share_vs_map_mean']}")
     print(f"wrote {out}")
     return res

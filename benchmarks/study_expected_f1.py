@@ -43,9 +43,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from glaredet import selection  # noqa: E402
 from glaredet.decision import upsample  # noqa: E402
-from glaredet.metrics import counts, scores  # noqa: E402
 from glaredet.training import P_MIN_GRID, recipe  # noqa: E402
-from study_area import cut_mask  # noqa: E402  (benchmarks/ is on the path when run)
+from study_area import (  # noqa: E402  (benchmarks/ is on the path when run)
+    cut_mask,
+    floor_and_cuts_table,
+    nested_rules,
+    print_rules,
+)
 from study_decision import paired  # noqa: E402
 from study_floor import (  # noqa: E402
     ensemble_items,
@@ -55,7 +59,6 @@ from study_floor import (  # noqa: E402
     write_study,
 )
 from study_guided import floor_mask  # noqa: E402
-from study_rays import nested_choice  # noqa: E402
 
 ODDS_SCALES = (1.0, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0)
 COLUMNS = ["plain"] + [f"ef1_c{c:g}" for c in ODDS_SCALES]
@@ -101,17 +104,9 @@ def ef1_threshold(prob: np.ndarray, c: float) -> float:
 
 def image_table(it: selection.OutOfFold) -> np.ndarray:
     """F1 of the image at each floor (rows, ``P_MIN_GRID``) for each of ``COLUMNS``."""
-    truth = it.truth.astype(bool)
-    h, w = truth.shape
+    h, w = it.truth.shape
     up = upsample(it.prob, (w, h))
-    cuts = [ef1_threshold(it.prob, c) for c in ODDS_SCALES]
-    table = np.zeros((len(P_MIN_GRID), len(COLUMNS)))
-    for a, q in enumerate(P_MIN_GRID):
-        d = selection.with_gate(replace(it.base, p_min=q), selection.FLOOR_ONLY)
-        table[a, 0] = scores(counts(floor_mask(it.prob, up, d), truth))["f1"]
-        for b, t in enumerate(cuts, start=1):
-            table[a, b] = scores(counts(cut_mask(up, max(t, q), d.min_area), truth))["f1"]
-    return table
+    return floor_and_cuts_table(it, up, [ef1_threshold(it.prob, c) for c in ODDS_SCALES])
 
 
 def crop_alarms(it: selection.OutOfFold, c: float) -> np.ndarray:
@@ -136,15 +131,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     items = ensemble_items(args)
     folds = np.array([it.fold for it in items])
     t = np.array([image_table(it) for it in tqdm(items, desc="images")])
-    plain = nested_choice(t, folds, [0])
-    rules = {
-        name: paired(nested_choice(t, folds, [0, b]), plain, "minus_plain_floor")
-        for b, name in enumerate(COLUMNS)
-        if b > 0
-    }
-    rules["any_ef1_rule"] = paired(
-        nested_choice(t, folds, range(len(COLUMNS))), plain, "minus_plain_floor"
-    )
+    plain, rules = nested_rules(t, folds, COLUMNS, "any_ef1_rule", range(len(COLUMNS)))
     # the rules at the grid's lowest floor, and the best of these cuts per image (a bound)
     lowest = int(np.argmin(P_MIN_GRID))
     # the one rule with nothing chosen on the folds: the odds divided by the members'
@@ -174,13 +161,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "mean_f1_on_all_images": means_by_floor(t, COLUMNS),
     }
     out = write_study(args, "study_expected_f1", res)
-    name = "+".join(args.members)
-    print(f"{name}: plain floor {res['plain_floor_out_of_fold']:.4f}")
-    for n, r in rules.items():
-        print(
-            f"  {n}: {r['f1']:.4f} {r['minus_plain_floor']:+.4f} (se {r['standard_error']:.4f}; "
-            f"higher {r['higher']}, lower {r['lower']})"
-        )
+    print_rules("+".join(args.members), plain, rules)
     print(f"  at the lowest floor: {res[f'at_floor_{P_MIN_GRID[lowest]:g}']}")
     print(f"  odds divided by the training pos_weight, no floor: {fixed}")
     print(f"wrote {out}")
