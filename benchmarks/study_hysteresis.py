@@ -38,7 +38,7 @@ from glaredet import selection  # noqa: E402
 from glaredet.decision import threshold_for, upsample  # noqa: E402
 from glaredet.metrics import counts, scores  # noqa: E402
 from glaredet.training import P_MIN_GRID  # noqa: E402
-from study_decision import paired  # noqa: E402  (benchmarks/ is on the path when run)
+from study_area import nested_rules, print_rules  # noqa: E402  (benchmarks/ is on the path)
 from study_floor import (  # noqa: E402
     ensemble_items,
     ensemble_parser,
@@ -47,7 +47,6 @@ from study_floor import (  # noqa: E402
     write_study,
 )
 from study_guided import floor_mask  # noqa: E402
-from study_rays import nested_choice  # noqa: E402
 
 DELTAS = (0.1, 0.2, 0.3, 0.4)  # growth level = applied threshold - delta
 MIN_LEVEL = 0.05  # no growth level below this
@@ -97,17 +96,13 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     items = ensemble_items(args)
     t = np.array([image_table(it) for it in tqdm(items, desc="images")])
     folds = np.array([it.fold for it in items])
-    plain = nested_choice(t, folds, [0])
-    grown = nested_choice(t, folds, range(t.shape[2]))
-    per_growth = {
-        name: paired(nested_choice(t, folds, [0, b]), plain, "minus_plain_floor")
-        for b, name in enumerate(GROWTHS, start=1)
-    }
+    plain, rules = nested_rules(t, folds, ["plain", *GROWTHS], "hysteresis", range(t.shape[2]))
+    grown = rules.pop("hysteresis")
     res = {
         **study_header(args, items),
         "plain_floor_out_of_fold": round(float(plain.mean()), 4),
-        "hysteresis_nested": paired(grown, plain, "minus_plain_floor"),
-        "each_growth_nested": per_growth,
+        "hysteresis_nested": grown,
+        "each_growth_nested": rules,
         "mean_f1_on_all_images": means_by_floor(t, ["plain", *GROWTHS]),
     }
     out = write_study(args, "study_hysteresis", res)
@@ -119,8 +114,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         f"{g['minus_plain_floor']:+.4f} (se {g['standard_error']:.4f}; higher {g['higher']}, "
         f"lower {g['lower']}); best on all images: {best[0]} {best[1]:.4f}"
     )
-    for n, r in per_growth.items():
-        print(f"  {n}: {r['f1']:.4f} {r['minus_plain_floor']:+.4f} (se {r['standard_error']:.4f})")
+    print_rules("each growth", plain, rules)
     print(f"wrote {out}")
     return res
 
