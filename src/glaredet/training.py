@@ -506,6 +506,14 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, negative_crops=0.5),
     ),
+    # default-r256 with crops as large as the input (256 px instead of 208): each crop holds
+    # the whole frame (its short side reflected to 256), so the network sees every light
+    # with all of its surround, as at inference; does the cut of each map land nearer the
+    # mask? About 1.5x the time a step.
+    "default-r256-c256": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, crop=256),
+    ),
     # and on a 320-pixel input (crops 256 px): does the trend go on? Folds 0-1 only
     # (results/cv_default_r320/parts): no, below default-r256 and default-s1 (README)
     "default-r320": (
