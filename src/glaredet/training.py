@@ -501,7 +501,10 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     ),
     # default-r256 with half the crops glare-free (negative_crops 0.5 instead of 0.3): more
     # bright scenes that are not glare, fewer glare crops; does it tighten the maps
-    # (precision) without losing the regions (recall)?
+    # (precision) without losing the regions (recall)? Level: at the out-of-fold floor
+    # 0.5394 against the three seeds' 0.5431 (-0.004, z -0.4), precision up and recall down
+    # a little; the shipped rule's false alarms as seed 1's (results/cv_default_r256_neg5;
+    # docs/EXPERIMENTS.md)
     "default-r256-neg5": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, negative_crops=0.5),
