@@ -85,21 +85,18 @@ def cut_mask(up: np.ndarray, t: float, min_area: float) -> np.ndarray:
 def image_table(it: selection.OutOfFold, fitted_share: float) -> np.ndarray:
     """F1 of the image at each floor (rows, ``P_MIN_GRID``) for each of ``COLUMNS``;
     ``fitted_share``: the share the fitted line predicts for this image."""
+    mean = float(np.mean(it.prob))
+    shares = [c * mean for c in SCALES] + [fitted_share, float(it.truth.astype(bool).mean())]
+    return floor_and_cuts_table(it, [area_cut(it.prob, s) for s in shares])
+
+
+def floor_and_cuts_table(it: selection.OutOfFold, cuts: Sequence[float]) -> np.ndarray:
+    """F1 of the image at each floor (rows, ``P_MIN_GRID``): Otsu + floor (column 0), then
+    each threshold of ``cuts`` never below the floor, with Otsu + floor's minimum area
+    (columns 1..), on the map upsampled to the mask's size. ``-> (floors, 1 + len(cuts))``."""
     truth = it.truth.astype(bool)
     h, w = truth.shape
     up = upsample(it.prob, (w, h))
-    mean = float(np.mean(it.prob))
-    shares = [c * mean for c in SCALES] + [fitted_share, float(truth.mean())]
-    return floor_and_cuts_table(it, up, [area_cut(it.prob, s) for s in shares])
-
-
-def floor_and_cuts_table(
-    it: selection.OutOfFold, up: np.ndarray, cuts: Sequence[float]
-) -> np.ndarray:
-    """F1 of the image at each floor (rows, ``P_MIN_GRID``): Otsu + floor (column 0), then
-    each threshold of ``cuts`` never below the floor, with Otsu + floor's minimum area
-    (columns 1..). ``up``: the map at the mask's size. ``-> (floors, 1 + len(cuts))``."""
-    truth = it.truth.astype(bool)
     table = np.zeros((len(P_MIN_GRID), 1 + len(cuts)))
     for a, q in enumerate(P_MIN_GRID):
         d = selection.with_gate(replace(it.base, p_min=q), selection.FLOOR_ONLY)

@@ -104,9 +104,7 @@ def ef1_threshold(prob: np.ndarray, c: float) -> float:
 
 def image_table(it: selection.OutOfFold) -> np.ndarray:
     """F1 of the image at each floor (rows, ``P_MIN_GRID``) for each of ``COLUMNS``."""
-    h, w = it.truth.shape
-    up = upsample(it.prob, (w, h))
-    return floor_and_cuts_table(it, up, [ef1_threshold(it.prob, c) for c in ODDS_SCALES])
+    return floor_and_cuts_table(it, [ef1_threshold(it.prob, c) for c in ODDS_SCALES])
 
 
 def crop_alarms(it: selection.OutOfFold, c: float) -> np.ndarray:
