@@ -110,7 +110,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     g = res["hysteresis_nested"]
     best = max(res["mean_f1_on_all_images"].items(), key=lambda kv: kv[1])
     print(
-        f"{name}: plain floor {res['plain_floor_out_of_fold']:.4f}; hysteresis {g['f1']:.4f} "
+        f"{name}: hysteresis {g['f1']:.4f} "
         f"{g['minus_plain_floor']:+.4f} (se {g['standard_error']:.4f}; higher {g['higher']}, "
         f"lower {g['lower']}); best on all images: {best[0]} {best[1]:.4f}"
     )
