@@ -512,9 +512,10 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # default-r256 with crops as large as the input (256 px instead of 208): each crop holds
     # the whole frame (its short side reflected to 256) unless the random scaling enlarged
     # it, so the network sees every light with all of its surround, as at inference; does
-    # the cut of each map land nearer the mask? About 1.5x the time a step. Folds 0-3 so
-    # far: wider maps (precision -0.08, recall +0.07 against the three seeds, F1 -0.012
-    # under each fold's own floor; docs/EXPERIMENTS.md, "The crop size")
+    # the cut of each map land nearer the mask? About 1.5x the time a step. Level: 0.5444
+    # against the three seeds' 0.5431 at the out-of-fold floor (+0.001, z +0.1); wider
+    # maps, which that floor (0.7 on every fold) takes back (results/cv_default_r256_c256;
+    # docs/EXPERIMENTS.md, "The crop size")
     "default-r256-c256": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, crop=256),
