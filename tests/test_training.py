@@ -168,6 +168,8 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
         "teachers",
         "paste_glare",
         "edge_weight",
+        "scale_min",
+        "scale_max",
     )
     old = {k: v for k, v in TrainConfig(threads=2).to_dict().items() if k not in new_fields}
     assert recipe_identity(old) == TrainConfig().identity()  # stored before the field existed
@@ -178,6 +180,7 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
     assert TrainConfig(thin_weight=4.0).identity() != TrainConfig().identity()
     assert TrainConfig(edge_weight=4.0).identity() != TrainConfig().identity()
     assert TrainConfig(drop_red_masks=True).identity() != TrainConfig().identity()
+    assert TrainConfig(scale_max=2.0).identity() != TrainConfig().identity()
     distilled = TrainConfig(distill_weight=1.0, teachers="a+b")
     assert distilled.identity() != TrainConfig().identity()
     assert distilled.teacher_recipes == ["a", "b"] and TrainConfig().teacher_recipes == []
@@ -223,6 +226,29 @@ def test_overexpose_draws_only_when_enabled(tiny_data, tmp_path):
     c = batch(replace(tc, overexpose=1.0))
     assert np.array_equal(a[1], c[1])  # masks unchanged: clipping is not glare
     assert c[0][:, :3].mean() > a[0][:, :3].mean()  # brighter RGB
+
+
+def test_zoom_range_sets_how_large_the_glare_is_in_the_crops():
+    """The augmenter's zoom range reaches the crops: glare drawn at 2x covers about four
+    times the share of a crop that it covers at 0.5x; the default range stays 0.7-1.4."""
+    from glaredet.training import _augmenter
+
+    img = np.full((128, 128, 3), 60, np.uint8)
+    mask = np.zeros((128, 128), np.uint8)
+    mask[56:72, 56:72] = 1  # 1.6% of the frame, in the middle
+    img[mask > 0] = 255
+
+    def share(scale):
+        aug = _augmenter(96, scale)
+        return float(np.mean([aug(image=img, mask=mask)["mask"].mean() for _ in range(40)]))
+
+    small, large = share((0.5, 0.5)), share((2.0, 2.0))
+    assert large > 3 * small > 0
+    assert TrainConfig().scale_min == 0.7 and TrainConfig().scale_max == 1.4
+    with pytest.raises(ValueError, match="scale_min <= scale_max"):
+        TrainConfig(scale_min=1.5, scale_max=1.2)
+    with pytest.raises(ValueError, match="scale_min"):
+        TrainConfig(scale_min=0.0)
 
 
 def test_lookalike_is_white_clipped_and_never_touches_the_glare():

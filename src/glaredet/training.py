@@ -67,6 +67,10 @@ class TrainConfig:
         epochs: passes over the training images.
         batch_size: crops per step.
         crop: side of the square training crops, in network-scale pixels.
+        scale_min, scale_max: range of the random zoom applied (with a small rotation) to
+            seven crops in ten before cropping; below 1 the frame shrinks and its borders
+            are reflected to fill the crop, above 1 the glare grows past its size at
+            inference.
         lr, weight_decay: AdamW; the learning rate follows a cosine schedule with a short
             linear warm-up.
         loss: ``"wce"`` (the paper's weighted cross-entropy), ``"wce+dice"`` (plus a soft
@@ -129,6 +133,8 @@ class TrainConfig:
     epochs: int = 60
     batch_size: int = 8
     crop: int = 256
+    scale_min: float = 0.7
+    scale_max: float = 1.4
     lr: float = 2e-3
     weight_decay: float = 1e-4
     loss: str = "wce+dice"
@@ -166,6 +172,10 @@ class TrainConfig:
             raise ValueError(
                 "negative_crops, hard_negatives, overexpose, lookalikes and paste_glare must "
                 "be in [0, 1]"
+            )
+        if not 0.0 < self.scale_min <= self.scale_max:
+            raise ValueError(
+                f"need 0 < scale_min <= scale_max, got {self.scale_min} and {self.scale_max}"
             )
         if self.thin_weight < 0:
             raise ValueError(f"thin_weight must be >= 0, got {self.thin_weight}")
@@ -214,6 +224,8 @@ _NEUTRAL = {
     "drop_red_masks": False,
     "distill_weight": 0.0,
     "teachers": "",
+    "scale_min": 0.7,
+    "scale_max": 1.4,
 }
 
 
@@ -520,6 +532,14 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, crop=256),
     ),
+    # default-r256 with a wider random zoom (0.5-2x instead of 0.7-1.4x): out of fold, glare
+    # above a tenth of the frame is drawn too small (recall 0.39-0.57, README); crops zoomed
+    # in up to 2x show such regions larger and more often, zoomed out to 0.5x the small
+    # lights smaller. Does the network then draw large glare whole?
+    "default-r256-sc": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, scale_min=0.5, scale_max=2.0),
+    ),
     # default-s1 on a 320-pixel input (crops 256 px), after default-r256's 256: does the
     # trend go on? Folds 0-1 only (results/cv_default_r320/parts): no, below default-r256
     # and default-s1 (README)
@@ -595,12 +615,14 @@ def prepare(samples: Sequence[Sample], long_side: int, progress: bool = True) ->
 
 
 # ------------------------------------------------------------------ augmentation
-def _augmenter(crop: int) -> Any:
+def _augmenter(crop: int, scale: tuple[float, float] = (0.7, 1.4)) -> Any:
+    """The crop's augmentation: a random zoom in ``scale`` with a small rotation, a flip,
+    padding and a ``crop`` x ``crop`` window, then photometric changes and compression."""
     import albumentations as A
 
     return A.Compose(
         [
-            A.Affine(scale=(0.7, 1.4), rotate=(-10, 10), border_mode=cv2.BORDER_REFLECT_101, p=0.7),
+            A.Affine(scale=scale, rotate=(-10, 10), border_mode=cv2.BORDER_REFLECT_101, p=0.7),
             A.HorizontalFlip(p=0.5),
             A.PadIfNeeded(crop, crop, border_mode=cv2.BORDER_REFLECT_101),
             A.RandomCrop(crop, crop),
@@ -1090,7 +1112,7 @@ def train_prepared(
                 f"{ckpt} held out other validation images; resume with the same --val-like "
                 "(or none) as the run that made it, or use another --out"
             )
-    aug = _augmenter(train.crop)
+    aug = _augmenter(train.crop, (train.scale_min, train.scale_max))
     bar = tqdm(
         total=train.epochs,
         initial=state["epoch"],
