@@ -187,6 +187,14 @@ def test_cli_report(setup, tmp_path, capsys):
         "precision.png",
         "recall.png",
     ]
+    # an --out that is a directory: one line saying so, non-zero, nothing written into it
+    (tmp_path / "d").mkdir()
+    bad = [*args[:-1], str(tmp_path / "d"), "--figures", str(tmp_path / "d" / "fig")]
+    capsys.readouterr()
+    assert main(bad) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is a directory" in err[0], err
+    assert list((tmp_path / "d").iterdir()) == []
 
 
 def test_paper_names():

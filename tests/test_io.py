@@ -134,6 +134,16 @@ def test_atomic_open_leaves_nothing_on_failure(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_atomic_open_refuses_a_directory_and_leaves_it_as_it_was(tmp_path):
+    from glaredet.errors import OutputPathError
+
+    (tmp_path / "d").mkdir()
+    with pytest.raises(OutputPathError, match="is a directory"), atomic_open(tmp_path / "d"):
+        pass
+    assert list(tmp_path.iterdir()) == [tmp_path / "d"]
+    assert list((tmp_path / "d").iterdir()) == []
+
+
 def test_bilevel_image(tmp_path):
     im = Image.new("1", (3, 2))
     im.putpixel((2, 1), 1)

@@ -18,6 +18,7 @@ from glaredet.errors import (
     ImageReadError,
     InvalidImageError,
     ModelFileError,
+    OutputPathError,
     UnknownNameError,
 )
 
@@ -45,6 +46,7 @@ __all__ = [
     "ImageReadError",
     "InvalidImageError",
     "ModelFileError",
+    "OutputPathError",
     "UnknownNameError",
     "__version__",
 ]

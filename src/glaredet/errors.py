@@ -14,6 +14,7 @@ __all__ = [
     "ImageReadError",
     "InvalidImageError",
     "ModelFileError",
+    "OutputPathError",
     "ResultsError",
     "UnknownNameError",
 ]
@@ -64,3 +65,12 @@ class ModelFileError(GlareDetError, OSError):
 
 class ResultsError(GlareDetError, ValueError):
     """A stored results file (an assembled cross-validation JSON) lacks what was asked of it."""
+
+
+class OutputPathError(GlareDetError, OSError):
+    """An output path cannot take the file asked of it (it is a directory)."""
+
+    def __init__(self, path: object, reason: str) -> None:
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f"{self.path}: {reason}")

@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 from PIL import Image, ImageOps, UnidentifiedImageError
 
-from glaredet.errors import ImageReadError, InvalidImageError
+from glaredet.errors import ImageReadError, InvalidImageError, OutputPathError
 
 __all__ = [
     "IMAGE_EXTENSIONS",
@@ -207,9 +207,12 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO[A
     """Open a temporary file beside ``path``; on success rename it to ``path``.
 
     On any exception the temporary file is removed and ``path`` is untouched, so a reader
-    never sees a partial output.
+    never sees a partial output. A ``path`` that is a directory raises
+    :class:`~glaredet.errors.OutputPathError` before anything is written.
     """
     target = Path(path)
+    if target.is_dir():
+        raise OutputPathError(target, "is a directory; give the path of the file to write")
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     usual_permissions(tmp)  # mkstemp makes 0600
