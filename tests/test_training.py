@@ -229,8 +229,9 @@ def test_overexpose_draws_only_when_enabled(tiny_data, tmp_path):
 
 
 def test_zoom_range_sets_how_large_the_glare_is_in_the_crops():
-    """The augmenter's zoom range reaches the crops: glare drawn at 2x covers about four
-    times the share of a crop that it covers at 0.5x; the default range stays 0.7-1.4."""
+    """The augmenter's zoom range reaches the crops: glare drawn at 2x covers more than
+    three times the share of a crop that it covers at 0.5x (about five times here: the
+    zoom is drawn for seven crops in ten); the default range stays 0.7-1.4."""
     from glaredet.training import _augmenter
 
     img = np.full((128, 128, 3), 60, np.uint8)
