@@ -170,6 +170,7 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
         "edge_weight",
         "scale_min",
         "scale_max",
+        "color_jitter",
     )
     old = {k: v for k, v in TrainConfig(threads=2).to_dict().items() if k not in new_fields}
     assert recipe_identity(old) == TrainConfig().identity()  # stored before the field existed
@@ -181,6 +182,7 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
     assert TrainConfig(edge_weight=4.0).identity() != TrainConfig().identity()
     assert TrainConfig(drop_red_masks=True).identity() != TrainConfig().identity()
     assert TrainConfig(scale_max=2.0).identity() != TrainConfig().identity()
+    assert TrainConfig(color_jitter=2.0).identity() != TrainConfig().identity()
     distilled = TrainConfig(distill_weight=1.0, teachers="a+b")
     assert distilled.identity() != TrainConfig().identity()
     assert distilled.teacher_recipes == ["a", "b"] and TrainConfig().teacher_recipes == []
@@ -218,7 +220,7 @@ def test_overexpose_draws_only_when_enabled(tiny_data, tmp_path):
     items = prepare(find_samples(tiny_data), model.input_size, progress=False)
 
     def batch(train):
-        aug = _augmenter(train.crop)
+        aug = _augmenter(train)
         return _batch(items, model, train, aug, np.random.default_rng(0))
 
     a, b = batch(tc), batch(replace(tc, overexpose=0.0))
@@ -240,7 +242,7 @@ def test_zoom_range_sets_how_large_the_glare_is_in_the_crops():
     img[mask > 0] = 255
 
     def share(scale):
-        aug = _augmenter(96, scale)
+        aug = _augmenter(TrainConfig(crop=96, scale_min=scale[0], scale_max=scale[1]))
         return float(np.mean([aug(image=img, mask=mask)["mask"].mean() for _ in range(40)]))
 
     small, large = share((0.5, 0.5)), share((2.0, 2.0))
@@ -250,6 +252,29 @@ def test_zoom_range_sets_how_large_the_glare_is_in_the_crops():
         TrainConfig(scale_min=1.5, scale_max=1.2)
     with pytest.raises(ValueError, match="scale_min"):
         TrainConfig(scale_min=0.0)
+
+
+def test_color_jitter_sets_how_far_the_crops_brightness_moves():
+    """color_jitter scales the photometric changes: a clipped white frame's mean level
+    spreads more over the crops at 2 than at 1, and at 0 only noise and compression touch
+    it (it stays near 255)."""
+    from glaredet.training import MAX_COLOR_JITTER, _augmenter
+
+    img = np.full((96, 96, 3), 255, np.uint8)
+    mask = np.zeros((96, 96), np.uint8)
+
+    def levels(jitter):
+        aug = _augmenter(TrainConfig(crop=64, color_jitter=jitter))
+        return np.array([aug(image=img, mask=mask)["image"].mean() for _ in range(60)])
+
+    none, base, twice = levels(0.0), levels(1.0), levels(2.0)
+    assert none.min() > 240
+    assert twice.min() < base.min() - 15 and twice.std() > 1.5 * base.std()
+    assert TrainConfig().color_jitter == 1.0
+    with pytest.raises(ValueError, match="color_jitter"):
+        TrainConfig(color_jitter=-0.5)
+    with pytest.raises(ValueError, match="color_jitter"):
+        TrainConfig(color_jitter=MAX_COLOR_JITTER + 1)
 
 
 def test_lookalike_is_white_clipped_and_never_touches_the_glare():
@@ -506,7 +531,7 @@ def test_soft_targets_move_with_the_mask_and_fall_back_to_it(tiny_data):
         image[mask] = 255
         data.append(Prepared(f"p{i}", image, mask))
     as_mask = {d.id: d.mask.astype(np.float32) for d in data}
-    aug = _augmenter(tc.crop)
+    aug = _augmenter(tc)
     for cfg in (replace(tc, negative_crops=0.0), replace(tc, negative_crops=1.0)):
         _, y, q = _batch(data, model, cfg, aug, np.random.default_rng(0), as_mask)
         assert q is not None and q.shape == y.shape and np.array_equal(q, y)
@@ -625,7 +650,7 @@ def test_paste_glare_draws_only_when_enabled_and_adds_glare(tiny_data):
     items = prepare(find_samples(tiny_data), model.input_size, progress=False)
 
     def batch(train):
-        return _batch(items, model, train, _augmenter(train.crop), np.random.default_rng(0))
+        return _batch(items, model, train, _augmenter(train), np.random.default_rng(0))
 
     a, b = batch(tc), batch(replace(tc, paste_glare=0.0))
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])

@@ -57,6 +57,8 @@ CHECKPOINT_NAME = "checkpoint.safetensors"
 HARD_NEGATIVE_LEVEL = 235
 # range of the exposure gain of an over-exposed crop (see TrainConfig.overexpose)
 OVEREXPOSE_GAIN = (1.1, 1.6)
+# the largest TrainConfig.color_jitter: beyond it the brightness or gamma range reaches 0
+MAX_COLOR_JITTER = 4.0
 
 
 @dataclass(frozen=True)
@@ -71,6 +73,11 @@ class TrainConfig:
             seven crops in ten before cropping; below 1 the frame shrinks and its borders
             are reflected to fill the crop, above 1 the glare grows past its size at
             inference.
+        color_jitter: strength of the photometric changes of the crops, a factor on the
+            ranges of brightness (+-15%), contrast (+-15%), saturation (+-20%), hue (+-2%
+            of the circle) and gamma (85-115); at 2 the brightness change alone takes a
+            clipped white anywhere from 178 to 255, as another camera's exposure or
+            limited range would record it; 0 leaves them out (noise and compression stay).
         lr, weight_decay: AdamW; the learning rate follows a cosine schedule with a short
             linear warm-up.
         loss: ``"wce"`` (the paper's weighted cross-entropy), ``"wce+dice"`` (plus a soft
@@ -135,6 +142,7 @@ class TrainConfig:
     crop: int = 256
     scale_min: float = 0.7
     scale_max: float = 1.4
+    color_jitter: float = 1.0
     lr: float = 2e-3
     weight_decay: float = 1e-4
     loss: str = "wce+dice"
@@ -176,6 +184,10 @@ class TrainConfig:
         if not 0.0 < self.scale_min <= self.scale_max:
             raise ValueError(
                 f"need 0 < scale_min <= scale_max, got {self.scale_min} and {self.scale_max}"
+            )
+        if not 0.0 <= self.color_jitter <= MAX_COLOR_JITTER:
+            raise ValueError(
+                f"color_jitter must be in [0, {MAX_COLOR_JITTER}], got {self.color_jitter}"
             )
         if self.thin_weight < 0:
             raise ValueError(f"thin_weight must be >= 0, got {self.thin_weight}")
@@ -226,6 +238,7 @@ _NEUTRAL = {
     "teachers": "",
     "scale_min": 0.7,
     "scale_max": 1.4,
+    "color_jitter": 1.0,
 }
 
 
@@ -542,6 +555,15 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, scale_min=0.5, scale_max=2.0),
     ),
+    # default-r256 with twice the photometric changes (brightness and contrast +-30%,
+    # saturation +-40%, hue +-4%, gamma 70-130): the glare of another camera, exposure or
+    # white balance is not the release's; does a network that sees glare dimmed below 255
+    # and tinted lose F1 on the release, and hold better on other cameras' output
+    # (benchmarks/bench_camera_range.py)? (results/cv_default_r256_cj2)
+    "default-r256-cj2": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, color_jitter=2.0),
+    ),
     # default-s1 on a 320-pixel input (crops 256 px), after default-r256's 256: does the
     # trend go on? Folds 0-1 only (results/cv_default_r320/parts): no, below default-r256
     # and default-s1 (README)
@@ -617,19 +639,33 @@ def prepare(samples: Sequence[Sample], long_side: int, progress: bool = True) ->
 
 
 # ------------------------------------------------------------------ augmentation
-def _augmenter(crop: int, scale: tuple[float, float] = (0.7, 1.4)) -> Any:
-    """The crop's augmentation: a random zoom in ``scale`` with a small rotation, a flip,
-    padding and a ``crop`` x ``crop`` window, then photometric changes and compression."""
+def _augmenter(train: TrainConfig) -> Any:
+    """The crop augmentation of ``train``: a random zoom in ``scale_min..scale_max`` with a
+    small rotation, a flip, padding and a ``crop`` x ``crop`` window, then photometric
+    changes (``color_jitter`` times the base ranges) and noise and compression."""
     import albumentations as A
 
+    j = train.color_jitter
+    photometric = []
+    if j > 0:
+        photometric = [
+            A.ColorJitter(
+                brightness=0.15 * j, contrast=0.15 * j, saturation=0.2 * j, hue=0.02 * j, p=0.6
+            ),
+            A.RandomGamma(gamma_limit=(100 - 15 * j, 100 + 15 * j), p=0.3),
+        ]
     return A.Compose(
         [
-            A.Affine(scale=scale, rotate=(-10, 10), border_mode=cv2.BORDER_REFLECT_101, p=0.7),
+            A.Affine(
+                scale=(train.scale_min, train.scale_max),
+                rotate=(-10, 10),
+                border_mode=cv2.BORDER_REFLECT_101,
+                p=0.7,
+            ),
             A.HorizontalFlip(p=0.5),
-            A.PadIfNeeded(crop, crop, border_mode=cv2.BORDER_REFLECT_101),
-            A.RandomCrop(crop, crop),
-            A.ColorJitter(brightness=0.15, contrast=0.15, saturation=0.2, hue=0.02, p=0.6),
-            A.RandomGamma(gamma_limit=(85, 115), p=0.3),
+            A.PadIfNeeded(train.crop, train.crop, border_mode=cv2.BORDER_REFLECT_101),
+            A.RandomCrop(train.crop, train.crop),
+            *photometric,
             A.GaussNoise(std_range=(0.01, 0.04), p=0.3),
             A.ImageCompression(quality_range=(50, 95), p=0.3),
         ],
@@ -1114,7 +1150,7 @@ def train_prepared(
                 f"{ckpt} held out other validation images; resume with the same --val-like "
                 "(or none) as the run that made it, or use another --out"
             )
-    aug = _augmenter(train.crop, (train.scale_min, train.scale_max))
+    aug = _augmenter(train)
     bar = tqdm(
         total=train.epochs,
         initial=state["epoch"],
