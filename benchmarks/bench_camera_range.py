@@ -54,16 +54,16 @@ from glaredet.synthetic import (  # noqa: E402
 )
 
 
-def _jpeg(image: np.ndarray, quality: int = 20) -> np.ndarray:
+def jpeg(image: np.ndarray, quality: int = 20) -> np.ndarray:
     _, buf = cv2.imencode(".jpg", image[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
     return np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])
 
 
-def _blur(image: np.ndarray) -> np.ndarray:
+def blur(image: np.ndarray) -> np.ndarray:
     return np.asarray(cv2.GaussianBlur(image, (0, 0), 1.5))
 
 
-def _noise(image: np.ndarray) -> np.ndarray:
+def noise(image: np.ndarray) -> np.ndarray:
     n = np.random.default_rng(0).normal(0.0, 6.0, image.shape)
     return np.asarray(np.clip(image + n, 0, 255).round(), np.uint8)
 
@@ -75,9 +75,9 @@ CONDITIONS: tuple[tuple[str, Callable[[np.ndarray], np.ndarray], int], ...] = (
     ("limited range, white_level 235", limited_range, 235),
     ("tinted highlights, white_level 255", tinted_highlights, 255),
     ("tinted highlights, white_level 230", tinted_highlights, 230),
-    ("JPEG quality 20", _jpeg, 255),
-    ("blur, sigma 1.5 px", _blur, 255),
-    ("noise, sigma 6", _noise, 255),
+    ("JPEG quality 20", jpeg, 255),
+    ("blur, sigma 1.5 px", blur, 255),
+    ("noise, sigma 6", noise, 255),
 )
 
 

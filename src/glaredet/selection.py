@@ -24,7 +24,7 @@ most 5% false alarms (or the fewest false alarms if none). Both are reported.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -122,10 +122,16 @@ def collect_members(
     folds: Sequence[Sequence[str]],
     members: Sequence[Sequence[Path]],
     progress: bool = True,
+    camera: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> list[list[OutOfFold]]:
     """:func:`collect` for several models at once (``members[m][k]``: member ``m``'s model
     of fold ``k``): each test image is decoded and its glare-free crops are cut once, then
-    every member predicts them. Returns one list per member, in the order of ``members``."""
+    every member predicts them. Returns one list per member, in the order of ``members``.
+
+    ``camera``: applied to each decoded ``(h, w, 3) uint8`` image before its crops are
+    cut and it is predicted (another camera's rendering of the same scene: dimmer, tinted,
+    compressed; ``(h, w, 3) uint8`` out); the mask is scored as it is.
+    """
     from tqdm import tqdm
 
     for dirs in members:
@@ -139,6 +145,8 @@ def collect_members(
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 image, truth = load_sample(samples[i])
+            if camera is not None:
+                image = camera(image)
             crops = list(glare_free_crops(image, truth))
             scaled: dict[int, list[np.ndarray]] = {}  # by input_size, shared by members
             for out, f, net in zip(outs, files, nets, strict=True):

@@ -1,0 +1,104 @@
+"""benchmarks/study_camera.py: other cameras' renderings, scored as the CV's cv_floor rule."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from glaredet import experiments as ex
+from glaredet.dataset import make_folds, save_folds
+from glaredet.errors import ResultsError
+from glaredet.training import RECIPES
+
+from .helpers import make_synthetic_dataset
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+import study_camera as sc
+
+
+@pytest.fixture(scope="module")
+def tiny_cv(tmp_path_factory):
+    """A tiny two-fold CV of the tiny recipe: (CV file, work dir, data dir, folds file)."""
+    root = tmp_path_factory.mktemp("camera")
+    data = make_synthetic_dataset(root / "data", n=6)
+    save_folds(root / "folds.json", make_folds([f"try_{i:03d}" for i in range(6)], k=2, seed=0))
+    train = replace(RECIPES["tiny"][1], threads=1)
+    ex.run_cv(
+        data,
+        "rgb",
+        "tiny",
+        root / "folds.json",
+        root / "results",
+        root / "work",
+        progress=False,
+        train_override=train,
+    )
+    return root / "results" / "rgb.json", root / "work", data, root / "folds.json"
+
+
+def test_dimmed_scales_the_exposure():
+    img = np.array([[[0, 100, 255]]], np.uint8)
+    assert sc.dimmed(img).tolist() == [[[0, 80, 204]]]
+    assert sc.CAMERAS[0][0] == "as released"
+    assert np.array_equal(sc.CAMERAS[0][1](img), img)
+
+
+def test_as_released_reproduces_the_cv_files_cv_floor(tiny_cv, tmp_path):
+    """The release as it is scores what the CV file's cv_floor says; a camera that blanks
+    the frame loses F1 (nothing left to find), and a recipe paired with itself differs by
+    nothing under every camera."""
+    cv_file, work, data, folds = tiny_cv
+    doc = json.loads(cv_file.read_text())
+    cams = (sc.CAMERAS[0], ("black", lambda x: np.zeros_like(x)))
+    res = sc.main([cv_file], work, data, folds, cameras=cams, progress=False)
+    rows = res["recipes"]["tiny"]
+    assert rows["as released"]["f1"] == round(doc["summary"]["cv_floor"]["f1"], 4)
+    assert rows["as released"]["drop"] == 0.0
+    assert rows["black"]["f1"] <= rows["as released"]["f1"]
+    assert "as released" in sc.table(res)
+    # the same models under a second name: paired with the first, no difference anywhere
+    shutil.copytree(work / "tiny", work / "tiny-copy", dirs_exist_ok=True)
+    copy = tmp_path / "copy.json"
+    copy.write_text(json.dumps({**doc, "recipe_name": "tiny-copy"}))
+    res = sc.main([cv_file, copy], work, data, folds, cameras=cams, progress=False)
+    for row in ("as released", "black"):
+        v = res["recipes"]["tiny-copy"][row]
+        assert v["f1"] == res["recipes"]["tiny"][row]["f1"]
+        assert v["minus_reference"]["minus_reference"] == 0.0
+        assert v["drop_minus_reference"]["minus_reference"] == 0.0
+    assert "`tiny-copy` minus `tiny`" in sc.table(res)
+
+
+def test_a_model_that_did_not_make_the_cv_file_is_refused(tiny_cv, tmp_path):
+    cv_file, work, data, folds = tiny_cv
+    doc = json.loads(cv_file.read_text())
+    doc["summary"]["cv_floor"]["f1"] += 0.01
+    other = tmp_path / "rgb.json"
+    other.write_text(json.dumps(doc))
+    with pytest.raises(ResultsError, match="not the ones that made it"):
+        sc.main([other], work, data, folds, cameras=sc.CAMERAS[:1], progress=False)
+    del doc["gate"]
+    other.write_text(json.dumps(doc))
+    assert (
+        sc.cli(
+            [
+                str(other),
+                "--work",
+                str(work),
+                "--data",
+                str(data),
+                "--folds-file",
+                str(folds),
+                "--out",
+                str(tmp_path / "o.json"),
+            ]
+        )
+        == 1
+    )
+    assert not (tmp_path / "o.json").exists()
