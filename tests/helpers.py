@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -17,3 +18,21 @@ def make_synthetic_dataset(root: Path, n: int = 6, size: tuple[int, int] = (64, 
         write_image(d / "images" / f"try_{i:03d}.jpg", image)
         write_image(d / "masks" / f"try_{i:03d}_GT.jpg", mask.astype(np.uint8) * 255)
     return root
+
+
+def run_tiny_cv(root: Path, data: Path, train: Any, **kw: Any) -> Any:
+    """The tiny recipe's CV of RGB over ``root/folds.json``, its training config replaced
+    by ``train``: results in ``root/results``, fold models in ``root/work``."""
+    import glaredet.experiments as ex
+
+    return ex.run_cv(
+        data,
+        "rgb",
+        "tiny",
+        root / "folds.json",
+        root / "results",
+        root / "work",
+        progress=False,
+        train_override=train,
+        **kw,
+    )

@@ -23,7 +23,7 @@ from glaredet.report import (
 )
 from glaredet.selection import WHITE_GRID
 from glaredet.training import P_MIN_GRID, RECIPES
-from tests.helpers import make_synthetic_dataset
+from tests.helpers import make_synthetic_dataset, run_tiny_cv
 
 PAPER = """representations,precision,precision_std,recall,recall_std,f1,f1_std,accuracy,accuracy_std
 RGB,0.4979,0.2875,0.5756,0.2620,0.4352,0.1838,0.8831,0.0836
@@ -44,21 +44,6 @@ def _tiny_train():
     return replace(RECIPES["tiny"][1], threads=1)
 
 
-def _run_tiny_cv(root, data, train, **kw):
-    """The tiny CV of these tests: results in root/results, checkpoints in root/work."""
-    return ex.run_cv(
-        data,
-        "rgb",
-        "tiny",
-        root / "folds.json",
-        root / "results",
-        root / "work",
-        progress=False,
-        train_override=train,
-        **kw,
-    )
-
-
 def test_cv_end_to_end_resume_and_no_leak(setup, monkeypatch):
     root, data = setup
     out = root / "results"
@@ -71,9 +56,9 @@ def test_cv_end_to_end_resume_and_no_leak(setup, monkeypatch):
 
     monkeypatch.setattr(ex, "train_prepared", spy)
     # only fold 0 first: nothing assembled yet
-    assert _run_tiny_cv(root, data, only_folds=[0], train=_tiny_train()) is None
+    assert run_tiny_cv(root, data, only_folds=[0], train=_tiny_train()) is None
     assert (out / "parts" / "rgb" / "fold_0.json").exists()
-    doc = _run_tiny_cv(root, data, train=_tiny_train())
+    doc = run_tiny_cv(root, data, train=_tiny_train())
     assert len(seen_train) == 2  # fold 0 was not redone
     folds = json.loads((root / "folds.json").read_text())["folds"]
     for k, ids in enumerate(seen_train):
@@ -111,7 +96,7 @@ def test_cv_end_to_end_resume_and_no_leak(setup, monkeypatch):
     assert len(white) == 6 and all(tuple(g) in WHITE_GRID and g[2] == "min" for g in white)
     assert {"cv_floor", "default_cv_floor"} <= set(doc["summary"])
     # a third run does nothing new
-    _run_tiny_cv(root, data, train=_tiny_train())
+    run_tiny_cv(root, data, train=_tiny_train())
     assert len(seen_train) == 2
     # each fold record's images carry that fold, as the assembled file's do
     for k in (0, 1):
@@ -122,7 +107,7 @@ def test_cv_end_to_end_resume_and_no_leak(setup, monkeypatch):
 def test_report_reproduces_summary(setup, tmp_path):
     root, data = setup
     # runs the CV if the test above has not (finished folds are reused, not redone)
-    _run_tiny_cv(root, data, train=_tiny_train())
+    run_tiny_cv(root, data, train=_tiny_train())
     res = load_results(root / "results")
     doc = json.loads((root / "results" / "rgb.json").read_text())
     s = summarize(doc["images"])
@@ -174,7 +159,7 @@ def test_cli_report(setup, tmp_path, capsys):
     from glaredet.cli import main
 
     root, data = setup
-    _run_tiny_cv(root, data, train=_tiny_train())  # reused if the tests above ran it
+    run_tiny_cv(root, data, train=_tiny_train())  # reused if the tests above ran it
     (tmp_path / "t1.csv").write_text(PAPER)
     res = str(root / "results")
     args = ["report", res, "--paper", str(tmp_path / "t1.csv"), "--out", str(tmp_path / "R.md")]
@@ -260,10 +245,10 @@ def test_cv_retrains_fold_models_lost_with_a_fresh_checkout(setup, tmp_path, mon
 
 def test_results_of_another_recipe_are_not_reused(setup):
     root, data = setup
-    _run_tiny_cv(root, data, train=_tiny_train())
+    run_tiny_cv(root, data, train=_tiny_train())
     other = replace(_tiny_train(), lr=0.123)
     with pytest.raises(ex.GlareDetError, match="another recipe"):
-        _run_tiny_cv(root, data, train=other)
+        run_tiny_cv(root, data, train=other)
 
 
 def test_frames_flagged_counts_non_empty_masks():
@@ -302,7 +287,7 @@ def test_paper_comparison_counts_combinations_at_or_above_the_paper():
 
 def test_ensemble_cv_of_one_model_twice_is_that_model(setup, tmp_path):
     root, data = setup
-    doc = _run_tiny_cv(root, data, train=_tiny_train())  # reused if the tests above ran it
+    doc = run_tiny_cv(root, data, train=_tiny_train())  # reused if the tests above ran it
     ens = ex.run_ensemble_cv(
         data,
         [("tiny", "rgb"), ("tiny", ["rgb"])],
@@ -332,7 +317,7 @@ def test_cli_cv_ensemble(setup, tmp_path, capsys):
     from glaredet.cli import main
 
     root, data = setup
-    _run_tiny_cv(root, data, train=_tiny_train())
+    run_tiny_cv(root, data, train=_tiny_train())
     common = ["cv-ensemble", "--data", str(data), "--folds-file", str(root / "folds.json")]
     common += ["--work", str(root / "work"), "--out", str(tmp_path)]
     assert main([*common, "--members", "tiny"]) == 2

@@ -11,12 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from glaredet import experiments as ex
 from glaredet.dataset import make_folds, save_folds
 from glaredet.errors import ResultsError
 from glaredet.training import RECIPES
-
-from .helpers import make_synthetic_dataset
+from tests.helpers import make_synthetic_dataset, run_tiny_cv
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
 import study_camera as sc
@@ -28,17 +26,7 @@ def tiny_cv(tmp_path_factory):
     root = tmp_path_factory.mktemp("camera")
     data = make_synthetic_dataset(root / "data", n=6)
     save_folds(root / "folds.json", make_folds([f"try_{i:03d}" for i in range(6)], k=2, seed=0))
-    train = replace(RECIPES["tiny"][1], threads=1)
-    ex.run_cv(
-        data,
-        "rgb",
-        "tiny",
-        root / "folds.json",
-        root / "results",
-        root / "work",
-        progress=False,
-        train_override=train,
-    )
+    run_tiny_cv(root, data, replace(RECIPES["tiny"][1], threads=1))
     return root / "results" / "rgb.json", root / "work", data, root / "folds.json"
 
 
