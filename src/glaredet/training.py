@@ -558,8 +558,10 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # default-r256 with twice the photometric changes (brightness and contrast +-30%,
     # saturation +-40%, hue +-4%, gamma 70-130): the glare of another camera, exposure or
     # white balance is not the release's; does a network that sees glare dimmed below 255
-    # and tinted lose F1 on the release, and hold better on other cameras' output
-    # (benchmarks/bench_camera_range.py)? (results/cv_default_r256_cj2)
+    # and tinted lose F1 on the release, and hold better on other cameras' output? Lower on
+    # the release: 0.5349 against the three seeds' 0.5431 at the out-of-fold floor (-0.008,
+    # z -0.9); under other cameras see benchmarks/study_camera.py (results/cv_default_r256_cj2;
+    # docs/EXPERIMENTS.md, "The colour changes")
     "default-r256-cj2": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, color_jitter=2.0),
