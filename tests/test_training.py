@@ -255,9 +255,9 @@ def test_zoom_range_sets_how_large_the_glare_is_in_the_crops():
 
 
 def test_color_jitter_sets_how_far_the_crops_brightness_moves():
-    """color_jitter scales the photometric changes: a clipped white frame's mean level
-    spreads more over the crops at 2 than at 1, and at 0 only noise and compression touch
-    it (it stays near 255)."""
+    """color_jitter scales the photometric changes: at 1 they are the ranges the augmenter
+    always had; a clipped white frame's mean level spreads more over the crops at 2 than at
+    1, and at 0 only noise and compression touch it (it stays near 255)."""
     from glaredet.training import MAX_COLOR_JITTER, _augmenter
 
     img = np.full((96, 96, 3), 255, np.uint8)
@@ -267,6 +267,15 @@ def test_color_jitter_sets_how_far_the_crops_brightness_moves():
         aug = _augmenter(TrainConfig(crop=64, color_jitter=jitter))
         return np.array([aug(image=img, mask=mask)["image"].mean() for _ in range(60)])
 
+    # at 1 the ranges (and so the draws) of the recipes trained before the field existed
+    by_name = {type(t).__name__: t for t in _augmenter(TrainConfig()).transforms}
+    jitter, gamma = by_name["ColorJitter"], by_name["RandomGamma"]
+    assert jitter.brightness == pytest.approx((0.85, 1.15))
+    assert jitter.contrast == pytest.approx((0.85, 1.15))
+    assert jitter.saturation == pytest.approx((0.8, 1.2))
+    assert jitter.hue == pytest.approx((-0.02, 0.02))
+    assert gamma.gamma_limit == pytest.approx((85, 115))
+    assert (jitter.p, gamma.p) == (0.6, 0.3)
     none, base, twice = levels(0.0), levels(1.0), levels(2.0)
     assert none.min() > 240
     assert twice.min() < base.min() - 15 and twice.std() > 1.5 * base.std()

@@ -57,7 +57,8 @@ CHECKPOINT_NAME = "checkpoint.safetensors"
 HARD_NEGATIVE_LEVEL = 235
 # range of the exposure gain of an over-exposed crop (see TrainConfig.overexpose)
 OVEREXPOSE_GAIN = (1.1, 1.6)
-# the largest TrainConfig.color_jitter: beyond it the brightness or gamma range reaches 0
+# the largest TrainConfig.color_jitter: brightness and contrast +-60%, gamma 40-160 (near
+# 6.7 the lowest factor would reach 0)
 MAX_COLOR_JITTER = 4.0
 
 
