@@ -45,7 +45,7 @@ DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
 from bench_camera_range import blur, jpeg, noise  # noqa: E402  (benchmarks/ is on the path)
 from glaredet import selection  # noqa: E402
 from glaredet.dataset import find_samples, load_folds  # noqa: E402
-from glaredet.errors import ResultsError  # noqa: E402
+from glaredet.errors import GlareDetError, ResultsError  # noqa: E402
 from glaredet.experiments import fold_dir  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
 from glaredet.synthetic import limited_range, tinted_highlights  # noqa: E402
@@ -181,7 +181,7 @@ def cli(argv: Sequence[str] | None = None) -> int:
     a = ap.parse_args(argv)
     try:
         res = main(a.cv_files, a.work, a.data, a.folds_file)
-    except (ResultsError, OSError, ValueError) as e:
+    except (GlareDetError, OSError, ValueError) as e:
         print(f"study_camera: error: {e}", file=sys.stderr)
         return 1
     print(table(res))
