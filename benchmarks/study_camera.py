@@ -23,7 +23,7 @@ Needs the fold models that ``glaredet cv --work DIR`` leaves under
 ``python benchmarks/study_camera.py --work runs/cv_default
 results/cv_default_r256_sc/rgb+photometric.json
 results/cv_default_r256_cj2/rgb+photometric.json``
-(the first CV file is the reference; about two minutes a camera for these four recipes on two
+(the first CV file is the reference; about half a minute a camera and recipe on two
 threads). Writes ``results/study_camera.json`` (``--out``) and prints a Markdown table.
 """
 
