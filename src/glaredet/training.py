@@ -567,6 +567,14 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, color_jitter=2.0),
     ),
+    # and the other way: no colour or gamma changes at all (noise and compression stay).
+    # cj2 lowered precision and recall together on the release and held no better on other
+    # cameras; does the release's own look, glare clipped at 255, score higher when the
+    # crops keep it? (results/cv_default_r256_cj0)
+    "default-r256-cj0": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, color_jitter=0.0),
+    ),
     # default-s1 on a 320-pixel input (crops 256 px), after default-r256's 256: does the
     # trend go on? Folds 0-1 only (results/cv_default_r320/parts): no, below default-r256
     # and default-s1 (README)
