@@ -551,7 +551,8 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # in up to 2x show such regions larger and more often, zoomed out to 0.5x the small
     # lights smaller. Does the network then draw large glare whole? Level: 0.5411 against
     # the three seeds' 0.5431 at the out-of-fold floor (-0.002, z -0.2); wider maps under
-    # each fold's own floor (results/cv_default_r256_sc; docs/EXPERIMENTS.md, "The zoom range")
+    # each fold's own floor; large glare drawn no more whole (recall 0.572 against 0.563 at
+    # 10-30% of the frame) (results/cv_default_r256_sc; docs/EXPERIMENTS.md, "The zoom range")
     "default-r256-sc": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, scale_min=0.5, scale_max=2.0),
