@@ -11,9 +11,11 @@ seeds of its own (``default-r256-thin``, ``-thin-s2``, ``-thin-s3``) counts as o
 
 Scored under each fold's own floor (rule ``fold``, the fold records under ``parts/``; the
 only rule a probe of a few folds has) and, for the full cross-validations, under the
-headline Otsu + out-of-fold floor (``cv_floor``). Needs only the committed results (no
-dataset, no models; a second). Run: ``python benchmarks/study_seeds.py``. Writes
-``results/study_seeds.json`` and prints a Markdown table.
+headline Otsu + out-of-fold floor (``cv_floor``), in F1 and, where the records hold them,
+in precision and recall (which way a probe moves the maps: wider maps, or a lower floor,
+trade precision for recall). Needs only the committed results (no dataset, no models;
+seconds). Run: ``python benchmarks/study_seeds.py``. Writes ``results/study_seeds.json``
+and prints two Markdown tables (F1; precision and recall).
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ SEEDS = (BASE, f"{BASE}_s2", f"{BASE}_s3")
 # a probe's other trainings, counted with it as one recipe
 PROBE_SEEDS = {"thin": ("thin_s2", "thin_s3")}
 RULES = ("fold", "cv_floor")
+# reported beside F1, for the records that hold them
+SIDE_METRICS = ("precision", "recall")
 
 
 def probes(results: Path) -> list[str]:
@@ -79,7 +83,20 @@ def spread(results: Path, name: str, rule: str) -> dict[str, Any] | None:
     if not all(p.exists() for p in a + b):
         return None
     rows = [c for c in seed_spread(list(a), list(b)) if c.rule == rule]
-    return _row(rows[0]) if rows else None
+    if not rows:
+        return None
+    out = _row(rows[0])
+    for metric in SIDE_METRICS:
+        try:
+            side = [c for c in seed_spread(list(a), list(b), metric) if c.rule == rule]
+        except KeyError:  # records without this metric (hand-made or older ones)
+            continue
+        out[metric] = {k: v for k, v in _row(side[0]).items() if k not in _SHARED}
+    return out
+
+
+# the keys of a row that every metric of one probe and rule shares
+_SHARED = ("images", "folds")
 
 
 def markdown(res: dict[str, Any]) -> str:
@@ -103,6 +120,30 @@ def markdown(res: dict[str, Any]) -> str:
                 f"{folds} ({r['images']}) | "
                 f"{r['probe']:.4f} | {r['baseline']:.4f} | {r['difference']:+.4f} | "
                 f"{r['std_error']:.4f} | {'—' if r['z'] is None else format(r['z'], '+.1f')} |"
+            )
+    side = [
+        (name, rule, r)
+        for name, by_rule in res["probes"].items()
+        for rule, r in by_rule.items()
+        if all(m in r for m in SIDE_METRICS)
+    ]
+    if side:
+        lines += [
+            "",
+            "| probe | rule | "
+            + " | ".join(f"{m} minus the seeds (z)" for m in SIDE_METRICS)
+            + " |",
+            "|---|---|" + "---:|" * len(SIDE_METRICS),
+        ]
+        for name, rule, r in side:
+            cells = []
+            for m in SIDE_METRICS:
+                z = r[m]["z"]
+                cells.append(
+                    f"{r[m]['difference']:+.4f} ({'—' if z is None else format(z, '+.1f')})"
+                )
+            lines.append(
+                f"| `default-r256-{name.replace('_', '-')}` | {rule} | {' | '.join(cells)} |"
             )
     return "\n".join(lines)
 
