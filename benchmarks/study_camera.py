@@ -24,7 +24,7 @@ Needs the fold models that ``glaredet cv --work DIR`` leaves under
 results/cv_default_r256_sc/rgb+photometric.json
 results/cv_default_r256_cj2/rgb+photometric.json``
 (the first CV file is the reference; about half a minute a camera and recipe on two
-threads). Writes ``results/study_camera.json`` (``--out``) and prints a Markdown table.
+threads when the glare-free crops were predicted too, less now that they are skipped). Writes ``results/study_camera.json`` (``--out``) and prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -115,7 +115,9 @@ def main(
     ]
     per: dict[str, dict[str, dict[str, np.ndarray]]] = {n: {} for n in names}
     for row, camera in tqdm(cameras, desc="cameras", disable=not progress):
-        outs = selection.collect_members(samples, folds, dirs, progress=False, camera=camera)
+        outs = selection.collect_members(
+            samples, folds, dirs, progress=False, camera=camera, crops=False
+        )
         for name, items, fl in zip(names, outs, floors, strict=True):
             per[name][row] = scored(items, fl)
     released = cameras[0][0]

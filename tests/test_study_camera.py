@@ -90,3 +90,33 @@ def test_a_model_that_did_not_make_the_cv_file_is_refused(tiny_cv, tmp_path):
         == 1
     )
     assert not (tmp_path / "o.json").exists()
+
+
+def test_collect_members_without_crops_predicts_the_images_alike(tiny_cv, monkeypatch):
+    """crops=False (what the study uses) cuts no crop, leaves every item's crops empty and
+    predicts the test images exactly as the full collection does. (The synthetic images
+    are too small for real glare-free windows, so one stand-in crop is cut per image.)"""
+    from glaredet import selection
+
+    cut: list[str] = []
+
+    def one_crop(image, truth):
+        cut.append("crop")
+        return [image[: max(1, image.shape[0] // 2), : max(1, image.shape[1] // 2)]]
+
+    monkeypatch.setattr(selection, "glare_free_crops", one_crop)
+    from glaredet.dataset import find_samples, load_folds
+    from glaredet.experiments import fold_dir
+
+    cv_file, work, data, folds_file = tiny_cv
+    doc = json.loads(cv_file.read_text())
+    folds = load_folds(folds_file)
+    samples = {s.id: s for s in find_samples(data) if s.complete}
+    dirs = [[fold_dir(work, doc["recipe_name"], doc["combo"], k) for k in range(len(folds))]]
+    full = selection.collect_members(samples, folds, dirs, progress=False)[0]
+    assert len(cut) == len(full) and all(len(it.crops) == 1 for it in full)
+    bare = selection.collect_members(samples, folds, dirs, progress=False, crops=False)[0]
+    assert len(cut) == len(full)  # none cut the second time
+    assert [it.id for it in bare] == [it.id for it in full]
+    for a, b in zip(full, bare, strict=True):
+        assert b.crops == [] and np.array_equal(a.prob, b.prob)

@@ -123,6 +123,7 @@ def collect_members(
     members: Sequence[Sequence[Path]],
     progress: bool = True,
     camera: Callable[[np.ndarray], np.ndarray] | None = None,
+    crops: bool = True,
 ) -> list[list[OutOfFold]]:
     """:func:`collect` for several models at once (``members[m][k]``: member ``m``'s model
     of fold ``k``): each test image is decoded and its glare-free crops are cut once, then
@@ -131,6 +132,10 @@ def collect_members(
     ``camera``: applied to each decoded ``(h, w, 3) uint8`` image before its crops are
     cut and it is predicted (another camera's rendering of the same scene: dimmer, tinted,
     compressed; ``(h, w, 3) uint8`` out); the mask is scored as it is.
+
+    ``crops=False``: only the test images are predicted; the items' ``crops`` stay empty
+    (for a study that scores the images alone: the crops are about 40% of the forward
+    passes).
     """
     from tqdm import tqdm
 
@@ -147,16 +152,16 @@ def collect_members(
                 image, truth = load_sample(samples[i])
             if camera is not None:
                 image = camera(image)
-            crops = list(glare_free_crops(image, truth))
+            cut = list(glare_free_crops(image, truth)) if crops else []
             scaled: dict[int, list[np.ndarray]] = {}  # by input_size, shared by members
             for out, f, net in zip(outs, files, nets, strict=True):
                 size = f.model.input_size
                 if size not in scaled:
-                    scaled[size] = [resize_long_side(x, size) for x in (image, *crops)]
+                    scaled[size] = [resize_long_side(x, size) for x in (image, *cut)]
                 smalls = scaled[size]
                 probs = predict_probabilities(net, smalls, f.model)
                 item = OutOfFold(i, k, f.decision, probs[0], smalls[0], truth)
-                for c, s, p in zip(crops, smalls[1:], probs[1:], strict=True):
+                for c, s, p in zip(cut, smalls[1:], probs[1:], strict=True):
                     item.crops.append((p, s, (c.shape[1], c.shape[0])))
                 out.append(item)
     return outs
