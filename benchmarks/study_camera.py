@@ -24,7 +24,8 @@ Needs the fold models that ``glaredet cv --work DIR`` leaves under
 results/cv_default_r256_sc/rgb+photometric.json
 results/cv_default_r256_cj2/rgb+photometric.json``
 (the first CV file is the reference; about half a minute a camera and recipe on two
-threads when the glare-free crops were predicted too, less now that they are skipped). Writes ``results/study_camera.json`` (``--out``) and prints a Markdown table.
+threads when the glare-free crops were predicted too, less now that they are skipped).
+Writes ``results/study_camera.json`` (``--out``) and prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ CAMERAS: tuple[tuple[str, Callable[[np.ndarray], np.ndarray]], ...] = (
 def floors_of(doc: dict[str, Any]) -> dict[int, float]:
     """The floor of each fold chosen on the other folds, from a CV file's ``gate``."""
     try:
-        per_fold = doc["gate"]["cv_floor_p_min_nested_per_fold"]
+        per_fold = doc["gate"][selection.FLOOR_NESTED_KEY]
     except KeyError as e:
         raise ResultsError(
             f"{doc.get('recipe_name', '?')}: no out-of-fold floors in the CV file ({e}); "

@@ -42,6 +42,8 @@ from glaredet.training import P_MIN_GRID, predict_probabilities
 
 __all__ = [
     "CHECKS",
+    "FLOOR_ALL_KEY",
+    "FLOOR_NESTED_KEY",
     "FLOOR_ONLY",
     "GATE_GRID",
     "MAX_FALSE_ALARMS",
@@ -368,6 +370,12 @@ def nested_floor(
     return sorted(recs, key=lambda r: r["id"]), floors, gates, alarms, n
 
 
+# the ``gate`` keys of an assembled CV file that hold the out-of-fold floor ``p_min``: the
+# one chosen on each fold's other folds, and the one chosen on all folds (the model's)
+FLOOR_NESTED_KEY = "cv_floor_p_min_nested_per_fold"
+FLOOR_ALL_KEY = "cv_floor_p_min_chosen_on_all_folds"
+
+
 def gate_key(rule: str = "default", floor: str = "own", checks: str = "all") -> str:
     """The stem of the ``gate`` keys of an assembled CV file that hold the checks chosen by
     ``rule``, at each fold model's own floor or the CV's (``floor``), from ``checks``'s
@@ -413,5 +421,5 @@ def decision_from_cv(
         )
     d = with_gate(base, tuple(gates[key]))
     if floor == "cv":
-        d = replace(d, p_min=float(gates["cv_floor_p_min_chosen_on_all_folds"]))
+        d = replace(d, p_min=float(gates[FLOOR_ALL_KEY]))
     return d
