@@ -15,7 +15,9 @@ headline Otsu + out-of-fold floor (``cv_floor``), in F1 and, where the records h
 in precision and recall (which way a probe moves the maps: wider maps, or a lower floor,
 trade precision for recall). Needs only the committed results (no dataset, no models;
 seconds). Run: ``python benchmarks/study_seeds.py``. Writes ``results/study_seeds.json``
-and prints two Markdown tables (F1; precision and recall).
+and ``results/figures/study_seeds.png`` (each probe's F1 minus the seeds', with two
+standard errors, beside one training's spread and the gain F1 0.60 needs) and prints two
+Markdown tables (F1; precision and recall).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -32,6 +35,8 @@ ROOT = Path(__file__).resolve().parents[1]
 from glaredet.compare import SeedSpread, seed_spread  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
 
+# the project's target (issue 4), drawn on the figure as the gain it needs
+TARGET_F1 = 0.60
 COMBO = "rgb+photometric"
 BASE = "cv_default_r256"
 # the baseline's trainings: default-r256 with seeds 1, 2 and 3
@@ -148,10 +153,75 @@ def markdown(res: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def figure(res: dict[str, Any], path: Path) -> Path:
+    """Each probe's F1 minus the three seeds' mean (the headline ``cv_floor`` where the
+    probe ran all folds, else each fold's own floor, hollow) with two standard errors over
+    trainings, sorted; the band is one training's spread (the seeds' ``cv_floor``), the
+    dashed line the gain that would reach :data:`TARGET_F1`. Written atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = []
+    for name, by_rule in res["probes"].items():
+        rule = "cv_floor" if "cv_floor" in by_rule else "fold"
+        r = by_rule[rule]
+        f = r["folds"]
+        where = "8 folds" if rule == "cv_floor" else f"folds {f[0]}-{f[-1]}, own floor"
+        seeds = f", {len(r['probe_each'])} seeds" if len(r["probe_each"]) > 1 else ""
+        rows.append((r["difference"], r["std_error"], rule, f"{name} ({where}{seeds})", r))
+    if not rows:
+        raise ValueError("no probe to draw")
+    rows.sort(key=lambda x: x[0])
+    full = [r for *_, rule, _, r in rows if rule == "cv_floor"]
+    fig, ax = plt.subplots(figsize=(8, 0.28 * len(rows) + 1.6))
+    if full:
+        spread, base = full[0]["one_training_std"], full[0]["baseline"]
+        ax.axvspan(-spread, spread, color="#dddddd", label="one training's spread (±1 std)")
+        ax.axvline(
+            TARGET_F1 - base,
+            color="#c0392b",
+            ls="--",
+            label=f"the gain F1 {TARGET_F1:.2f} needs (+{TARGET_F1 - base:.3f})",
+        )
+    ax.axvline(0, color="black", lw=0.8)
+    for y, (d, se, rule, _, _) in enumerate(rows):
+        filled = rule == "cv_floor"
+        ax.errorbar(
+            d,
+            y,
+            xerr=2 * se,
+            fmt="o",
+            color="#1f4e79",
+            mfc="#1f4e79" if filled else "white",
+            capsize=2,
+        )
+    ax.set_yticks(range(len(rows)))
+    ax.set_yticklabels([label for *_, label, _ in rows], fontsize=7)
+    ax.set_xlabel("per-image F1 minus default-r256's three seeds (± 2 standard errors)")
+    ax.set_title(
+        "Every default-r256 probe against the seeds: filled, Otsu + out-of-fold floor; "
+        "hollow, each fold's own floor",
+        fontsize=8,
+    )
+    ax.legend(loc="lower right", fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--results", default=str(ROOT / "results"), help="the CV results")
     ap.add_argument("--out", default=str(ROOT / "results" / "study_seeds.json"))
+    ap.add_argument(
+        "--figure", default=str(ROOT / "results" / "figures" / "study_seeds.png"), help="PNG"
+    )
     args = ap.parse_args(argv)
     results = Path(args.results)
 
@@ -170,6 +240,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     print(json.dumps({k: v for k, v in res.items() if k != "probes"}, indent=1))
     print(markdown(res))
     print(f"wrote {args.out}")
+    if out:
+        print(f"wrote {figure(res, Path(args.figure))}")
     return res
 
 

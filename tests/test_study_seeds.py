@@ -38,7 +38,9 @@ def test_probes_and_their_spread(tmp_path, capsys):
     _parts(tmp_path, "_y", {1: [0.2, 0.2]})  # a probe of fold 1 only
     (tmp_path / "cv_default_r256_z" / "parts" / ss.COMBO).mkdir(parents=True)  # none yet
     out = tmp_path / "study.json"
-    res = ss.main(["--results", str(tmp_path), "--out", str(out)])
+    fig = tmp_path / "fig" / "probes.png"
+    res = ss.main(["--results", str(tmp_path), "--out", str(out), "--figure", str(fig)])
+    assert fig.read_bytes().startswith(b"\x89PNG") and not list(fig.parent.glob("*.tmp*"))
     assert ss.probes(tmp_path) == ["x", "y"]
     assert json.loads(out.read_text()) == res
     x = res["probes"]["x"]
@@ -64,7 +66,16 @@ def test_precision_and_recall_beside_f1_where_the_records_hold_them(tmp_path, ca
         ("_x", {0: [0.7, 0.7], 1: [0.3, 0.3]}),
     ):
         _parts(tmp_path, name, by_fold, side=True)
-    res = ss.main(["--results", str(tmp_path), "--out", str(tmp_path / "study.json")])
+    res = ss.main(
+        [
+            "--results",
+            str(tmp_path),
+            "--out",
+            str(tmp_path / "study.json"),
+            "--figure",
+            str(tmp_path / "f.png"),
+        ]
+    )
     r = res["probes"]["x"]["fold"]
     # precision moves as F1 does, recall the opposite way, with the same spread
     assert r["precision"]["difference"] == pytest.approx(r["difference"])
@@ -82,7 +93,7 @@ def test_committed_study_is_the_committed_results(tmp_path):
     """results/study_seeds.json is what the script makes of the committed CV results (rerun
     `python benchmarks/study_seeds.py` after adding a probe's records)."""
     out = tmp_path / "study.json"
-    res = ss.main(["--out", str(out)])
+    res = ss.main(["--out", str(out), "--figure", str(tmp_path / "f.png")])
     committed = json.loads((ss.ROOT / "results" / "study_seeds.json").read_text())
     assert committed == res, (
         "results/study_seeds.json is stale: rerun `python benchmarks/study_seeds.py` "
