@@ -178,7 +178,9 @@ def figure(res: dict[str, Any], path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(8, 0.28 * len(rows) + 1.6))
     if full:
         spread, base = full[0]["one_training_std"], full[0]["baseline"]
-        ax.axvspan(-spread, spread, color="#dddddd", label="one training's spread (±1 std)")
+        ax.axvspan(
+            -spread, spread, color="#dddddd", label="one training's spread over 8 folds (±1 std)"
+        )
         ax.axvline(
             TARGET_F1 - base,
             color="#c0392b",
