@@ -77,6 +77,7 @@ REPORTED_RESULTS = (
     "results/cv_default_r256_c256",
     "results/cv_default_r256_sc",
     "results/cv_default_r256_cj2",
+    "results/cv_default_r256_cj0",
     "results/cv_fast_rerun",
     "results/cv_ablation",
     "results/cv_ensemble",
