@@ -24,8 +24,7 @@ Needs the fold models that ``glaredet cv --work DIR`` leaves under
 results/cv_default_r256_sc/rgb+photometric.json
 results/cv_default_r256_cj2/rgb+photometric.json``
 (the first CV file is the reference; about half a minute a camera and recipe on two
-threads when the glare-free crops were predicted too, less now that they are skipped).
-Writes ``results/study_camera.json`` (``--out``) and prints a Markdown table.
+threads). Writes ``results/study_camera.json`` (``--out``) and prints a Markdown table.
 """
 
 from __future__ import annotations

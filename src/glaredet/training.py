@@ -571,7 +571,8 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # and the other way: no colour or gamma changes at all (noise and compression stay).
     # cj2 lowered precision and recall together on the release and held no better on other
     # cameras; does the release's own look, glare clipped at 255, score higher when the
-    # crops keep it? (results/cv_default_r256_cj0)
+    # crops keep it? (results/cv_default_r256_cj0: no, lower too, -0.009 against the three
+    # seeds at the out-of-fold floor; docs/EXPERIMENTS.md)
     "default-r256-cj0": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, color_jitter=0.0),
