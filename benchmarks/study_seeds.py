@@ -207,7 +207,8 @@ def figure(res: dict[str, Any], path: Path) -> Path:
         "hollow, each fold's own floor",
         fontsize=8,
     )
-    ax.legend(loc="lower right", fontsize=7)
+    if full:  # the band and the target line are drawn only beside full CVs
+        ax.legend(loc="lower right", fontsize=7)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.png")
