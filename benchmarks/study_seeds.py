@@ -23,6 +23,7 @@ Markdown tables (F1; precision and recall).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -32,7 +33,12 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 
-from glaredet.compare import SeedSpread, seed_spread  # noqa: E402
+from glaredet.compare import (  # noqa: E402
+    Records,
+    SeedSpread,
+    load_records,
+    seed_spread_records,
+)
 from glaredet.io import write_json  # noqa: E402
 
 # the project's target (issue 4), drawn on the figure as the gain it needs
@@ -87,17 +93,24 @@ def spread(results: Path, name: str, rule: str) -> dict[str, Any] | None:
     a, b = [where(d) for d in SEEDS], [where(f"{BASE}_{x}") for x in names]
     if not all(p.exists() for p in a + b):
         return None
-    rows = [c for c in seed_spread(list(a), list(b)) if c.rule == rule]
+    ra, rb = [_records(p) for p in a], [_records(p) for p in b]
+    rows = [c for c in seed_spread_records(ra, rb) if c.rule == rule]
     if not rows:
         return None
     out = _row(rows[0])
     for metric in SIDE_METRICS:
-        try:
-            side = [c for c in seed_spread(list(a), list(b), metric) if c.rule == rule]
-        except KeyError:  # records without this metric (hand-made or older ones)
-            continue
-        out[metric] = {k: v for k, v in _row(side[0]).items() if k not in _SHARED}
+        # hand-made or older records may hold F1 alone
+        if all(metric in r for x in ra + rb for r in x[rule].values()):
+            side = [c for c in seed_spread_records(ra, rb, metric) if c.rule == rule]
+            out[metric] = {k: v for k, v in _row(side[0]).items() if k not in _SHARED}
     return out
+
+
+@functools.cache
+def _records(path: Path) -> Records:
+    """:func:`glaredet.compare.load_records`, each result read once per run (the seeds'
+    results are set against every probe)."""
+    return load_records(path)
 
 
 # the keys of a row that every metric of one probe and rule shares
@@ -227,6 +240,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     )
     args = ap.parse_args(argv)
     results = Path(args.results)
+    _records.cache_clear()  # a run reads the results as they are now
 
     out: dict[str, dict[str, Any]] = {}
     for name in probes(results):

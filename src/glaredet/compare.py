@@ -34,12 +34,14 @@ from glaredet.report import RULES
 __all__ = [
     "METRICS",
     "Comparison",
+    "Records",
     "SeedSpread",
     "compare",
     "load_records",
     "markdown",
     "seed_markdown",
     "seed_spread",
+    "seed_spread_records",
 ]
 
 METRICS = ("f1", "precision", "recall", "iou", "accuracy")
@@ -47,7 +49,11 @@ METRICS = ("f1", "precision", "recall", "iou", "accuracy")
 _NESTED_RULES = RULES[1:]
 
 
-def load_records(path: str | os.PathLike[str]) -> dict[str, dict[str, dict[str, Any]]]:
+# ``{rule: {image id: record}}``, as :func:`load_records` reads a result
+Records = dict[str, dict[str, dict[str, Any]]]
+
+
+def load_records(path: str | os.PathLike[str]) -> Records:
     """``{rule: {image id: record}}`` of a CV file or a folder of fold records."""
     p = Path(path)
     if p.is_dir():
@@ -175,19 +181,32 @@ Result = str | os.PathLike[str]
 _EXACT = 1e-12
 
 
+def _check_spread(n_a: int, n_b: int, metric: str) -> None:
+    if metric not in METRICS:
+        raise GlareDetError(f"unknown metric {metric!r}; choose from {', '.join(METRICS)}")
+    if n_a < 2 or not n_b:
+        raise GlareDetError(
+            "a seed spread needs at least two trainings of A (A and --seeds) and one of B"
+        )
+
+
 def seed_spread(a: list[Result], b: list[Result], metric: str = "f1") -> list[SeedSpread]:
     """One :class:`SeedSpread` per rule that every training holds (in a fixed order).
 
     ``a``: at least two results of the baseline recipe trained with different seeds, ``b``
     one or more of the recipe set against it (CV files or fold-record folders, as
     :func:`compare` takes, all of one kind)."""
-    if metric not in METRICS:
-        raise GlareDetError(f"unknown metric {metric!r}; choose from {', '.join(METRICS)}")
-    if len(a) < 2 or not b:
-        raise GlareDetError(
-            "a seed spread needs at least two trainings of A (A and --seeds) and one of B"
-        )
-    ra, rb = [load_records(x) for x in a], [load_records(x) for x in b]
+    _check_spread(len(a), len(b), metric)  # before any file is read
+    return seed_spread_records([load_records(x) for x in a], [load_records(x) for x in b], metric)
+
+
+def seed_spread_records(
+    ra: list[Records], rb: list[Records], metric: str = "f1"
+) -> list[SeedSpread]:
+    """:func:`seed_spread` of results already read with :func:`load_records` (for a caller
+    that sets one set of results against several others, or reads several metrics, without
+    reading the files again)."""
+    _check_spread(len(ra), len(rb), metric)
     every = ra + rb
     rules = [r for r in ("default", *_NESTED_RULES, "fold") if all(r in x for x in every)]
     if not rules:
