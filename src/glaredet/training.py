@@ -577,6 +577,15 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, color_jitter=0.0),
     ),
+    # default-r256 with the three changes that each read a little above the seeds at the
+    # out-of-fold floor over all 8 folds: the thin parts weighted (thin: +0.005 over three
+    # seeds), 4 crops a step (b4: +0.002) and weight decay 1e-2 (wd: +0.001). Each alone is
+    # within one training's spread (0.008); do they add up when trained together?
+    # (results/cv_default_r256_tbw)
+    "default-r256-tbw": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, thin_weight=4.0, batch_size=4, weight_decay=1e-2),
+    ),
     # default-s1 on a 320-pixel input (crops 256 px), after default-r256's 256: does the
     # trend go on? Folds 0-1 only (results/cv_default_r320/parts): no, below default-r256
     # and default-s1 (README)
