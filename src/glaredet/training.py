@@ -580,8 +580,10 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # default-r256 with the three changes that each read a little above the seeds at the
     # out-of-fold floor over all 8 folds: the thin parts weighted (thin: +0.005 over three
     # seeds), 4 crops a step (b4: +0.002) and weight decay 1e-2 (wd: +0.001). Each alone is
-    # within one training's spread (0.008); do they add up when trained together?
-    # (results/cv_default_r256_tbw)
+    # within one training's spread (0.008); do they add up when trained together? No:
+    # 0.5428 against the three seeds' 0.5431 at the out-of-fold floor (-0.000, z -0.0),
+    # 0.006 below the three rays-weighted seeds (results/cv_default_r256_tbw;
+    # docs/EXPERIMENTS.md, "The small gains together")
     "default-r256-tbw": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, thin_weight=4.0, batch_size=4, weight_decay=1e-2),
