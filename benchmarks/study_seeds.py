@@ -26,7 +26,6 @@ import argparse
 import functools
 import json
 import math
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -39,7 +38,7 @@ from glaredet.compare import (  # noqa: E402
     load_records,
     seed_spread_records,
 )
-from glaredet.io import write_json  # noqa: E402
+from glaredet.io import atomic_open, write_json  # noqa: E402
 
 # the project's target (issue 4), drawn on the figure as the gain it needs
 TARGET_F1 = 0.60
@@ -223,11 +222,9 @@ def figure(res: dict[str, Any], path: Path) -> Path:
     if full:  # the band and the target line are drawn only beside full CVs
         ax.legend(loc="lower right", fontsize=7)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
+    with atomic_open(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
     plt.close(fig)
-    os.replace(tmp, path)
     return path
 
 

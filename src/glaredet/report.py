@@ -300,10 +300,9 @@ def make_figures(
         ax.legend(loc="upper left", fontsize=8)
         fig.tight_layout()
         path = out / f"{m}.png"
-        tmp = path.with_suffix(".tmp.png")
-        fig.savefig(tmp, dpi=110)
+        with atomic_open(path, "wb") as fh:
+            fig.savefig(fh, format="png", dpi=110)
         plt.close(fig)
-        os.replace(tmp, path)
         written.append(path)
     return written
 
