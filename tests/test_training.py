@@ -171,6 +171,7 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
         "scale_min",
         "scale_max",
         "color_jitter",
+        "train_share",
     )
     old = {k: v for k, v in TrainConfig(threads=2).to_dict().items() if k not in new_fields}
     assert recipe_identity(old) == TrainConfig().identity()  # stored before the field existed
@@ -183,6 +184,7 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
     assert TrainConfig(drop_red_masks=True).identity() != TrainConfig().identity()
     assert TrainConfig(scale_max=2.0).identity() != TrainConfig().identity()
     assert TrainConfig(color_jitter=2.0).identity() != TrainConfig().identity()
+    assert TrainConfig(train_share=0.5).identity() != TrainConfig().identity()
     distilled = TrainConfig(distill_weight=1.0, teachers="a+b")
     assert distilled.identity() != TrainConfig().identity()
     assert distilled.teacher_recipes == ["a", "b"] and TrainConfig().teacher_recipes == []
@@ -492,6 +494,43 @@ def test_drop_red_masks_leaves_red_masks_out_of_training_and_validation(tmp_path
     res = train(root, model, tc, tmp_path / "all", progress=False)
     info = read_model_files(res.out_dir).training
     assert info["train_ids"] + len(info["val_ids"]) == 6
+
+
+def test_share_of_ids_is_seeded_nested_and_keeps_two():
+    from glaredet.training import share_of_ids
+
+    ids = [f"try_{i:03d}" for i in range(175, 0, -1)]
+    half = share_of_ids(ids, 0.5, seed=1)
+    quarter = share_of_ids(ids, 0.25, seed=1)
+    assert len(half) == 88 and len(quarter) == 44  # round(87.5) is 88: banker's rounding
+    assert set(quarter) <= set(half) <= set(ids) and half == sorted(half)
+    assert share_of_ids(list(reversed(ids)), 0.5, seed=1) == half  # the order given is moot
+    assert share_of_ids(ids, 0.5, seed=2) != half
+    assert share_of_ids(ids, 1.0, seed=1) == sorted(ids)
+    assert len(share_of_ids(ids[:3], 0.01, seed=1)) == 2
+    for bad in (0.0, -0.5, 1.5):
+        with pytest.raises(ValueError, match="train_share"):
+            TrainConfig(train_share=bad)
+
+
+def test_train_share_trains_and_validates_on_the_subset_only(tmp_path):
+    from glaredet.modelio import read_model_files
+    from glaredet.training import share_of_ids
+
+    root = make_synthetic_dataset(tmp_path / "data", n=8)
+    model, tc = _tiny(1)
+    said: list[str] = []
+    halved = replace(tc, train_share=0.5)
+    res = train(root, model, halved, tmp_path / "m", progress=False, log=said.append)
+    info = read_model_files(res.out_dir).training
+    kept = share_of_ids([f"try_{i:03d}" for i in range(8)], 0.5, tc.seed)
+    assert info["train_ids"] + len(info["val_ids"]) == 4
+    assert set(info["val_ids"]) <= set(kept)
+    assert any("train_share 0.5: 4 images take part, 4 left out" in s for s in said)
+    # given held-out ids keep only those in the subset
+    val = [kept[0], next(i for i in sorted(f"try_{i:03d}" for i in range(8)) if i not in kept)]
+    res = train(root, model, halved, tmp_path / "v", progress=False, val_ids=val)
+    assert read_model_files(res.out_dir).training["val_ids"] == [kept[0]]
 
 
 def test_train_cli_drop_red_masks_sets_the_recipe_field(tiny_data, tmp_path, monkeypatch):

@@ -126,6 +126,10 @@ class TrainConfig:
             a light's core, where the others draw its bloom too, so the network learns one
             convention. Test images are scored whatever their mask. On the release it
             lowers F1 for every kind of mask (``default-r256-white``, README).
+        train_share: share of the training images (after ``drop_red_masks``) that take part,
+            validation included: a seeded subset, each smaller share's images among every
+            larger share's (the same permutation's first images), for learning curves. 1.0
+            (every image) is the usual.
         distill_weight: weight of the distillation term added to the loss
             (:func:`glaredet.losses.soft_bce`; :mod:`glaredet.distill`): its target is the
             teachers' mean probability on crops of an image as the teachers saw it, and the
@@ -160,6 +164,7 @@ class TrainConfig:
     val_fraction: float = 0.1
     channels_last: bool = False
     drop_red_masks: bool = False
+    train_share: float = 1.0
     distill_weight: float = 0.0
     teachers: str = ""
     seed: int = 0
@@ -198,6 +203,8 @@ class TrainConfig:
             raise ValueError(f"ema must be in [0, 1), got {self.ema}")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+        if not 0.0 < self.train_share <= 1.0:
+            raise ValueError(f"train_share must be in (0, 1], got {self.train_share}")
         if self.distill_weight < 0:
             raise ValueError(f"distill_weight must be >= 0, got {self.distill_weight}")
         if (self.distill_weight > 0) != bool(self.teachers):
@@ -235,6 +242,7 @@ _NEUTRAL = {
     "thin_weight": 0.0,
     "edge_weight": 0.0,
     "drop_red_masks": False,
+    "train_share": 1.0,
     "distill_weight": 0.0,
     "teachers": "",
     "scale_min": 0.7,
@@ -587,6 +595,14 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     "default-r256-tbw": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, thin_weight=4.0, batch_size=4, weight_decay=1e-2),
+    ),
+    # default-r256 (seed 1) trained on half of each fold's training images (validation
+    # included: about 87 of 175), for twice the epochs so that it takes as many steps: a
+    # second point of the learning curve. How much does a doubling of the annotated images
+    # buy, and is 0.60 a matter of more images rather than of the recipe?
+    "default-r256-half": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, train_share=0.5, epochs=80),
     ),
     # default-s1 on a 320-pixel input (crops 256 px), after default-r256's 256: does the
     # trend go on? Folds 0-1 only (results/cv_default_r320/parts): no, below default-r256
@@ -999,6 +1015,19 @@ class TrainResult:
     history: list[dict[str, float]] = field(default_factory=list)
 
 
+def share_of_ids(ids: Sequence[str], share: float, seed: int) -> list[str]:
+    """The seeded ``share`` of ``ids`` that :attr:`TrainConfig.train_share` keeps, sorted.
+
+    ``round(len(ids) * share)`` ids, at least 2 (training needs two images) and at most all
+    of them: the first of one permutation of the sorted ids, seeded by ``seed`` alone, so
+    that a smaller share's ids are always among a larger share's.
+    """
+    order = sorted(ids)
+    n = min(len(order), max(2, round(len(order) * share)))
+    perm = np.random.default_rng([seed, 11]).permutation(len(order))
+    return sorted(order[i] for i in perm[:n])
+
+
 def _split(ids: Sequence[str], fraction: float, seed: int) -> tuple[list[str], list[str]]:
     order = sorted(ids)
     n_val = round(len(order) * fraction) if fraction > 0 else 0
@@ -1102,6 +1131,13 @@ def train_prepared(
         if val_ids is not None:
             val_ids = [i for i in val_ids if i not in red]
         say(f"drop_red_masks: left out {len(red)} images with red masks: {', '.join(sorted(red))}")
+    if train.train_share < 1.0:
+        kept = set(share_of_ids([d.id for d in data], train.train_share, train.seed))
+        left = len(data) - len(kept)
+        data = [d for d in data if d.id in kept]
+        if val_ids is not None:
+            val_ids = [i for i in val_ids if i in kept]
+        say(f"train_share {train.train_share:g}: {len(data)} images take part, {left} left out")
     if len(data) < 2:
         raise DatasetError(f"need at least 2 training images, got {len(data)}")
     if train.threads:
