@@ -533,7 +533,7 @@ def test_train_share_trains_and_validates_on_the_subset_only(tmp_path):
     assert read_model_files(res.out_dir).training["val_ids"] == [kept[0]]
 
 
-def test_train_cli_drop_red_masks_sets_the_recipe_field(tiny_data, tmp_path, monkeypatch):
+def test_train_cli_options_set_the_recipe_fields(tiny_data, tmp_path, monkeypatch):
     import glaredet.training as training
     from glaredet.cli import main
 
@@ -549,6 +549,10 @@ def test_train_cli_drop_red_masks_sets_the_recipe_field(tiny_data, tmp_path, mon
     assert seen["train"] == replace(RECIPES["tiny"][1], drop_red_masks=True)
     assert main([*args, "--out", str(tmp_path / "n")]) == 0
     assert seen["train"] == RECIPES["tiny"][1]
+    assert main([*args, "--out", str(tmp_path / "h"), "--train-share", "0.5"]) == 0
+    assert seen["train"] == replace(RECIPES["tiny"][1], train_share=0.5)
+    assert main([*args, "--out", str(tmp_path / "z"), "--train-share", "0"]) != 0
+    assert not (tmp_path / "z").exists()
 
 
 # ------------------------------------------------------------------ distillation

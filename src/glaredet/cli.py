@@ -267,6 +267,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         tcfg = replace(tcfg, seed=args.seed)
     if args.drop_red_masks:
         tcfg = replace(tcfg, drop_red_masks=True)
+    if args.train_share is not None:
+        tcfg = replace(tcfg, train_share=args.train_share)
     log = _logger(args.log)
     log(f"train recipe={name} model={model.to_dict()} train={tcfg.to_dict()}")
     res = train(
@@ -619,6 +621,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="leave out the images whose mask is drawn red (the release's core-only "
         "convention; glaredet.dataset.mask_style) from training and validation",
+    )
+    tr.add_argument(
+        "--train-share",
+        type=float,
+        default=None,
+        help="train (and validate) on this seeded share of the images, in (0, 1]: a point "
+        "of a learning curve (TrainConfig.train_share; default: the recipe's, 1)",
     )
     tr.add_argument(
         "--val-like",

@@ -1,0 +1,217 @@
+"""How much F1 does a doubling of the annotated images buy, and how many would 0.60 take?
+
+The learning curve of ``default-r256``: its three seeds train on every training image of
+each fold (about 175 of the 199, validation included), and the probes of the family with a
+``train_share`` below 1 (:attr:`glaredet.training.TrainConfig.train_share`;
+``default-r256-half``: half the images, twice the epochs, so as many steps) on a seeded
+share of them. The test folds are the same whatever the share, so every point is scored on
+the same 199 images. Per share: the mean per-image F1 under Otsu + out-of-fold floor
+(``cv_floor``, the headline) and plain Otsu (the paper's rule), or each fold's own floor
+(``fold``) while a probe has only some folds; its difference from the full share, with a
+standard error over trainings (``study_seeds.spread``, :func:`glaredet.compare.seed_spread`);
+the gain per doubling of the images; and, if that gain held for every further doubling
+(learning curves flatten, so these are the fewest), how many doublings and images the
+target F1 would need.
+
+Needs only the committed results (no dataset, no models; seconds). Run: ``python
+benchmarks/study_data.py``. Writes ``results/study_data.json`` and
+``results/figures/study_data.png`` (F1 against the training images, log scale, with the
+straight line through the points carried to the target) and prints a Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+
+import study_seeds as ss  # noqa: E402
+from glaredet.io import atomic_open, write_json  # noqa: E402
+from glaredet.training import share_of_ids  # noqa: E402
+
+# the headline rule and the paper's; a probe of a few folds has only its folds' own floors
+RULES = ("cv_floor", "otsu")
+PAPER_F1 = 0.4927  # the paper's best, RGB + photometric (Table I)
+
+
+def _fold_records(results: Path, name: str) -> list[dict[str, Any]]:
+    d = results / (ss.BASE if name == "" else f"{ss.BASE}_{name}") / "parts" / ss.COMBO
+    return [json.loads(p.read_text()) for p in sorted(d.glob("fold_*.json"))]
+
+
+def training_images(results: Path, name: str) -> tuple[float, float]:
+    """The training images (validation included) per fold, averaged over the folds that
+    ``name`` (``""`` for the baseline) has trained, and its ``train_share``.
+
+    The ids are rebuilt as training does: every test id of the baseline's eight folds less
+    the fold's own, then :func:`glaredet.training.share_of_ids` with the recipe's seed."""
+    every = {i for r in _fold_records(results, "") for i in r["test_ids"]}
+    counts, share = [], 1.0
+    for r in _fold_records(results, name):
+        train = r["recipe"]["train"]
+        share = float(train.get("train_share", 1.0))
+        ids = sorted(every - set(r["test_ids"]))
+        counts.append(len(share_of_ids(ids, share, int(train["seed"]))))
+    if not counts:
+        raise ValueError(f"no fold records for {name or 'the baseline'} under {results}")
+    return sum(counts) / len(counts), share
+
+
+def shares(results: Path) -> list[str]:
+    """The probes of the family trained on a share of the images (``train_share`` < 1)."""
+    return [n for n in ss.probes(results) if training_images(results, n)[1] < 1.0]
+
+
+def _curve(n_full: float, n: float, diff: float, se: float, base: float, target: float):
+    """The gain per doubling from the share's F1 ``diff`` below the full share's, and the
+    doublings and images ``target`` needs at that gain, and at the gain plus 2 se."""
+    doublings = math.log2(n_full / n)
+    gain, gain_se = -diff / doublings, se / doublings
+    out: dict[str, Any] = {"gain_per_doubling": round(gain, 4), "gain_std_error": round(gain_se, 4)}
+    for key, g in (("", gain), ("_at_gain_plus_2se", gain + 2 * gain_se)):
+        k = (target - base) / g if g > 0 else None
+        out["doublings_needed" + key] = None if k is None else round(k, 2)
+        out["images_needed" + key] = None if k is None else round(n_full * 2**k)
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--results", default=str(ROOT / "results"), help="the CV results")
+    ap.add_argument("--out", default=str(ROOT / "results" / "study_data.json"))
+    ap.add_argument("--figure", default=str(ROOT / "results" / "figures" / "study_data.png"))
+    ap.add_argument("--target", type=float, default=ss.TARGET_F1)
+    args = ap.parse_args(argv)
+    results = Path(args.results)
+    ss._records.cache_clear()  # a run reads the results as they are now
+
+    n_full, _ = training_images(results, "")
+    rows: dict[str, Any] = {}
+    for name in shares(results):
+        n, share = training_images(results, name)
+        by_rule = {}
+        for rule in (*RULES, "fold"):
+            r = ss.spread(results, name, rule)
+            if r is None or (rule == "fold" and by_rule):
+                continue  # each fold's own floor only where the CV is not complete
+            by_rule[rule] = {
+                "f1": r["probe"],
+                "full_f1": r["baseline"],
+                "difference": r["difference"],
+                "std_error": r["std_error"],
+                "one_training_std": r["one_training_std"],
+                "folds": r["folds"],
+                **{m: r[m]["difference"] for m in ss.SIDE_METRICS if m in r},
+                **_curve(n_full, n, r["difference"], r["std_error"], r["baseline"], args.target),
+            }
+        if by_rule:
+            rows[name] = {"train_share": share, "training_images": round(n, 1), **by_rule}
+    res = {
+        "combo": ss.COMBO,
+        "target": args.target,
+        "full": {"recipes": list(ss.SEEDS), "training_images": round(n_full, 1)},
+        "shares": rows,
+    }
+    write_json(Path(args.out), res)
+    print(markdown(res))
+    print(f"wrote {args.out}")
+    if rows:
+        print(f"wrote {figure(res, Path(args.figure))}")
+    return res
+
+
+def markdown(res: dict[str, Any]) -> str:
+    t = res["target"]
+    lines = [
+        f"| recipe | rule | training images | F1 | the full share's F1 (3 seeds, "
+        f"{res['full']['training_images']:g} images) | minus the full share | std. error "
+        f"(trainings) | gain per doubling | doublings to {t:.2f} (at the gain + 2 se) | "
+        f"images to {t:.2f} |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name, row in res["shares"].items():
+        for rule in (*RULES, "fold"):
+            if rule not in row:
+                continue
+            r = row[rule]
+
+            def cell(key: str, fmt: str, r: dict[str, Any] = r) -> str:
+                return "—" if r[key] is None else format(r[key], fmt)
+
+            p = "_at_gain_plus_2se"
+            doublings = f"{cell('doublings_needed', '.1f')} ({cell('doublings_needed' + p, '.1f')})"
+            images = f"{cell('images_needed', ',d')} ({cell('images_needed' + p, ',d')})"
+            lines.append(
+                f"| `default-r256-{name}` | {rule} | {row['training_images']:g} | "
+                f"{r['f1']:.4f} | {r['full_f1']:.4f} | {r['difference']:+.4f} | "
+                f"{r['std_error']:.4f} | {r['gain_per_doubling']:+.4f} | {doublings} | {images} |"
+            )
+    return "\n".join(lines)
+
+
+def figure(res: dict[str, Any], path: Path) -> Path:
+    """Per rule, F1 against the training images (log 2 scale): the full share's three
+    seeds (mean, ± 2 standard errors of three trainings' mean) and each share (± 2 of one
+    training's std), the straight line through them carried on to the target (dashed),
+    the target and the paper's best. Written atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n_full = res["full"]["training_images"]
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    colours = {"cv_floor": "#1f4e79", "otsu": "#e67e22", "fold": "#7f8c8d"}
+    labels = {
+        "cv_floor": "Otsu + out-of-fold floor",
+        "otsu": "plain Otsu (the paper's rule)",
+        "fold": "each fold's own floor (folds so far)",
+    }
+    reach = n_full
+    for rule, colour in colours.items():
+        pts = [(row["training_images"], row[rule]) for row in res["shares"].values() if rule in row]
+        if not pts:
+            continue
+        full = pts[0][1]
+        xs = [n_full] + [n for n, _ in pts]
+        ys = [full["full_f1"]] + [r["f1"] for _, r in pts]
+        errs = [2 * full["one_training_std"] / math.sqrt(3)] + [
+            2 * r["one_training_std"] for _, r in pts
+        ]
+        ax.errorbar(xs, ys, yerr=errs, fmt="o", color=colour, capsize=3, label=labels[rule])
+        n, r = min(pts, key=lambda p: abs(p[0] - n_full))  # the share nearest the full one
+        if r["images_needed"] is not None:
+            reach = max(reach, r["images_needed"])
+            ax.plot([n, n_full], [r["f1"], full["full_f1"]], color=colour, lw=1)
+            ax.plot(
+                [n_full, r["images_needed"]],
+                [full["full_f1"], res["target"]],
+                color=colour,
+                lw=1,
+                ls="--",
+            )
+    ax.axhline(res["target"], color="#c0392b", lw=0.8, label=f"target {res['target']:.2f}")
+    ax.axhline(PAPER_F1, color="black", lw=0.8, ls=":", label=f"the paper's best {PAPER_F1}")
+    ax.set_xscale("log", base=2)
+    ax.set_xlim(right=reach * 1.3)
+    ax.set_xlabel("training images per fold (validation included; log scale)")
+    ax.set_ylabel("per-image F1 over the 199 test images")
+    ax.set_title(
+        "default-r256's learning curve: the line through the points carried to the target",
+        fontsize=9,
+    )
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    with atomic_open(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
+    plt.close(fig)
+    return path
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,81 @@
+"""benchmarks/study_data.py (the learning curve) on a hand-made results folder: which
+probes count as shares, their training images, and the gain per doubling by hand."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+import study_data as sd
+import study_seeds as ss
+
+
+def _parts(results: Path, name: str, by_fold: dict[int, list[float]], share: float = 1.0):
+    """Fold records of ``cv_default_r256<name>``: fold k tests ``try_<4k>`` to
+    ``try_<4k+3>`` with these per-image F1s (padded with the last), trained with ``share``."""
+    d = results / f"cv_default_r256{name}" / "parts" / ss.COMBO
+    d.mkdir(parents=True)
+    train = {"seed": 1} | ({"train_share": share} if share < 1 else {})
+    for k, f1s in by_fold.items():
+        ids = [f"try_{4 * k + i:03d}" for i in range(4)]
+        f1s = f1s + f1s[-1:] * (4 - len(f1s))
+        images = [{"id": i, "fold": k, "f1": x} for i, x in zip(ids, f1s, strict=True)]
+        doc = {"fold": k, "recipe": {"train": train}, "test_ids": ids, "images": images}
+        (d / f"fold_{k}.json").write_text(json.dumps(doc))
+
+
+def test_learning_curve_from_the_fold_records(tmp_path, capsys):
+    # the seeds as in test_study_seeds: fold means 0.4/0.5/0.6 and 0.2, so the full share's
+    # F1 is 0.35 and one training's std 0.05; each fold trains on the other fold's 4 images
+    _parts(tmp_path, "", {0: [0.4], 1: [0.2]})
+    _parts(tmp_path, "_s2", {0: [0.5], 1: [0.2]})
+    _parts(tmp_path, "_s3", {0: [0.6], 1: [0.2]})
+    _parts(tmp_path, "_x", {0: [0.7], 1: [0.3]})  # a probe on every image: not a share
+    _parts(tmp_path, "_half", {0: [0.3], 1: [0.1]}, share=0.5)  # 2 of the 4 images
+    assert sd.shares(tmp_path) == ["half"]
+    assert sd.training_images(tmp_path, "") == (4.0, 1.0)
+    assert sd.training_images(tmp_path, "half") == (2.0, 0.5)
+    fig = tmp_path / "fig" / "curve.png"
+    out = tmp_path / "study.json"
+    res = sd.main(["--results", str(tmp_path), "--out", str(out), "--figure", str(fig)])
+    assert json.loads(out.read_text()) == res
+    assert fig.read_bytes().startswith(b"\x89PNG") and not list(fig.parent.glob("*.tmp*"))
+    row = res["shares"]["half"]
+    assert row["train_share"] == 0.5 and row["training_images"] == 2.0
+    assert set(row) == {"train_share", "training_images", "fold"}  # no CV files yet
+    r = row["fold"]
+    assert r["f1"] == 0.2 and r["full_f1"] == 0.35 and r["difference"] == pytest.approx(-0.15)
+    se = round(0.05 * (1 / 3 + 1) ** 0.5, 4)
+    assert r["std_error"] == pytest.approx(se)
+    # one doubling from 2 to 4 images gains 0.15; 0.60 is (0.60 - 0.35) / 0.15 doublings on
+    assert r["gain_per_doubling"] == pytest.approx(0.15)
+    assert r["doublings_needed"] == pytest.approx(round(0.25 / 0.15, 2))
+    assert r["images_needed"] == round(4 * 2 ** (0.25 / 0.15))
+    fast = 0.15 + 2 * se
+    assert r["images_needed_at_gain_plus_2se"] == round(4 * 2 ** (0.25 / fast))
+    table = capsys.readouterr().out
+    assert "| `default-r256-half` | fold | 2 | 0.2000 | 0.3500 | -0.1500 |" in table
+
+
+def test_no_gain_means_no_number_of_images(tmp_path):
+    _parts(tmp_path, "", {0: [0.4], 1: [0.2]})
+    _parts(tmp_path, "_s2", {0: [0.5], 1: [0.2]})
+    _parts(tmp_path, "_s3", {0: [0.6], 1: [0.2]})
+    _parts(tmp_path, "_half", {0: [0.6], 1: [0.3]}, share=0.5)  # higher on half the images
+    res = sd.main(
+        [
+            "--results",
+            str(tmp_path),
+            "--out",
+            str(tmp_path / "s.json"),
+            "--figure",
+            str(tmp_path / "f.png"),
+        ]
+    )
+    r = res["shares"]["half"]["fold"]
+    assert r["gain_per_doubling"] < 0 and r["images_needed"] is None
+    assert r["doublings_needed"] is None
