@@ -172,7 +172,7 @@ def figure(res: dict[str, Any], path: Path) -> Path:
         "otsu": "plain Otsu (the paper's rule)",
         "fold": "each fold's own floor (folds so far)",
     }
-    reach = n_full
+    reach, ticks = n_full, {n_full}
     for rule, colour in colours.items():
         pts = [(row["training_images"], row[rule]) for row in res["shares"].values() if rule in row]
         if not pts:
@@ -184,9 +184,11 @@ def figure(res: dict[str, Any], path: Path) -> Path:
             2 * r["one_training_std"] for _, r in pts
         ]
         ax.errorbar(xs, ys, yerr=errs, fmt="o", color=colour, capsize=3, label=labels[rule])
+        ticks |= set(xs)
         n, r = min(pts, key=lambda p: abs(p[0] - n_full))  # the share nearest the full one
         if r["images_needed"] is not None:
             reach = max(reach, r["images_needed"])
+            ticks.add(r["images_needed"])
             ax.plot([n, n_full], [r["f1"], full["full_f1"]], color=colour, lw=1)
             ax.plot(
                 [n_full, r["images_needed"]],
@@ -198,9 +200,11 @@ def figure(res: dict[str, Any], path: Path) -> Path:
     ax.axhline(res["target"], color="#c0392b", lw=0.8, label=f"target {res['target']:.2f}")
     ax.axhline(PAPER_F1, color="black", lw=0.8, ls=":", label=f"the paper's best {PAPER_F1}")
     ax.set_xscale("log", base=2)
-    ax.set_xlim(right=reach * 1.3)
+    ax.set_xlim(min(ticks) / 1.3, reach * 1.3)
+    ax.set_xticks(sorted(ticks), [f"{t:.0f}" for t in sorted(ticks)])
+    ax.minorticks_off()
     ax.set_xlabel("training images per fold (validation included; log scale)")
-    ax.set_ylabel("per-image F1 over the 199 test images")
+    ax.set_ylabel("per-image F1 over the test images")
     ax.set_title(
         "default-r256's learning curve: the line through the points carried to the target",
         fontsize=9,

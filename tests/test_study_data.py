@@ -79,3 +79,12 @@ def test_no_gain_means_no_number_of_images(tmp_path):
     r = res["shares"]["half"]["fold"]
     assert r["gain_per_doubling"] < 0 and r["images_needed"] is None
     assert r["doublings_needed"] is None
+
+
+def test_committed_study_is_the_committed_results(tmp_path):
+    """results/study_data.json is what the script makes of the committed CV results (rerun
+    `python benchmarks/study_data.py` after adding a share's records)."""
+    out = tmp_path / "study.json"
+    res = sd.main(["--out", str(out), "--figure", str(tmp_path / "f.png")])
+    committed = json.loads((sd.ROOT / "results" / "study_data.json").read_text())
+    assert committed == res, "results/study_data.json is stale: rerun benchmarks/study_data.py"
