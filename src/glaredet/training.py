@@ -604,6 +604,12 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, train_share=0.5, epochs=80),
     ),
+    # and on a quarter of them (about 44: among the half's), for four times the epochs: a
+    # third point, to see whether the curve is straight on a log scale of the images
+    "default-r256-quarter": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, train_share=0.25, epochs=160),
+    ),
     # default-s1 on a 320-pixel input (crops 256 px), after default-r256's 256: does the
     # trend go on? Folds 0-1 only (results/cv_default_r320/parts): no, below default-r256
     # and default-s1 (README)
