@@ -16,7 +16,8 @@ target F1 would need.
 Needs only the committed results (no dataset, no models; seconds). Run: ``python
 benchmarks/study_data.py``. Writes ``results/study_data.json`` and
 ``results/figures/study_data.png`` (F1 against the training images, log scale, with the
-straight line through the points carried to the target) and prints a Markdown table.
+straight line through the points carried to the target; the shares whose eight folds are
+all done) and prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -120,7 +121,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     write_json(Path(args.out), res)
     print(markdown(res))
     print(f"wrote {args.out}")
-    if rows:
+    if any(rule in row for row in rows.values() for rule in RULES):
         print(f"wrote {figure(res, Path(args.figure))}")
     return res
 
@@ -155,10 +156,11 @@ def markdown(res: dict[str, Any]) -> str:
 
 
 def figure(res: dict[str, Any], path: Path) -> Path:
-    """Per rule, F1 against the training images (log 2 scale): the full share's three
-    seeds (mean, ± 2 standard errors of three trainings' mean) and each share (± 2 of one
-    training's std), the straight line through them carried on to the target (dashed),
-    the target and the paper's best. Written atomically."""
+    """Per rule of the full CVs (:data:`RULES`; a share still running is in the table
+    only), F1 against the training images (log 2 scale): the full share's three seeds
+    (mean, ± 2 standard errors of three trainings' mean) and each share (± 2 of one
+    training's std), the straight line from the share nearest the full one carried on to
+    the target (dashed), the target and the paper's best. Written atomically."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -166,11 +168,10 @@ def figure(res: dict[str, Any], path: Path) -> Path:
 
     n_full = res["full"]["training_images"]
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    colours = {"cv_floor": "#1f4e79", "otsu": "#e67e22", "fold": "#7f8c8d"}
+    colours = {"cv_floor": "#1f4e79", "otsu": "#e67e22"}
     labels = {
         "cv_floor": "Otsu + out-of-fold floor",
         "otsu": "plain Otsu (the paper's rule)",
-        "fold": "each fold's own floor (folds so far)",
     }
     reach, ticks = n_full, {n_full}
     for rule, colour in colours.items():

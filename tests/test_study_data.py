@@ -14,18 +14,30 @@ import study_data as sd
 import study_seeds as ss
 
 
-def _parts(results: Path, name: str, by_fold: dict[int, list[float]], share: float = 1.0):
+def _parts(
+    results: Path,
+    name: str,
+    by_fold: dict[int, list[float]],
+    share: float = 1.0,
+    cv: float | None = None,
+) -> None:
     """Fold records of ``cv_default_r256<name>``: fold k tests ``try_<4k>`` to
-    ``try_<4k+3>`` with these per-image F1s (padded with the last), trained with ``share``."""
+    ``try_<4k+3>`` with these per-image F1s (padded with the last), trained with ``share``;
+    with ``cv``, also the CV file, its ``cv_floor`` and ``otsu`` F1s each ``cv`` above."""
     d = results / f"cv_default_r256{name}" / "parts" / ss.COMBO
     d.mkdir(parents=True)
     train = {"seed": 1} | ({"train_share": share} if share < 1 else {})
+    every = []
     for k, f1s in by_fold.items():
         ids = [f"try_{4 * k + i:03d}" for i in range(4)]
         f1s = f1s + f1s[-1:] * (4 - len(f1s))
         images = [{"id": i, "fold": k, "f1": x} for i, x in zip(ids, f1s, strict=True)]
         doc = {"fold": k, "recipe": {"train": train}, "test_ids": ids, "images": images}
         (d / f"fold_{k}.json").write_text(json.dumps(doc))
+        every += images
+    if cv is not None:
+        nested = [r | {rule: {"f1": r["f1"] + cv} for rule in ("cv_floor", "otsu")} for r in every]
+        (d.parent.parent / f"{ss.COMBO}.json").write_text(json.dumps({"images": nested}))
 
 
 def test_learning_curve_from_the_fold_records(tmp_path, capsys):
@@ -43,7 +55,7 @@ def test_learning_curve_from_the_fold_records(tmp_path, capsys):
     out = tmp_path / "study.json"
     res = sd.main(["--results", str(tmp_path), "--out", str(out), "--figure", str(fig)])
     assert json.loads(out.read_text()) == res
-    assert fig.read_bytes().startswith(b"\x89PNG") and not list(fig.parent.glob("*.tmp*"))
+    assert not fig.exists()  # the figure draws full CVs only
     row = res["shares"]["half"]
     assert row["train_share"] == 0.5 and row["training_images"] == 2.0
     assert set(row) == {"train_share", "training_images", "fold"}  # no CV files yet
@@ -59,6 +71,24 @@ def test_learning_curve_from_the_fold_records(tmp_path, capsys):
     assert r["images_needed_at_gain_plus_2se"] == round(4 * 2 ** (0.25 / fast))
     table = capsys.readouterr().out
     assert "| `default-r256-half` | fold | 2 | 0.2000 | 0.3500 | -0.1500 |" in table
+
+
+def test_full_cvs_give_the_headline_rules_and_the_figure(tmp_path):
+    _parts(tmp_path, "", {0: [0.4], 1: [0.2]}, cv=0.1)
+    _parts(tmp_path, "_s2", {0: [0.5], 1: [0.2]}, cv=0.1)
+    _parts(tmp_path, "_s3", {0: [0.6], 1: [0.2]}, cv=0.1)
+    _parts(tmp_path, "_half", {0: [0.3], 1: [0.1]}, share=0.5, cv=0.05)
+    fig = tmp_path / "fig" / "curve.png"
+    res = sd.main(
+        ["--results", str(tmp_path), "--out", str(tmp_path / "s.json"), "--figure", str(fig)]
+    )
+    row = res["shares"]["half"]
+    assert set(row) == {"train_share", "training_images", "cv_floor", "otsu"}  # no fold rule
+    for rule in sd.RULES:  # 0.05 less gained than the seeds' 0.1: 0.15 + 0.05 a doubling
+        assert row[rule]["f1"] == pytest.approx(0.25)
+        assert row[rule]["gain_per_doubling"] == pytest.approx(0.2)
+        assert row[rule]["images_needed"] == round(4 * 2 ** ((0.6 - 0.45) / 0.2))
+    assert fig.read_bytes().startswith(b"\x89PNG") and not list(fig.parent.glob("*.tmp*"))
 
 
 def test_no_gain_means_no_number_of_images(tmp_path):
