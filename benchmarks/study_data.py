@@ -68,9 +68,13 @@ def shares(results: Path) -> list[str]:
     return [n for n in ss.probes(results) if training_images(results, n)[1] < 1.0]
 
 
-def _curve(n_full: float, n: float, diff: float, se: float, base: float, target: float):
+def _curve(
+    n_full: float, n: float, diff: float, se: float, base: float, target: float
+) -> dict[str, Any]:
     """The gain per doubling from the share's F1 ``diff`` below the full share's, and the
     doublings and images ``target`` needs at that gain, and at the gain plus 2 se."""
+    if not 0 < n < n_full:
+        raise ValueError(f"a share must train on fewer images than the full {n_full:g}, got {n:g}")
     doublings = math.log2(n_full / n)
     gain, gain_se = -diff / doublings, se / doublings
     out: dict[str, Any] = {"gain_per_doubling": round(gain, 4), "gain_std_error": round(gain_se, 4)}
@@ -95,7 +99,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     rows: dict[str, Any] = {}
     for name in shares(results):
         n, share = training_images(results, name)
-        by_rule = {}
+        by_rule: dict[str, dict[str, Any]] = {}
         for rule in (*RULES, "fold"):
             r = ss.spread(results, name, rule)
             if r is None or (rule == "fold" and by_rule):
