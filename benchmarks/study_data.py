@@ -45,13 +45,19 @@ def _fold_records(results: Path, name: str) -> list[dict[str, Any]]:
     return [json.loads(p.read_text()) for p in sorted(d.glob("fold_*.json"))]
 
 
-def training_images(results: Path, name: str) -> tuple[float, float]:
+def _every_id(results: Path) -> set[str]:
+    """Every test id of the baseline's fold records (its eight folds cover the images)."""
+    return {i for r in _fold_records(results, "") for i in r["test_ids"]}
+
+
+def training_images(results: Path, name: str, every: set[str] | None = None) -> tuple[float, float]:
     """The training images (validation included) per fold, averaged over the folds that
     ``name`` (``""`` for the baseline) has trained, and its ``train_share``.
 
-    The ids are rebuilt as training does: every test id of the baseline's eight folds less
-    the fold's own, then :func:`glaredet.training.share_of_ids` with the recipe's seed."""
-    every = {i for r in _fold_records(results, "") for i in r["test_ids"]}
+    The ids are rebuilt as training does: every test id of the baseline's eight folds
+    (``every``, read from ``results`` when not given) less the fold's own, then
+    :func:`glaredet.training.share_of_ids` with the recipe's seed."""
+    every = _every_id(results) if every is None else every
     counts, share = [], 1.0
     for r in _fold_records(results, name):
         train = r["recipe"]["train"]
@@ -63,9 +69,22 @@ def training_images(results: Path, name: str) -> tuple[float, float]:
     return sum(counts) / len(counts), share
 
 
+def family(results: Path) -> dict[str, tuple[float, float]]:
+    """``(training images per fold, train_share)`` of the baseline (key ``""``) and of each
+    probe of the family trained on a share of the images (``train_share`` < 1), in one
+    pass over the fold records."""
+    every = _every_id(results)
+    out = {"": training_images(results, "", every)}
+    for name in ss.probes(results):
+        n, share = training_images(results, name, every)
+        if share < 1.0:
+            out[name] = (n, share)
+    return out
+
+
 def shares(results: Path) -> list[str]:
     """The probes of the family trained on a share of the images (``train_share`` < 1)."""
-    return [n for n in ss.probes(results) if training_images(results, n)[1] < 1.0]
+    return [n for n in family(results) if n]
 
 
 def _curve(
@@ -85,6 +104,67 @@ def _curve(
     return out
 
 
+def fit(rows: dict[str, Any], rule: str, n_full: float, target: float) -> dict[str, Any] | None:
+    """The straight line (F1 against log2 of the training images) through the full share
+    and every share that holds ``rule``, or None with fewer than two shares.
+
+    Weighted least squares: the full share's point is three trainings' mean (variance
+    s^2 / 3), each share's one training (s^2), s the full share's one-training std, so the
+    slope's standard error is over trainings as ``_curve``'s. Also the gain of each segment
+    between neighbouring points and ``flattening``, the last segment's gain less the
+    first's (negative where the curve flattens toward more images), with its standard
+    error (the segments share their middle point)."""
+    names = sorted(
+        (n for n, row in rows.items() if rule in row), key=lambda n: rows[n]["training_images"]
+    )
+    if len(names) < 2:
+        return None
+    s = rows[names[0]][rule]["one_training_std"]
+    xs = [math.log2(rows[n]["training_images"]) for n in names] + [math.log2(n_full)]
+    ys = [rows[n][rule]["f1"] for n in names] + [rows[names[0]][rule]["full_f1"]]
+    var = [s**2] * len(names) + [s**2 / 3]
+    # where every training agrees exactly, plain least squares (and standard errors of 0)
+    w = [1 / v if s > 0 else 1.0 for v in var]
+    xm = sum(wi * x for wi, x in zip(w, xs, strict=True)) / sum(w)
+    ym = sum(wi * y for wi, y in zip(w, ys, strict=True)) / sum(w)
+    sxx = sum(wi * (x - xm) ** 2 for wi, x in zip(w, xs, strict=True))
+    gain = sum(wi * (x - xm) * (y - ym) for wi, x, y in zip(w, xs, ys, strict=True)) / sxx
+    gain_se = 0.0 if s == 0 else math.sqrt(1 / sxx)
+    at_full = ym + gain * (math.log2(n_full) - xm)
+    out: dict[str, Any] = {
+        "shares": names,
+        "gain_per_doubling": round(gain, 4),
+        "gain_std_error": round(gain_se, 4),
+        "fitted_full_f1": round(at_full, 4),
+    }
+    for key, g in (("", gain), ("_at_gain_plus_2se", gain + 2 * gain_se)):
+        k = (target - at_full) / g if g > 0 else None
+        out["doublings_needed" + key] = None if k is None else round(k, 2)
+        out["images_needed" + key] = None if k is None else round(n_full * 2**k)
+    segments, coefs = [], []
+    for i in range(len(xs) - 1):
+        d = xs[i + 1] - xs[i]
+        c = [0.0] * len(xs)
+        c[i], c[i + 1] = -1 / d, 1 / d
+        coefs.append(c)
+        se = math.sqrt(sum(ci**2 * v for ci, v in zip(c, var, strict=True)))
+        segments.append(
+            {
+                "from": names[i],
+                "to": names[i + 1] if i + 1 < len(names) else "full",
+                "gain_per_doubling": round((ys[i + 1] - ys[i]) / d, 4),
+                "std_error": round(se, 4),
+            }
+        )
+    out["segments"] = segments
+    c = [a - b for a, b in zip(coefs[-1], coefs[0], strict=True)]
+    out["flattening"] = {
+        "difference": round(sum(ci * y for ci, y in zip(c, ys, strict=True)), 4),
+        "std_error": round(math.sqrt(sum(ci**2 * v for ci, v in zip(c, var, strict=True))), 4),
+    }
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--results", default=str(ROOT / "results"), help="the CV results")
@@ -93,12 +173,12 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--target", type=float, default=ss.TARGET_F1)
     args = ap.parse_args(argv)
     results = Path(args.results)
-    ss._records.cache_clear()  # a run reads the results as they are now
+    ss.reread()
 
-    n_full, _ = training_images(results, "")
+    sizes = family(results)
+    n_full = sizes.pop("")[0]
     rows: dict[str, Any] = {}
-    for name in shares(results):
-        n, share = training_images(results, name)
+    for name, (n, share) in sizes.items():
         by_rule: dict[str, dict[str, Any]] = {}
         for rule in (*RULES, "fold"):
             r = ss.spread(results, name, rule)
@@ -121,6 +201,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "target": args.target,
         "full": {"recipes": list(ss.SEEDS), "training_images": round(n_full, 1)},
         "shares": rows,
+        "fit": {r: f for r in RULES if (f := fit(rows, r, n_full, args.target)) is not None},
     }
     write_json(Path(args.out), res)
     print(markdown(res))
@@ -156,6 +237,28 @@ def markdown(res: dict[str, Any]) -> str:
                 f"{r['f1']:.4f} | {r['full_f1']:.4f} | {r['difference']:+.4f} | "
                 f"{r['std_error']:.4f} | {r['gain_per_doubling']:+.4f} | {doublings} | {images} |"
             )
+    if res["fit"]:
+        lines += [
+            "",
+            f"| rule | line through | gain per doubling | std. error | fitted full-share F1 | "
+            f"images to {t:.2f} (at the gain + 2 se) | segment gains, fewest images first | "
+            "last segment's gain less the first's |",
+            "|---|---|---:|---:|---:|---:|---|---:|",
+        ]
+        for rule, f in res["fit"].items():
+            at2 = f["images_needed_at_gain_plus_2se"]
+            images = "—" if f["images_needed"] is None else format(f["images_needed"], ",d")
+            images += " (" + ("—" if at2 is None else format(at2, ",d")) + ")"
+            segs = "; ".join(
+                f"{g['from']} to {g['to']} {g['gain_per_doubling']:+.4f} ± {g['std_error']:.4f}"
+                for g in f["segments"]
+            )
+            fl = f["flattening"]
+            lines.append(
+                f"| {rule} | {', '.join(f['shares'])}, full | {f['gain_per_doubling']:+.4f} | "
+                f"{f['gain_std_error']:.4f} | {f['fitted_full_f1']:.4f} | {images} | {segs} | "
+                f"{fl['difference']:+.4f} ± {fl['std_error']:.4f} |"
+            )
     return "\n".join(lines)
 
 
@@ -164,7 +267,9 @@ def figure(res: dict[str, Any], path: Path) -> Path:
     only), F1 against the training images (log 2 scale): the full share's three seeds
     (mean, ± 2 standard errors of three trainings' mean) and each share (± 2 of one
     training's std), the straight line from the share nearest the full one carried on to
-    the target (dashed), the target and the paper's best. Written atomically."""
+    the target (dashed) or, with two shares or more, the segments between the points and
+    the fitted line (:func:`fit`) carried on to the target, the target and the paper's
+    best. Written atomically."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -190,6 +295,18 @@ def figure(res: dict[str, Any], path: Path) -> Path:
         ]
         ax.errorbar(xs, ys, yerr=errs, fmt="o", color=colour, capsize=3, label=labels[rule])
         ticks |= set(xs)
+        line = res["fit"].get(rule)
+        if line is not None:  # the segments between the points, the fitted line dashed
+            order = sorted(zip(xs, ys, strict=True))
+            ax.plot([x for x, _ in order], [y for _, y in order], color=colour, lw=1)
+            if line["images_needed"] is not None:
+                lo, g = min(xs), line["gain_per_doubling"]
+                hi = line["images_needed"]
+                y_lo = line["fitted_full_f1"] - g * math.log2(n_full / lo)
+                ax.plot([lo, hi], [y_lo, res["target"]], color=colour, lw=1, ls="--")
+                reach = max(reach, hi)
+                ticks.add(hi)
+            continue
         n, r = min(pts, key=lambda p: abs(p[0] - n_full))  # the share nearest the full one
         if r["images_needed"] is not None:
             reach = max(reach, r["images_needed"])

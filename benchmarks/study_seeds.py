@@ -112,6 +112,11 @@ def _records(path: Path) -> Records:
     return load_records(path)
 
 
+def reread() -> None:
+    """Forget the results read so far, so that the next run reads them as they are now."""
+    _records.cache_clear()
+
+
 # the keys of a row that every metric of one probe and rule shares
 _SHARED = ("images", "folds")
 
@@ -237,7 +242,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     )
     args = ap.parse_args(argv)
     results = Path(args.results)
-    _records.cache_clear()  # a run reads the results as they are now
+    reread()
 
     out: dict[str, dict[str, Any]] = {}
     for name in probes(results):

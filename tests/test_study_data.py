@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
@@ -20,17 +21,19 @@ def _parts(
     by_fold: dict[int, list[float]],
     share: float = 1.0,
     cv: float | None = None,
+    per_fold: int = 4,
 ) -> None:
-    """Fold records of ``cv_default_r256<name>``: fold k tests ``try_<4k>`` to
-    ``try_<4k+3>`` with these per-image F1s (padded with the last), trained with ``share``;
-    with ``cv``, also the CV file, its ``cv_floor`` and ``otsu`` F1s each ``cv`` above."""
+    """Fold records of ``cv_default_r256<name>``: fold k tests ``per_fold`` images from
+    ``try_<per_fold * k>`` on with these per-image F1s (padded with the last), trained with
+    ``share``; with ``cv``, also the CV file, its ``cv_floor`` and ``otsu`` F1s each ``cv``
+    above."""
     d = results / f"cv_default_r256{name}" / "parts" / ss.COMBO
     d.mkdir(parents=True)
     train = {"seed": 1} | ({"train_share": share} if share < 1 else {})
     every = []
     for k, f1s in by_fold.items():
-        ids = [f"try_{4 * k + i:03d}" for i in range(4)]
-        f1s = f1s + f1s[-1:] * (4 - len(f1s))
+        ids = [f"try_{per_fold * k + i:03d}" for i in range(per_fold)]
+        f1s = f1s + f1s[-1:] * (per_fold - len(f1s))
         images = [{"id": i, "fold": k, "f1": x} for i, x in zip(ids, f1s, strict=True)]
         doc = {"fold": k, "recipe": {"train": train}, "test_ids": ids, "images": images}
         (d / f"fold_{k}.json").write_text(json.dumps(doc))
@@ -89,6 +92,80 @@ def test_full_cvs_give_the_headline_rules_and_the_figure(tmp_path):
         assert row[rule]["gain_per_doubling"] == pytest.approx(0.2)
         assert row[rule]["images_needed"] == round(4 * 2 ** ((0.6 - 0.45) / 0.2))
     assert fig.read_bytes().startswith(b"\x89PNG") and not list(fig.parent.glob("*.tmp*"))
+
+
+def test_a_line_through_three_points(tmp_path, capsys):
+    # 8 images a fold: the full share trains on 8, the half on 4, the quarter on 2; under
+    # both rules the quarter reads 0.15, the half 0.25, the seeds 0.45 (one training's std
+    # 0.05): 0.10 gained from the quarter to the half, 0.20 from the half to the full share
+    for name, fold_0, fold_1, cv, share in (
+        ("", 0.4, 0.2, 0.1, 1.0),
+        ("_s2", 0.5, 0.2, 0.1, 1.0),
+        ("_s3", 0.6, 0.2, 0.1, 1.0),
+        ("_half", 0.3, 0.1, 0.05, 0.5),
+        ("_quarter", 0.2, 0.0, 0.05, 0.25),
+    ):
+        _parts(tmp_path, name, {0: [fold_0], 1: [fold_1]}, share, cv, per_fold=8)
+    assert sd.family(tmp_path) == {"": (8.0, 1.0), "half": (4.0, 0.5), "quarter": (2.0, 0.25)}
+    res = sd.main(
+        [
+            "--results",
+            str(tmp_path),
+            "--out",
+            str(tmp_path / "s.json"),
+            "--figure",
+            str(tmp_path / "f.png"),
+        ]
+    )
+    s = 0.05
+    for rule in sd.RULES:
+        f = res["fit"][rule]
+        assert f["shares"] == ["quarter", "half"]
+        # the reference: numpy's weighted least squares, weights 1 / sigma (3 seeds' mean)
+        x, y = np.array([1.0, 2.0, 3.0]), np.array([0.15, 0.25, 0.45])
+        sigma = np.array([s, s, s / np.sqrt(3)])
+        slope, intercept = np.polyfit(x, y, 1, w=1 / sigma)
+        assert f["gain_per_doubling"] == pytest.approx(slope, abs=1e-4)
+        assert f["gain_per_doubling"] == pytest.approx(0.5 / 3.2, abs=1e-4)  # by hand
+        assert f["gain_std_error"] == pytest.approx(s / np.sqrt(3.2), abs=1e-4)
+        assert f["fitted_full_f1"] == pytest.approx(intercept + 3 * slope, abs=1e-4)
+        # the fitted line meets 0.60 one doubling on: 0.44375 + 0.15625 = 0.60
+        assert f["doublings_needed"] == pytest.approx(1.0, abs=0.01)
+        assert f["images_needed"] == 16
+        seg = f["segments"]
+        assert [(g["from"], g["to"]) for g in seg] == [("quarter", "half"), ("half", "full")]
+        assert seg[0]["gain_per_doubling"] == pytest.approx(0.10)
+        assert seg[0]["std_error"] == pytest.approx(round(s * np.sqrt(2), 4))
+        assert seg[1]["gain_per_doubling"] == pytest.approx(0.20)
+        assert seg[1]["std_error"] == pytest.approx(round(s * np.sqrt(4 / 3), 4))
+        # steeper toward more images: +0.10, with the middle point counted twice
+        assert res["fit"][rule]["flattening"]["difference"] == pytest.approx(0.10)
+        assert f["flattening"]["std_error"] == pytest.approx(round(s * np.sqrt(16 / 3), 4))
+    table = capsys.readouterr().out
+    assert "| cv_floor | quarter, half, full | +0.156" in table
+    assert (
+        "quarter to half +0.1000 ± 0.0707; half to full +0.2000 ± 0.0577 | +0.1000 ± 0.1155 |"
+        in table
+    )
+    assert (tmp_path / "f.png").read_bytes().startswith(b"\x89PNG")
+
+
+def test_one_share_has_no_line(tmp_path):
+    _parts(tmp_path, "", {0: [0.4], 1: [0.2]}, cv=0.1)
+    _parts(tmp_path, "_s2", {0: [0.5], 1: [0.2]}, cv=0.1)
+    _parts(tmp_path, "_s3", {0: [0.6], 1: [0.2]}, cv=0.1)
+    _parts(tmp_path, "_half", {0: [0.3], 1: [0.1]}, share=0.5, cv=0.05)
+    res = sd.main(
+        [
+            "--results",
+            str(tmp_path),
+            "--out",
+            str(tmp_path / "s.json"),
+            "--figure",
+            str(tmp_path / "f.png"),
+        ]
+    )
+    assert res["fit"] == {}
 
 
 def test_no_gain_means_no_number_of_images(tmp_path):
