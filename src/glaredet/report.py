@@ -80,6 +80,7 @@ REPORTED_RESULTS = (
     "results/cv_default_r256_cj0",
     "results/cv_default_r256_tbw",
     "results/cv_default_r256_half",
+    "results/cv_default_r256_quarter",
     "results/cv_fast_rerun",
     "results/cv_ablation",
     "results/cv_ensemble",
