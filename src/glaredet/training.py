@@ -613,6 +613,13 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, train_share=0.25, epochs=160),
     ),
+    # the half again with seed 2 (as default-r256-s2): another network on another seeded
+    # half (share_of_ids follows the seed), so that the half's point, and the gain per
+    # doubling read from it, count two trainings' spread instead of one
+    "default-r256-half-s2": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, seed=2, train_share=0.5, epochs=80),
+    ),
     # default-s1 on a 320-pixel input (crops 256 px), after default-r256's 256: does the
     # trend go on? Folds 0-1 only (results/cv_default_r320/parts): no, below default-r256
     # and default-s1 (README)
