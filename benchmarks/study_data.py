@@ -109,7 +109,8 @@ def fit(rows: dict[str, Any], rule: str, n_full: float, target: float) -> dict[s
     and every share that holds ``rule``, or None with fewer than two shares.
 
     Weighted least squares: the full share's point is three trainings' mean (variance
-    s^2 / 3), each share's one training (s^2), s the full share's one-training std, so the
+    s^2 / 3), each share's its trainings' (s^2 / k for k trainings: the probe and its
+    seeds, ``study_seeds.PROBE_SEEDS``), s the full share's one-training std, so the
     slope's standard error is over trainings as ``_curve``'s. Also the gain of each segment
     between neighbouring points and ``flattening``, the last segment's gain less the
     first's (negative where the curve flattens toward more images), with its standard
@@ -122,7 +123,7 @@ def fit(rows: dict[str, Any], rule: str, n_full: float, target: float) -> dict[s
     s = rows[names[0]][rule]["one_training_std"]
     xs = [math.log2(rows[n]["training_images"]) for n in names] + [math.log2(n_full)]
     ys = [rows[n][rule]["f1"] for n in names] + [rows[names[0]][rule]["full_f1"]]
-    var = [s**2] * len(names) + [s**2 / 3]
+    var = [s**2 / rows[n][rule]["trainings"] for n in names] + [s**2 / len(ss.SEEDS)]
     # where every training agrees exactly, plain least squares (and standard errors of 0)
     w = [1 / v if s > 0 else 1.0 for v in var]
     xm = sum(wi * x for wi, x in zip(w, xs, strict=True)) / sum(w)
@@ -190,6 +191,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                 "difference": r["difference"],
                 "std_error": r["std_error"],
                 "one_training_std": r["one_training_std"],
+                "trainings": len(r["probe_each"]),
                 "folds": r["folds"],
                 **{m: r[m]["difference"] for m in ss.SIDE_METRICS if m in r},
                 **_curve(n_full, n, r["difference"], r["std_error"], r["baseline"], args.target),

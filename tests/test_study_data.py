@@ -150,6 +150,42 @@ def test_a_line_through_three_points(tmp_path, capsys):
     assert (tmp_path / "f.png").read_bytes().startswith(b"\x89PNG")
 
 
+def test_a_share_with_two_trainings_weighs_twice(tmp_path, monkeypatch):
+    # as the three-point test, the half trained twice (its seed 2 reads the same): the
+    # half's variance is s^2 / 2, and half_s2 is no share of its own
+    monkeypatch.setattr(ss, "PROBE_SEEDS", {"half": ("half_s2",)})
+    for name, fold_0, fold_1, cv, share in (
+        ("", 0.4, 0.2, 0.1, 1.0),
+        ("_s2", 0.5, 0.2, 0.1, 1.0),
+        ("_s3", 0.6, 0.2, 0.1, 1.0),
+        ("_half", 0.3, 0.1, 0.05, 0.5),
+        ("_half_s2", 0.3, 0.1, 0.05, 0.5),
+        ("_quarter", 0.2, 0.0, 0.05, 0.25),
+    ):
+        _parts(tmp_path, name, {0: [fold_0], 1: [fold_1]}, share, cv, per_fold=8)
+    assert set(sd.family(tmp_path)) == {"", "half", "quarter"}
+    res = sd.main(
+        [
+            "--results",
+            str(tmp_path),
+            "--out",
+            str(tmp_path / "s.json"),
+            "--figure",
+            str(tmp_path / "f.png"),
+        ]
+    )
+    s = 0.05
+    for rule in sd.RULES:
+        assert res["shares"]["half"][rule]["trainings"] == 2
+        assert res["shares"]["quarter"][rule]["trainings"] == 1
+        f = res["fit"][rule]
+        sigma = np.array([s, s / np.sqrt(2), s / np.sqrt(3)])
+        slope, _ = np.polyfit([1.0, 2.0, 3.0], [0.15, 0.25, 0.45], 1, w=1 / sigma)
+        assert f["gain_per_doubling"] == pytest.approx(slope, abs=1e-4)
+        assert f["segments"][0]["std_error"] == pytest.approx(round(s * np.sqrt(1.5), 4))
+        assert f["segments"][1]["std_error"] == pytest.approx(round(s * np.sqrt(1 / 2 + 1 / 3), 4))
+
+
 def test_one_share_has_no_line(tmp_path):
     _parts(tmp_path, "", {0: [0.4], 1: [0.2]}, cv=0.1)
     _parts(tmp_path, "_s2", {0: [0.5], 1: [0.2]}, cv=0.1)
