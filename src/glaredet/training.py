@@ -608,7 +608,10 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         replace(_R256_TRAIN, train_share=0.5, epochs=80),
     ),
     # and on a quarter of them (about 44: among the half's), for four times the epochs: a
-    # third point, to see whether the curve is straight on a log scale of the images
+    # third point, to see whether the curve is straight on a log scale of the images.
+    # 0.4981 (-0.045, z -4.9), only 0.012 below the half: steeper toward more images, not
+    # flatter; by the line through the three points 0.60 takes ~930 a fold
+    # (results/cv_default_r256_quarter, results/study_data.json; docs/EXPERIMENTS.md)
     "default-r256-quarter": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, train_share=0.25, epochs=160),
