@@ -3,21 +3,25 @@
 The learning curve of ``default-r256``: its three seeds train on every training image of
 each fold (about 175 of the 199, validation included), and the probes of the family with a
 ``train_share`` below 1 (:attr:`glaredet.training.TrainConfig.train_share`;
-``default-r256-half``: half the images, twice the epochs, so as many steps) on a seeded
-share of them. The test folds are the same whatever the share, so every point is scored on
-the same 199 images. Per share: the mean per-image F1 under Otsu + out-of-fold floor
-(``cv_floor``, the headline) and plain Otsu (the paper's rule), or each fold's own floor
-(``fold``) while a probe has only some folds; its difference from the full share, with a
-standard error over trainings (``study_seeds.spread``, :func:`glaredet.compare.seed_spread`);
-the gain per doubling of the images; and, if that gain held for every further doubling
-(learning curves flatten, so these are the fewest), how many doublings and images the
-target F1 would need.
+``default-r256-half``: half the images, twice the epochs, so as many steps; ``-quarter``;
+a probe's other seeds, ``study_seeds.PROBE_SEEDS``, count as more trainings of its point)
+on a seeded share of them. The test folds are the same whatever the share, so every point
+is scored on the same 199 images. Per share: the mean per-image F1 under Otsu +
+out-of-fold floor (``cv_floor``, the headline) and plain Otsu (the paper's rule), or each
+fold's own floor (``fold``) while a probe has only some folds; its difference from the
+full share, with a standard error over trainings (``study_seeds.spread``,
+:func:`glaredet.compare.seed_spread`); the gain per doubling of the images; and, if that
+gain held for every further doubling (learning curves level off in the end, so these are
+the fewest), how many doublings and images the target F1 would need. With two shares or
+more, also the weighted straight line through every point (:func:`fit`), the gain of each
+segment between neighbouring points, and whether the curve flattens or steepens toward
+more images.
 
 Needs only the committed results (no dataset, no models; seconds). Run: ``python
 benchmarks/study_data.py``. Writes ``results/study_data.json`` and
 ``results/figures/study_data.png`` (F1 against the training images, log scale, with the
 straight line through the points carried to the target; the shares whose eight folds are
-all done) and prints a Markdown table.
+all done) and prints Markdown tables.
 """
 
 from __future__ import annotations
@@ -267,11 +271,11 @@ def markdown(res: dict[str, Any]) -> str:
 def figure(res: dict[str, Any], path: Path) -> Path:
     """Per rule of the full CVs (:data:`RULES`; a share still running is in the table
     only), F1 against the training images (log 2 scale): the full share's three seeds
-    (mean, ± 2 standard errors of three trainings' mean) and each share (± 2 of one
-    training's std), the straight line from the share nearest the full one carried on to
-    the target (dashed) or, with two shares or more, the segments between the points and
-    the fitted line (:func:`fit`) carried on to the target, the target and the paper's
-    best. Written atomically."""
+    (mean, ± 2 standard errors of three trainings' mean) and each share (± 2 standard
+    errors of its trainings' mean, one training's std where it has one), the straight
+    line from the share nearest the full one carried on to the target (dashed) or, with
+    two shares or more, the segments between the points and the fitted line (:func:`fit`)
+    carried on to the target, the target and the paper's best. Written atomically."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -292,8 +296,8 @@ def figure(res: dict[str, Any], path: Path) -> Path:
         full = pts[0][1]
         xs = [n_full] + [n for n, _ in pts]
         ys = [full["full_f1"]] + [r["f1"] for _, r in pts]
-        errs = [2 * full["one_training_std"] / math.sqrt(3)] + [
-            2 * r["one_training_std"] for _, r in pts
+        errs = [2 * full["one_training_std"] / math.sqrt(len(res["full"]["recipes"]))] + [
+            2 * r["one_training_std"] / math.sqrt(r["trainings"]) for _, r in pts
         ]
         ax.errorbar(xs, ys, yerr=errs, fmt="o", color=colour, capsize=3, label=labels[rule])
         ticks |= set(xs)
