@@ -27,6 +27,7 @@ all done) and prints Markdown tables.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 from collections.abc import Sequence
@@ -124,6 +125,12 @@ def fit(rows: dict[str, Any], rule: str, n_full: float, target: float) -> dict[s
     )
     if len(names) < 2:
         return None
+    for a, b in itertools.pairwise(names):
+        if rows[a]["training_images"] == rows[b]["training_images"]:
+            raise ValueError(
+                f"{a} and {b} train on as many images: name one as the other's seed in "
+                "study_seeds.PROBE_SEEDS, so that they count as two trainings of one point"
+            )
     s = rows[names[0]][rule]["one_training_std"]
     xs = [math.log2(rows[n]["training_images"]) for n in names] + [math.log2(n_full)]
     ys = [rows[n][rule]["f1"] for n in names] + [rows[names[0]][rule]["full_f1"]]

@@ -47,7 +47,7 @@ BASE = "cv_default_r256"
 # the baseline's trainings: default-r256 with seeds 1, 2 and 3
 SEEDS = (BASE, f"{BASE}_s2", f"{BASE}_s3")
 # a probe's other trainings, counted with it as one recipe
-PROBE_SEEDS = {"thin": ("thin_s2", "thin_s3")}
+PROBE_SEEDS = {"thin": ("thin_s2", "thin_s3"), "half": ("half_s2",)}
 RULES = ("fold", "cv_floor")
 # reported beside F1, for the records that hold them
 SIDE_METRICS = ("precision", "recall")

@@ -14,6 +14,15 @@ sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
 import study_data as sd
 import study_seeds as ss
 
+_PROJECT_PROBE_SEEDS = dict(ss.PROBE_SEEDS)
+
+
+@pytest.fixture(autouse=True)
+def _no_probe_seeds(monkeypatch):
+    """The hand-made folders hold one training of each probe unless a test says more (the
+    project's own second seeds, ``study_seeds.PROBE_SEEDS``, are not among them)."""
+    monkeypatch.setattr(ss, "PROBE_SEEDS", {})
+
 
 def _parts(
     results: Path,
@@ -186,6 +195,16 @@ def test_a_share_with_two_trainings_weighs_twice(tmp_path, monkeypatch):
         assert f["segments"][1]["std_error"] == pytest.approx(round(s * np.sqrt(1 / 2 + 1 / 3), 4))
 
 
+def test_two_shares_of_as_many_images_want_a_seed_entry(tmp_path):
+    for name, f1s, share in (("", [0.4], 1.0), ("_s2", [0.5], 1.0), ("_s3", [0.6], 1.0)):
+        _parts(tmp_path, name, {0: f1s, 1: [0.2]}, share, 0.1)
+    _parts(tmp_path, "_half", {0: [0.3], 1: [0.1]}, share=0.5, cv=0.05)
+    _parts(tmp_path, "_half_s2", {0: [0.3], 1: [0.1]}, share=0.5, cv=0.05)  # not declared
+    with pytest.raises(ValueError, match="PROBE_SEEDS"):
+        sd.main(["--results", str(tmp_path), "--out", str(tmp_path / "s.json")])
+    assert not (tmp_path / "s.json").exists()
+
+
 def test_one_share_has_no_line(tmp_path):
     _parts(tmp_path, "", {0: [0.4], 1: [0.2]}, cv=0.1)
     _parts(tmp_path, "_s2", {0: [0.5], 1: [0.2]}, cv=0.1)
@@ -224,9 +243,10 @@ def test_no_gain_means_no_number_of_images(tmp_path):
     assert r["doublings_needed"] is None
 
 
-def test_committed_study_is_the_committed_results(tmp_path):
+def test_committed_study_is_the_committed_results(tmp_path, monkeypatch):
     """results/study_data.json is what the script makes of the committed CV results (rerun
     `python benchmarks/study_data.py` after adding a share's records)."""
+    monkeypatch.setattr(ss, "PROBE_SEEDS", _PROJECT_PROBE_SEEDS)
     out = tmp_path / "study.json"
     res = sd.main(["--out", str(out), "--figure", str(tmp_path / "f.png")])
     committed = json.loads((sd.ROOT / "results" / "study_data.json").read_text())
