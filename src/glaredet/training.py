@@ -623,6 +623,12 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, seed=2, train_share=0.5, epochs=80),
     ),
+    # and the quarter with seed 2 (its own seeded quarter, among its half's): a second
+    # training of the first segment of the curve, which reads flatter than the second
+    "default-r256-quarter-s2": (
+        _SEPARABLE_16_256,
+        replace(_R256_TRAIN, seed=2, train_share=0.25, epochs=160),
+    ),
     # default-s1 on a 320-pixel input (crops 256 px), after default-r256's 256: does the
     # trend go on? Folds 0-1 only (results/cv_default_r320/parts): no, below default-r256
     # and default-s1 (README)
