@@ -618,7 +618,9 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     ),
     # the half again with seed 2 (as default-r256-s2): another network on another seeded
     # half (share_of_ids follows the seed), so that the half's point, and the gain per
-    # doubling read from it, count two trainings' spread instead of one
+    # doubling read from it, count two trainings' spread instead of one. 0.5046, 0.005
+    # below the first half: the two halves' mean -0.036 (se 0.007); the line through the
+    # three points takes 0.60 to ~890 images a fold (results/cv_default_r256_half_s2)
     "default-r256-half-s2": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, seed=2, train_share=0.5, epochs=80),
