@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +51,37 @@ def _parts(
     if cv is not None:
         nested = [r | {rule: {"f1": r["f1"] + cv} for rule in ("cv_floor", "otsu")} for r in every]
         (d.parent.parent / f"{ss.COMBO}.json").write_text(json.dumps({"images": nested}))
+
+
+def _run(results: Path) -> dict:
+    """study_data on a hand-made folder, its JSON and figure written into it."""
+    return sd.main(
+        [
+            "--results",
+            str(results),
+            "--out",
+            str(results / "s.json"),
+            "--figure",
+            str(results / "f.png"),
+        ]
+    )
+
+
+def _three_points(
+    results: Path, more: Sequence[tuple[str, float, float, float, float]] = ()
+) -> None:
+    """8 images a fold: the full share trains on 8, the half on 4, the quarter on 2; under
+    both rules the quarter reads 0.15, the half 0.25, the seeds 0.45 (one training's std
+    0.05). ``more``: further (name, fold 0 F1, fold 1 F1, CV offset, share) probes."""
+    for name, fold_0, fold_1, cv, share in (
+        ("", 0.4, 0.2, 0.1, 1.0),
+        ("_s2", 0.5, 0.2, 0.1, 1.0),
+        ("_s3", 0.6, 0.2, 0.1, 1.0),
+        ("_half", 0.3, 0.1, 0.05, 0.5),
+        ("_quarter", 0.2, 0.0, 0.05, 0.25),
+        *more,
+    ):
+        _parts(results, name, {0: [fold_0], 1: [fold_1]}, share, cv, per_fold=8)
 
 
 def test_learning_curve_from_the_fold_records(tmp_path, capsys):
@@ -104,28 +136,10 @@ def test_full_cvs_give_the_headline_rules_and_the_figure(tmp_path):
 
 
 def test_a_line_through_three_points(tmp_path, capsys):
-    # 8 images a fold: the full share trains on 8, the half on 4, the quarter on 2; under
-    # both rules the quarter reads 0.15, the half 0.25, the seeds 0.45 (one training's std
-    # 0.05): 0.10 gained from the quarter to the half, 0.20 from the half to the full share
-    for name, fold_0, fold_1, cv, share in (
-        ("", 0.4, 0.2, 0.1, 1.0),
-        ("_s2", 0.5, 0.2, 0.1, 1.0),
-        ("_s3", 0.6, 0.2, 0.1, 1.0),
-        ("_half", 0.3, 0.1, 0.05, 0.5),
-        ("_quarter", 0.2, 0.0, 0.05, 0.25),
-    ):
-        _parts(tmp_path, name, {0: [fold_0], 1: [fold_1]}, share, cv, per_fold=8)
+    # (_three_points) 0.10 gained from the quarter to the half, 0.20 from the half to the full share
+    _three_points(tmp_path)
     assert sd.family(tmp_path) == {"": (8.0, 1.0), "half": (4.0, 0.5), "quarter": (2.0, 0.25)}
-    res = sd.main(
-        [
-            "--results",
-            str(tmp_path),
-            "--out",
-            str(tmp_path / "s.json"),
-            "--figure",
-            str(tmp_path / "f.png"),
-        ]
-    )
+    res = _run(tmp_path)
     s = 0.05
     for rule in sd.RULES:
         f = res["fit"][rule]
@@ -163,26 +177,9 @@ def test_a_share_with_two_trainings_weighs_twice(tmp_path, monkeypatch):
     # as the three-point test, the half trained twice (its seed 2 reads the same): the
     # half's variance is s^2 / 2, and half_s2 is no share of its own
     monkeypatch.setattr(ss, "PROBE_SEEDS", {"half": ("half_s2",)})
-    for name, fold_0, fold_1, cv, share in (
-        ("", 0.4, 0.2, 0.1, 1.0),
-        ("_s2", 0.5, 0.2, 0.1, 1.0),
-        ("_s3", 0.6, 0.2, 0.1, 1.0),
-        ("_half", 0.3, 0.1, 0.05, 0.5),
-        ("_half_s2", 0.3, 0.1, 0.05, 0.5),
-        ("_quarter", 0.2, 0.0, 0.05, 0.25),
-    ):
-        _parts(tmp_path, name, {0: [fold_0], 1: [fold_1]}, share, cv, per_fold=8)
+    _three_points(tmp_path, [("_half_s2", 0.3, 0.1, 0.05, 0.5)])
     assert set(sd.family(tmp_path)) == {"", "half", "quarter"}
-    res = sd.main(
-        [
-            "--results",
-            str(tmp_path),
-            "--out",
-            str(tmp_path / "s.json"),
-            "--figure",
-            str(tmp_path / "f.png"),
-        ]
-    )
+    res = _run(tmp_path)
     s = 0.05
     for rule in sd.RULES:
         assert res["shares"]["half"][rule]["trainings"] == 2
@@ -210,16 +207,7 @@ def test_one_share_has_no_line(tmp_path):
     _parts(tmp_path, "_s2", {0: [0.5], 1: [0.2]}, cv=0.1)
     _parts(tmp_path, "_s3", {0: [0.6], 1: [0.2]}, cv=0.1)
     _parts(tmp_path, "_half", {0: [0.3], 1: [0.1]}, share=0.5, cv=0.05)
-    res = sd.main(
-        [
-            "--results",
-            str(tmp_path),
-            "--out",
-            str(tmp_path / "s.json"),
-            "--figure",
-            str(tmp_path / "f.png"),
-        ]
-    )
+    res = _run(tmp_path)
     assert res["fit"] == {}
 
 
@@ -228,16 +216,7 @@ def test_no_gain_means_no_number_of_images(tmp_path):
     _parts(tmp_path, "_s2", {0: [0.5], 1: [0.2]})
     _parts(tmp_path, "_s3", {0: [0.6], 1: [0.2]})
     _parts(tmp_path, "_half", {0: [0.6], 1: [0.3]}, share=0.5)  # higher on half the images
-    res = sd.main(
-        [
-            "--results",
-            str(tmp_path),
-            "--out",
-            str(tmp_path / "s.json"),
-            "--figure",
-            str(tmp_path / "f.png"),
-        ]
-    )
+    res = _run(tmp_path)
     r = res["shares"]["half"]["fold"]
     assert r["gain_per_doubling"] < 0 and r["images_needed"] is None
     assert r["doublings_needed"] is None
