@@ -600,9 +600,10 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # included: about 87 of 175), for twice the epochs so that it takes as many steps: a
     # second point of the learning curve. How much does a doubling of the annotated images
     # buy, and is 0.60 a matter of more images rather than of the recipe? 0.5098 against
-    # the three seeds' 0.5431 at the out-of-fold floor (-0.033, z -3.6), nearly all recall:
-    # at that gain per doubling 0.60 takes ~570 training images a fold, ~650 annotated in all
-    # (results/cv_default_r256_half, results/study_data.json; docs/EXPERIMENTS.md)
+    # the three seeds' 0.5431 at the out-of-fold floor (-0.033, z -3.6), nearly all recall;
+    # with its second training (-half-s2) -0.036 a halving: at that gain 0.60 takes ~520
+    # training images a fold (results/cv_default_r256_half, results/study_data.json;
+    # docs/EXPERIMENTS.md)
     "default-r256-half": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, train_share=0.5, epochs=80),
