@@ -92,6 +92,19 @@ def shares(results: Path) -> list[str]:
     return [n for n in family(results) if n]
 
 
+def _needed(
+    base: float, gain: float, gain_se: float, n_full: float, target: float
+) -> dict[str, Any]:
+    """The doublings from ``n_full`` images (F1 ``base``) and the images ``target`` needs at
+    ``gain`` a doubling, and at the gain plus 2 se; None where the gain is not positive."""
+    out: dict[str, Any] = {}
+    for key, g in (("", gain), ("_at_gain_plus_2se", gain + 2 * gain_se)):
+        k = (target - base) / g if g > 0 else None
+        out["doublings_needed" + key] = None if k is None else round(k, 2)
+        out["images_needed" + key] = None if k is None else round(n_full * 2**k)
+    return out
+
+
 def _curve(
     n_full: float, n: float, diff: float, se: float, base: float, target: float
 ) -> dict[str, Any]:
@@ -102,10 +115,7 @@ def _curve(
     doublings = math.log2(n_full / n)
     gain, gain_se = -diff / doublings, se / doublings
     out: dict[str, Any] = {"gain_per_doubling": round(gain, 4), "gain_std_error": round(gain_se, 4)}
-    for key, g in (("", gain), ("_at_gain_plus_2se", gain + 2 * gain_se)):
-        k = (target - base) / g if g > 0 else None
-        out["doublings_needed" + key] = None if k is None else round(k, 2)
-        out["images_needed" + key] = None if k is None else round(n_full * 2**k)
+    out.update(_needed(base, gain, gain_se, n_full, target))
     return out
 
 
@@ -149,10 +159,7 @@ def fit(rows: dict[str, Any], rule: str, n_full: float, target: float) -> dict[s
         "gain_std_error": round(gain_se, 4),
         "fitted_full_f1": round(at_full, 4),
     }
-    for key, g in (("", gain), ("_at_gain_plus_2se", gain + 2 * gain_se)):
-        k = (target - at_full) / g if g > 0 else None
-        out["doublings_needed" + key] = None if k is None else round(k, 2)
-        out["images_needed" + key] = None if k is None else round(n_full * 2**k)
+    out.update(_needed(at_full, gain, gain_se, n_full, target))
     segments, coefs = [], []
     for i in range(len(xs) - 1):
         d = xs[i + 1] - xs[i]
