@@ -203,7 +203,7 @@ def test_baselines(setup, tmp_path):
 def test_cv_retrains_fold_models_lost_with_a_fresh_checkout(setup, tmp_path, monkeypatch):
     """The fold records are committed, the fold models (runs/) are not: scoring a CV in a
     fresh checkout retrains the models that are missing, and (training being deterministic
-    on one machine) gets the same records back."""
+    on one machine) gets the same records back; with ``only_folds`` only theirs."""
     import shutil
 
     root, data = setup
@@ -241,6 +241,15 @@ def test_cv_retrains_fold_models_lost_with_a_fresh_checkout(setup, tmp_path, mon
     # nothing lost: nothing retrained
     (tmp_path / "results" / "rgb.json").unlink()
     assert run(tmp_path / "work") is not None and len(trained) == 1
+    # --folds: a lost model of a fold not asked for is not retrained, and the file waits
+    (tmp_path / "results" / "rgb.json").unlink()
+    shutil.rmtree(ex.fold_dir(tmp_path / "work", "tiny", "rgb", 1))
+    lines.clear()
+    assert run(tmp_path / "work", only_folds=[0], log=lines.append) is None
+    assert len(trained) == 1 and not (tmp_path / "results" / "rgb.json").exists()
+    assert any("the models of folds [1] are not under" in s for s in lines)
+    again = run(tmp_path / "work", only_folds=[1])
+    assert len(trained) == 2 and again is not None and again["images"] == first["images"]
 
 
 def test_results_of_another_recipe_are_not_reused(setup):

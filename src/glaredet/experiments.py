@@ -140,7 +140,12 @@ def run_cv(
     threads: int | None = None,
 ) -> dict[str, Any] | None:
     """Cross-validate one representation combination; returns the assembled document
-    when every fold is done (else None, after finishing the folds asked for)."""
+    when every fold is done (else None, after finishing the folds asked for).
+
+    The out-of-fold scoring needs every fold's model under ``work_dir``; a fresh checkout
+    holds the fold records (committed) but not the models. Without ``only_folds`` the lost
+    models are retrained (and their records rewritten from them); with it only those of
+    the folds asked for, and the document waits (None) for the others."""
     model, tcfg = recipe(recipe_name, representations)
     model = model_override or model
     tcfg = train_override or tcfg
@@ -170,6 +175,10 @@ def run_cv(
         ]
     else:
         lost = []
+    # folds not asked for are left as they are: their lost models are not retrained, and
+    # the out-of-fold scoring waits for them (below)
+    unscored = [k for k in lost if k not in todo]
+    lost = [k for k in lost if k in todo]
     if (pending or lost) and prepared is None:
         ids = sorted(set().union(*folds))
         prepared = prepare([samples[i] for i in ids], model.input_size, progress=progress)
@@ -218,6 +227,13 @@ def run_cv(
         say(f"{combo} fold {k} done: mean F1 {f1:.4f}, false alarms {fa}/{n} ({part['seconds']} s)")
     done = sorted(parts_dir.glob("fold_*.json")) if parts_dir.exists() else []
     if len(done) < len(folds):
+        return None
+    if unscored:
+        say(
+            f"{combo}: every fold has its record, but the models of folds {unscored} are not "
+            f"under {work_dir}; the out-of-fold scoring needs them: rerun without --folds "
+            "(or with them) to retrain them and assemble the file"
+        )
         return None
     parts = [json.loads(p.read_text()) for p in done]
     fold_dirs = [fold_dir(work_dir, recipe_name, combo, k) for k in range(len(folds))]
