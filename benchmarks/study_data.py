@@ -7,15 +7,17 @@ each fold (about 175 of the 199, validation included), and the probes of the fam
 a probe's other seeds, ``study_seeds.PROBE_SEEDS``, count as more trainings of its point)
 on a seeded share of them. The test folds are the same whatever the share, so every point
 is scored on the same 199 images. Per share: the mean per-image F1 under Otsu +
-out-of-fold floor (``cv_floor``, the headline) and plain Otsu (the paper's rule), or each
-fold's own floor (``fold``) while a probe has only some folds; its difference from the
+out-of-fold floor (``cv_floor``, the headline) and plain Otsu (the paper's rule), which
+need the assembled CV file, and under each fold's own floor (``fold``, the fold records;
+the only rule of a probe with some folds, or of a second seed whose file waits for its
+fold models); its difference from the
 full share, with a standard error over trainings (``study_seeds.spread``,
 :func:`glaredet.compare.seed_spread`); the gain per doubling of the images; and, if that
 gain held for every further doubling (learning curves level off in the end, so these are
 the fewest), how many doublings and images the target F1 would need. With two shares or
-more, also the weighted straight line through every point (:func:`fit`), the gain of each
-segment between neighbouring points, and whether the curve flattens or steepens toward
-more images.
+more, also the weighted straight line through every point (:func:`fit`; per rule, the
+shares with all eight folds under it), the gain of each segment between neighbouring
+points, and whether the curve flattens or steepens toward more images.
 
 Needs only the committed results (no dataset, no models; seconds). Run: ``python
 benchmarks/study_data.py``. Writes ``results/study_data.json`` and
@@ -42,6 +44,9 @@ from glaredet.training import share_of_ids  # noqa: E402
 
 # the headline rule and the paper's; a probe of a few folds has only its folds' own floors
 RULES = ("cv_floor", "otsu")
+# every rule a line is fitted under: each fold's own floor too, which counts the trainings
+# whose CV files are not assembled (a second seed finished on another checkout)
+FIT_RULES = (*RULES, "fold")
 PAPER_F1 = 0.4927  # the paper's best, RGB + photometric (Table I)
 
 
@@ -117,6 +122,12 @@ def _curve(
     out: dict[str, Any] = {"gain_per_doubling": round(gain, 4), "gain_std_error": round(gain_se, 4)}
     out.update(_needed(base, gain, gain_se, n_full, target))
     return out
+
+
+def _complete(rows: dict[str, Any], rule: str, folds: list[int]) -> dict[str, Any]:
+    """The shares whose ``rule`` covers every fold of the baseline (a share still training
+    has some folds' own floors: in the table, not on the line)."""
+    return {n: row for n, row in rows.items() if rule in row and row[rule]["folds"] == folds}
 
 
 def fit(rows: dict[str, Any], rule: str, n_full: float, target: float) -> dict[str, Any] | None:
@@ -196,13 +207,14 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
 
     sizes = family(results)
     n_full = sizes.pop("")[0]
+    folds = sorted({int(r["fold"]) for r in _fold_records(results, "")})
     rows: dict[str, Any] = {}
     for name, (n, share) in sizes.items():
         by_rule: dict[str, dict[str, Any]] = {}
-        for rule in (*RULES, "fold"):
+        for rule in FIT_RULES:
             r = ss.spread(results, name, rule)
-            if r is None or (rule == "fold" and by_rule):
-                continue  # each fold's own floor only where the CV is not complete
+            if r is None:
+                continue
             by_rule[rule] = {
                 "f1": r["probe"],
                 "full_f1": r["baseline"],
@@ -221,7 +233,11 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "target": args.target,
         "full": {"recipes": list(ss.SEEDS), "training_images": round(n_full, 1)},
         "shares": rows,
-        "fit": {r: f for r in RULES if (f := fit(rows, r, n_full, args.target)) is not None},
+        "fit": {
+            r: f
+            for r in FIT_RULES
+            if (f := fit(_complete(rows, r, folds), r, n_full, args.target)) is not None
+        },
     }
     write_json(Path(args.out), res)
     print(markdown(res))
@@ -241,7 +257,7 @@ def markdown(res: dict[str, Any]) -> str:
         "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for name, row in res["shares"].items():
-        for rule in (*RULES, "fold"):
+        for rule in FIT_RULES:
             if rule not in row:
                 continue
             r = row[rule]

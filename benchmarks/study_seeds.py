@@ -47,7 +47,7 @@ BASE = "cv_default_r256"
 # the baseline's trainings: default-r256 with seeds 1, 2 and 3
 SEEDS = (BASE, f"{BASE}_s2", f"{BASE}_s3")
 # a probe's other trainings, counted with it as one recipe
-PROBE_SEEDS = {"thin": ("thin_s2", "thin_s3"), "half": ("half_s2",)}
+PROBE_SEEDS = {"thin": ("thin_s2", "thin_s3"), "half": ("half_s2",), "quarter": ("quarter_s2",)}
 RULES = ("fold", "cv_floor")
 # reported beside F1, for the records that hold them
 SIDE_METRICS = ("precision", "recall")
@@ -83,13 +83,16 @@ def _row(c: SeedSpread) -> dict[str, Any]:
 
 def spread(results: Path, name: str, rule: str) -> dict[str, Any] | None:
     """One probe against the baseline's three trainings under ``rule``, or None when the
-    probe's results do not hold that rule (a probe of a few folds has no ``cv_floor``)."""
+    probe's results do not hold that rule (a probe of a few folds has no ``cv_floor``).
+    The probe's other seeds (:data:`PROBE_SEEDS`) count where their results hold the rule:
+    a second training whose CV file is not assembled yet counts under ``fold`` alone."""
     names = (name, *PROBE_SEEDS.get(name, ()))
 
     def where(d: str) -> Path:
         return results / d / ("parts/" + COMBO if rule == "fold" else COMBO + ".json")
 
     a, b = [where(d) for d in SEEDS], [where(f"{BASE}_{x}") for x in names]
+    b = b[:1] + [p for p in b[1:] if p.exists()]
     if not all(p.exists() for p in a + b):
         return None
     ra, rb = [_records(p) for p in a], [_records(p) for p in b]

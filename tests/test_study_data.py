@@ -68,7 +68,7 @@ def _run(results: Path) -> dict:
 
 
 def _three_points(
-    results: Path, more: Sequence[tuple[str, float, float, float, float]] = ()
+    results: Path, more: Sequence[tuple[str, float, float, float | None, float]] = ()
 ) -> None:
     """8 images a fold: the full share trains on 8, the half on 4, the quarter on 2; under
     both rules the quarter reads 0.15, the half 0.25, the seeds 0.45 (one training's std
@@ -127,7 +127,7 @@ def test_full_cvs_give_the_headline_rules_and_the_figure(tmp_path):
         ["--results", str(tmp_path), "--out", str(tmp_path / "s.json"), "--figure", str(fig)]
     )
     row = res["shares"]["half"]
-    assert set(row) == {"train_share", "training_images", "cv_floor", "otsu"}  # no fold rule
+    assert set(row) == {"train_share", "training_images", "cv_floor", "otsu", "fold"}
     for rule in sd.RULES:  # 0.05 less gained than the seeds' 0.1: 0.15 + 0.05 a doubling
         assert row[rule]["f1"] == pytest.approx(0.25)
         assert row[rule]["gain_per_doubling"] == pytest.approx(0.2)
@@ -230,3 +230,24 @@ def test_committed_study_is_the_committed_results(tmp_path, monkeypatch):
     res = sd.main(["--out", str(out), "--figure", str(tmp_path / "f.png")])
     committed = json.loads((sd.ROOT / "results" / "study_data.json").read_text())
     assert committed == res, "results/study_data.json is stale: rerun benchmarks/study_data.py"
+
+
+def test_a_second_training_without_its_cv_file_counts_under_the_folds_own_floors(tmp_path):
+    # the quarter trained twice, its second training's CV file not assembled (fold records
+    # only): two trainings under `fold`, one under the CV file's rules; a share with some
+    # folds only is in the table but not on the line
+    ss.PROBE_SEEDS = {"quarter": ("quarter_s2",)}  # undone by the autouse fixture
+    _three_points(tmp_path, [("_quarter_s2", 0.2, 0.0, None, 0.25)])
+    _parts(tmp_path, "_eighth", {0: [0.1]}, share=0.125, per_fold=8)
+    res = _run(tmp_path)
+    q = res["shares"]["quarter"]
+    assert q["fold"]["trainings"] == 2 and q["cv_floor"]["trainings"] == 1
+    assert set(res["shares"]["eighth"]) == {"train_share", "training_images", "fold"}
+    s = 0.05
+    for rule, trainings in (("cv_floor", 1), ("fold", 2)):
+        f = res["fit"][rule]
+        assert f["shares"] == ["quarter", "half"]
+        y = [0.15, 0.25, 0.45] if rule == "cv_floor" else [0.10, 0.20, 0.35]
+        sigma = np.array([s / np.sqrt(trainings), s, s / np.sqrt(3)])
+        slope, _ = np.polyfit([1.0, 2.0, 3.0], y, 1, w=1 / sigma)
+        assert f["gain_per_doubling"] == pytest.approx(slope, abs=1e-4)
