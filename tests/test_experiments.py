@@ -250,6 +250,24 @@ def test_cv_retrains_fold_models_lost_with_a_fresh_checkout(setup, tmp_path, mon
     assert any("the models of folds [1] are not under" in s for s in lines)
     again = run(tmp_path / "work", only_folds=[1])
     assert len(trained) == 2 and again is not None and again["images"] == first["images"]
+    # a retraining stopped part of the way leaves a model: it is no finished fold
+    _rewind_checkpoint(ex.fold_dir(tmp_path / "work", "tiny", "rgb", 0))
+    assert not ex.has_model(ex.fold_dir(tmp_path / "work", "tiny", "rgb", 0))
+    (tmp_path / "results" / "rgb.json").unlink()
+    assert run(tmp_path / "work") is not None and len(trained) == 3
+
+
+def _rewind_checkpoint(d):
+    """Set the checkpoint under ``d`` back to epoch 0, as a training stopped at once."""
+    from safetensors import safe_open
+    from safetensors.numpy import save_file
+
+    path = d / "checkpoint.safetensors"
+    with safe_open(str(path), framework="numpy") as f:
+        meta, tensors = f.metadata(), {k: f.get_tensor(k) for k in f.keys()}
+    state = json.loads(meta["state"])
+    assert state["epoch"] == state["train_config"]["epochs"] > 0
+    save_file(tensors, str(path), metadata={**meta, "state": json.dumps({**state, "epoch": 0})})
 
 
 def test_results_of_another_recipe_are_not_reused(setup):

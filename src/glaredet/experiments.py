@@ -35,6 +35,7 @@ from glaredet.modelio import CONFIG_NAME, WEIGHTS_NAME, read_model_files
 from glaredet.training import (
     Prepared,
     TrainConfig,
+    checkpoint_progress,
     prepare,
     recipe,
     recipe_identity,
@@ -90,8 +91,13 @@ def fold_dir(work_dir: str | os.PathLike[str], recipe_name: str, combo: str, k: 
 
 
 def has_model(path: Path) -> bool:
-    """Whether a fold's training finished there (its model's config and weights exist)."""
-    return (path / CONFIG_NAME).is_file() and (path / WEIGHTS_NAME).is_file()
+    """Whether a fold's training finished there: its model's config and weights exist,
+    and its checkpoint, where there is one, has run all of the recipe's epochs (a training
+    stopped part of the way leaves its best model so far)."""
+    if not ((path / CONFIG_NAME).is_file() and (path / WEIGHTS_NAME).is_file()):
+        return False
+    progress = checkpoint_progress(path)
+    return progress is None or progress[0] >= progress[1]
 
 
 def _fold_summaries(parts: list[dict[str, Any]]) -> list[dict[str, Any]]:

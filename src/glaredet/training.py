@@ -1002,6 +1002,26 @@ def _save_checkpoint(
         fh.write(blob)
 
 
+def checkpoint_progress(out_dir: str | os.PathLike[str]) -> tuple[int, int] | None:
+    """``(epochs done, epochs of the recipe)`` read from the training checkpoint under
+    ``out_dir`` (its header only), or None where there is none. A training stopped part of
+    the way leaves its best model so far beside a checkpoint short of its epochs. Raises
+    :class:`GlareDetError` for an unreadable checkpoint."""
+    from safetensors import SafetensorError, safe_open
+
+    path = Path(out_dir) / CHECKPOINT_NAME
+    if not path.is_file():
+        return None
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            state = json.loads(f.metadata()["state"])
+        return int(state["epoch"]), int(state["train_config"]["epochs"])
+    except (SafetensorError, OSError, KeyError, TypeError, ValueError) as exc:
+        raise GlareDetError(
+            f"{path}: unreadable checkpoint ({exc}); delete it to start over"
+        ) from exc
+
+
 def _load_checkpoint(
     path: Path, network: Any, optimizer: Any, average: WeightAverage | None = None
 ) -> dict[str, Any]:
