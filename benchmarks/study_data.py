@@ -135,9 +135,10 @@ def fit(rows: dict[str, Any], rule: str, n_full: float, target: float) -> dict[s
     and every share that holds ``rule``, or None with fewer than two shares.
 
     Weighted least squares: the full share's point is three trainings' mean (variance
-    s^2 / 3), each share's its trainings' (s^2 / k for k trainings: the probe and its
-    seeds, ``study_seeds.PROBE_SEEDS``), s the full share's one-training std, so the
-    slope's standard error is over trainings as ``_curve``'s. Also the gain of each segment
+    s^2 / 3, s the full share's one-training std), each share's its trainings' (s_i^2 / k
+    for k trainings: the probe and its seeds, ``study_seeds.PROBE_SEEDS``; s_i the share's
+    own one-training std where its k >= 2 trainings differ, else s), so the slope's
+    standard error is over trainings as ``_curve``'s. Also the gain of each segment
     between neighbouring points and ``flattening``, the last segment's gain less the
     first's (negative where the curve flattens toward more images), with its standard
     error (the segments share their middle point)."""
@@ -155,7 +156,8 @@ def fit(rows: dict[str, Any], rule: str, n_full: float, target: float) -> dict[s
     s = rows[names[0]][rule]["one_training_std"]
     xs = [math.log2(rows[n]["training_images"]) for n in names] + [math.log2(n_full)]
     ys = [rows[n][rule]["f1"] for n in names] + [rows[names[0]][rule]["full_f1"]]
-    var = [s**2 / rows[n][rule]["trainings"] for n in names] + [s**2 / len(ss.SEEDS)]
+    var = [rows[n][rule]["training_std"] ** 2 / rows[n][rule]["trainings"] for n in names]
+    var += [s**2 / len(ss.SEEDS)]
     # where every training agrees exactly, plain least squares (and standard errors of 0)
     w = [1 / v if s > 0 else 1.0 for v in var]
     xm = sum(wi * x for wi, x in zip(w, xs, strict=True)) / sum(w)
@@ -221,6 +223,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                 "difference": r["difference"],
                 "std_error": r["std_error"],
                 "one_training_std": r["one_training_std"],
+                # one training's std at this share: its own trainings' where it has two
+                # or more that differ (fewer images spread wider), else the full share's
+                "training_std": r["probe_training_std"] or r["one_training_std"],
                 "trainings": len(r["probe_each"]),
                 "folds": r["folds"],
                 **{m: r[m]["difference"] for m in ss.SIDE_METRICS if m in r},
@@ -302,7 +307,7 @@ def figure(res: dict[str, Any], path: Path) -> Path:
     """Per rule of the full CVs (:data:`RULES`; a share still running is in the table
     only), F1 against the training images (log 2 scale): the full share's three seeds
     (mean, ± 2 standard errors of three trainings' mean) and each share (± 2 standard
-    errors of its trainings' mean, one training's std where it has one), the straight
+    errors of its trainings' mean, from its own spread where it has two trainings), the straight
     line from the share nearest the full one carried on to the target (dashed) or, with
     two shares or more, the segments between the points and the fitted line (:func:`fit`)
     carried on to the target, the target and the paper's best. Written atomically."""
@@ -327,7 +332,7 @@ def figure(res: dict[str, Any], path: Path) -> Path:
         xs = [n_full] + [n for n, _ in pts]
         ys = [full["full_f1"]] + [r["f1"] for _, r in pts]
         errs = [2 * full["one_training_std"] / math.sqrt(len(res["full"]["recipes"]))] + [
-            2 * r["one_training_std"] / math.sqrt(r["trainings"]) for _, r in pts
+            2 * r["training_std"] / math.sqrt(r["trainings"]) for _, r in pts
         ]
         ax.errorbar(xs, ys, yerr=errs, fmt="o", color=colour, capsize=3, label=labels[rule])
         ticks |= set(xs)

@@ -72,6 +72,8 @@ def _row(c: SeedSpread) -> dict[str, Any]:
         "baseline_each": [round(x, 4) for x in c.a_means],
         "baseline": round(c.mean_a, 4),
         "one_training_std": round(c.a_std, 4),
+        # the probe's own spread, from its trainings (None for one: it counts as the seeds')
+        "probe_training_std": round(c.b_std, 4) if math.isfinite(c.b_std) else None,
         "probe_each": [round(x, 4) for x in c.b_means],
         "probe": round(c.mean_b, 4),
         "difference": round(c.diff, 4),

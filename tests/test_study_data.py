@@ -237,17 +237,27 @@ def test_a_second_training_without_its_cv_file_counts_under_the_folds_own_floors
     # only): two trainings under `fold`, one under the CV file's rules; a share with some
     # folds only is in the table but not on the line
     ss.PROBE_SEEDS = {"quarter": ("quarter_s2",)}  # undone by the autouse fixture
-    _three_points(tmp_path, [("_quarter_s2", 0.2, 0.0, None, 0.25)])
+    _three_points(tmp_path, [("_quarter_s2", 0.3, 0.0, None, 0.25)])
     _parts(tmp_path, "_eighth", {0: [0.1]}, share=0.125, per_fold=8)
     res = _run(tmp_path)
     q = res["shares"]["quarter"]
     assert q["fold"]["trainings"] == 2 and q["cv_floor"]["trainings"] == 1
     assert set(res["shares"]["eighth"]) == {"train_share", "training_images", "fold"}
+    # the two quarters' fold means 0.2 / 0.3 and 0.0 / 0.0: pooled variance 0.0025, one
+    # training's std sqrt(0.0025 * (0.5**2 + 0.5**2)), the quarter's own, not the seeds'
+    own = np.sqrt(0.0025 * 0.5)
+    assert q["fold"]["training_std"] == pytest.approx(own, abs=1e-4)
+    assert q["cv_floor"]["training_std"] == q["cv_floor"]["one_training_std"] == 0.05
     s = 0.05
-    for rule, trainings in (("cv_floor", 1), ("fold", 2)):
+    x = np.array([1.0, 2.0, 3.0])
+    for rule, y, sigma in (
+        ("cv_floor", [0.15, 0.25, 0.45], [s, s, s / np.sqrt(3)]),
+        ("fold", [0.125, 0.20, 0.35], [own / np.sqrt(2), s, s / np.sqrt(3)]),
+    ):
         f = res["fit"][rule]
         assert f["shares"] == ["quarter", "half"]
-        y = [0.15, 0.25, 0.45] if rule == "cv_floor" else [0.10, 0.20, 0.35]
-        sigma = np.array([s / np.sqrt(trainings), s, s / np.sqrt(3)])
-        slope, _ = np.polyfit([1.0, 2.0, 3.0], y, 1, w=1 / sigma)
+        w = 1 / np.array(sigma) ** 2
+        slope, _ = np.polyfit(x, y, 1, w=np.sqrt(w))
         assert f["gain_per_doubling"] == pytest.approx(slope, abs=1e-4)
+        se = 1 / np.sqrt(np.sum(w * (x - np.average(x, weights=w)) ** 2))
+        assert f["gain_std_error"] == pytest.approx(se, abs=1e-4)
