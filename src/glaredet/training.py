@@ -612,7 +612,7 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # third point, to see whether the curve is straight on a log scale of the images.
     # 0.4981 (-0.045, z -4.9), only 0.012 below the half: steeper toward more images, not
     # flatter; by the line through the three points (the half as two trainings, below)
-    # 0.60 takes ~890 a fold
+    # 0.60 takes ~880 a fold
     # (results/cv_default_r256_quarter, results/study_data.json; docs/EXPERIMENTS.md)
     "default-r256-quarter": (
         _SEPARABLE_16_256,
@@ -622,13 +622,18 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # half (share_of_ids follows the seed), so that the half's point, and the gain per
     # doubling read from it, count two trainings' spread instead of one. 0.5046, 0.005
     # below the first half: the two halves' mean -0.036 (se 0.007); the line through the
-    # three points takes 0.60 to ~890 images a fold (results/cv_default_r256_half_s2)
+    # three points takes 0.60 to ~880 images a fold (results/cv_default_r256_half_s2)
     "default-r256-half-s2": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, seed=2, train_share=0.5, epochs=80),
     ),
     # and the quarter with seed 2 (its own seeded quarter, among its half's): a second
-    # training of the first segment of the curve, which reads flatter than the second
+    # training of the first segment of the curve, which reads flatter than the second.
+    # Each fold's own floor (its CV file waits for its fold models): 0.4386, 0.018 below
+    # the first quarter; the two quarters 0.025 below the two halves, a straight curve
+    # under that rule (+0.026, +0.028 a doubling), and one training's spread 0.017 on a
+    # quarter of the images against 0.008 on all (results/cv_default_r256_quarter_s2/parts,
+    # results/study_data.json; docs/EXPERIMENTS.md)
     "default-r256-quarter-s2": (
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, seed=2, train_share=0.25, epochs=160),
