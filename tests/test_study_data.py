@@ -232,11 +232,13 @@ def test_committed_study_is_the_committed_results(tmp_path, monkeypatch):
     assert committed == res, "results/study_data.json is stale: rerun benchmarks/study_data.py"
 
 
-def test_a_second_training_without_its_cv_file_counts_under_the_folds_own_floors(tmp_path):
+def test_a_second_training_without_its_cv_file_counts_under_the_folds_own_floors(
+    tmp_path, monkeypatch
+):
     # the quarter trained twice, its second training's CV file not assembled (fold records
     # only): two trainings under `fold`, one under the CV file's rules; a share with some
     # folds only is in the table but not on the line
-    ss.PROBE_SEEDS = {"quarter": ("quarter_s2",)}  # undone by the autouse fixture
+    monkeypatch.setattr(ss, "PROBE_SEEDS", {"quarter": ("quarter_s2",)})
     _three_points(tmp_path, [("_quarter_s2", 0.3, 0.0, None, 0.25)])
     _parts(tmp_path, "_eighth", {0: [0.1]}, share=0.125, per_fold=8)
     res = _run(tmp_path)

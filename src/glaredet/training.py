@@ -611,8 +611,9 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # and on a quarter of them (about 44: among the half's), for four times the epochs: a
     # third point, to see whether the curve is straight on a log scale of the images.
     # 0.4981 (-0.045, z -4.9), only 0.012 below the half: steeper toward more images, not
-    # flatter; by the line through the three points (the half as two trainings, below)
-    # 0.60 takes ~880 a fold
+    # flatter, on this one training (with its second, -quarter-s2, straight under each
+    # fold's own floor); by the line through the three points (the half as two trainings,
+    # below) 0.60 takes ~880 a fold
     # (results/cv_default_r256_quarter, results/study_data.json; docs/EXPERIMENTS.md)
     "default-r256-quarter": (
         _SEPARABLE_16_256,
