@@ -22,8 +22,8 @@ points, and whether the curve flattens or steepens toward more images.
 Needs only the committed results (no dataset, no models; seconds). Run: ``python
 benchmarks/study_data.py``. Writes ``results/study_data.json`` and
 ``results/figures/study_data.png`` (F1 against the training images, log scale, with the
-straight line through the points carried to the target; the shares whose eight folds are
-all done) and prints Markdown tables.
+straight line through the points carried to the target, per rule; the shares whose eight
+folds are all done) and prints Markdown tables.
 """
 
 from __future__ import annotations
@@ -304,8 +304,9 @@ def markdown(res: dict[str, Any]) -> str:
 
 
 def figure(res: dict[str, Any], path: Path) -> Path:
-    """Per rule of the full CVs (:data:`RULES`; a share still running is in the table
-    only), F1 against the training images (log 2 scale): the full share's three seeds
+    """Per rule (:data:`FIT_RULES`; a share still running is in the table only, and each
+    fold's own floor is drawn with its fitted line only), F1 against the training images
+    (log 2 scale): the full share's three seeds
     (mean, ± 2 standard errors of three trainings' mean) and each share (± 2 standard
     errors of its trainings' mean, from its own spread where it has two trainings), the straight
     line from the share nearest the full one carried on to the target (dashed) or, with
@@ -318,14 +319,21 @@ def figure(res: dict[str, Any], path: Path) -> Path:
 
     n_full = res["full"]["training_images"]
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    colours = {"cv_floor": "#1f4e79", "otsu": "#e67e22"}
+    colours = {"cv_floor": "#1f4e79", "otsu": "#e67e22", "fold": "#7f8c8d"}
     labels = {
         "cv_floor": "Otsu + out-of-fold floor",
         "otsu": "plain Otsu (the paper's rule)",
+        "fold": "each fold's own floor (the fold records)",
     }
-    reach, ticks = n_full, {n_full}
+    reach, ticks = n_full, [n_full]  # in the order of the rules: the headline's first
     for rule, colour in colours.items():
-        pts = [(row["training_images"], row[rule]) for row in res["shares"].values() if rule in row]
+        # each fold's own floor where it has its line (the shares with all eight folds)
+        on_line = res["fit"].get(rule, {}).get("shares", [])
+        pts = [
+            (row["training_images"], row[rule])
+            for name, row in res["shares"].items()
+            if rule in row and (rule != "fold" or name in on_line)
+        ]
         if not pts:
             continue
         full = pts[0][1]
@@ -335,7 +343,7 @@ def figure(res: dict[str, Any], path: Path) -> Path:
             2 * r["training_std"] / math.sqrt(r["trainings"]) for _, r in pts
         ]
         ax.errorbar(xs, ys, yerr=errs, fmt="o", color=colour, capsize=3, label=labels[rule])
-        ticks |= set(xs)
+        ticks += xs
         line = res["fit"].get(rule)
         if line is not None:  # the segments between the points, the fitted line dashed
             order = sorted(zip(xs, ys, strict=True))
@@ -346,12 +354,12 @@ def figure(res: dict[str, Any], path: Path) -> Path:
                 y_lo = line["fitted_full_f1"] - g * math.log2(n_full / lo)
                 ax.plot([lo, hi], [y_lo, res["target"]], color=colour, lw=1, ls="--")
                 reach = max(reach, hi)
-                ticks.add(hi)
+                ticks.append(hi)
             continue
         n, r = min(pts, key=lambda p: abs(p[0] - n_full))  # the share nearest the full one
         if r["images_needed"] is not None:
             reach = max(reach, r["images_needed"])
-            ticks.add(r["images_needed"])
+            ticks.append(r["images_needed"])
             ax.plot([n, n_full], [r["f1"], full["full_f1"]], color=colour, lw=1)
             ax.plot(
                 [n_full, r["images_needed"]],
@@ -364,7 +372,12 @@ def figure(res: dict[str, Any], path: Path) -> Path:
     ax.axhline(PAPER_F1, color="black", lw=0.8, ls=":", label=f"the paper's best {PAPER_F1}")
     ax.set_xscale("log", base=2)
     ax.set_xlim(min(ticks) / 1.3, reach * 1.3)
-    ax.set_xticks(sorted(ticks), [f"{t:.0f}" for t in sorted(ticks)])
+    shown: list[float] = []
+    for t in ticks:  # a label too near one shown (an earlier rule's) would overprint it
+        if all(max(t, u) / min(t, u) >= 1.25 for u in shown):
+            shown.append(t)
+    shown.sort()
+    ax.set_xticks(shown, [f"{t:.0f}" for t in shown])
     ax.minorticks_off()
     ax.set_xlabel("training images per fold (validation included; log scale)")
     ax.set_ylabel("per-image F1 over the test images")
