@@ -57,7 +57,13 @@ def _fold_records(results: Path, name: str) -> list[dict[str, Any]]:
 
 def _every_id(results: Path) -> set[str]:
     """Every test id of the baseline's fold records (its eight folds cover the images)."""
-    return {i for r in _fold_records(results, "") for i in r["test_ids"]}
+    return _baseline(results)[0]
+
+
+def _baseline(results: Path) -> tuple[set[str], list[int]]:
+    """Every test id and every fold of the baseline's fold records, read once."""
+    records = _fold_records(results, "")
+    return {i for r in records for i in r["test_ids"]}, sorted({int(r["fold"]) for r in records})
 
 
 def training_images(results: Path, name: str, every: set[str] | None = None) -> tuple[float, float]:
@@ -79,11 +85,11 @@ def training_images(results: Path, name: str, every: set[str] | None = None) -> 
     return sum(counts) / len(counts), share
 
 
-def family(results: Path) -> dict[str, tuple[float, float]]:
+def family(results: Path, every: set[str] | None = None) -> dict[str, tuple[float, float]]:
     """``(training images per fold, train_share)`` of the baseline (key ``""``) and of each
     probe of the family trained on a share of the images (``train_share`` < 1), in one
-    pass over the fold records."""
-    every = _every_id(results)
+    pass over the fold records (``every``: the baseline's test ids, read when not given)."""
+    every = _every_id(results) if every is None else every
     out = {"": training_images(results, "", every)}
     for name in ss.probes(results):
         n, share = training_images(results, name, every)
@@ -207,9 +213,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     results = Path(args.results)
     ss.reread()
 
-    sizes = family(results)
+    every, folds = _baseline(results)
+    sizes = family(results, every)
     n_full = sizes.pop("")[0]
-    folds = sorted({int(r["fold"]) for r in _fold_records(results, "")})
     rows: dict[str, Any] = {}
     for name, (n, share) in sizes.items():
         by_rule: dict[str, dict[str, Any]] = {}

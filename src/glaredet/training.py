@@ -1008,6 +1008,10 @@ def _save_checkpoint(
         fh.write(blob)
 
 
+def _unreadable_checkpoint(path: Path, exc: Exception) -> GlareDetError:
+    return GlareDetError(f"{path}: unreadable checkpoint ({exc}); delete it to start over")
+
+
 def checkpoint_progress(out_dir: str | os.PathLike[str]) -> tuple[int, int] | None:
     """``(epochs done, epochs of the recipe)`` read from the training checkpoint under
     ``out_dir`` (its header only), or None where there is none. A training stopped part of
@@ -1023,9 +1027,7 @@ def checkpoint_progress(out_dir: str | os.PathLike[str]) -> tuple[int, int] | No
             state = json.loads(f.metadata()["state"])
         return int(state["epoch"]), int(state["train_config"]["epochs"])
     except (SafetensorError, OSError, KeyError, TypeError, ValueError) as exc:
-        raise GlareDetError(
-            f"{path}: unreadable checkpoint ({exc}); delete it to start over"
-        ) from exc
+        raise _unreadable_checkpoint(path, exc) from exc
 
 
 def _load_checkpoint(
@@ -1038,9 +1040,7 @@ def _load_checkpoint(
             meta = f.metadata()
             tensors = {k: f.get_tensor(k) for k in f.keys()}
     except (SafetensorError, OSError) as exc:
-        raise GlareDetError(
-            f"{path}: unreadable checkpoint ({exc}); delete it to start over"
-        ) from exc
+        raise _unreadable_checkpoint(path, exc) from exc
     network.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
     if average is not None:
         ema = {k[4:]: v for k, v in tensors.items() if k.startswith("ema.")}
