@@ -7,7 +7,10 @@ transposed convolutions, concatenates the skip features of **all** branches at t
 scale, and merges them with a conv block; a 1x1 conv gives one glare logit per pixel. With
 ``context`` on, the concatenated deepest features pass through :class:`GlobalContext`
 first (an offset from their mean over the whole image).
-With one representation it is the plain U-Net. Any H, W is accepted: the input is padded
+With one representation it is the plain U-Net. With ``encoder`` ``"lite0"`` the RGB
+branch is EfficientNet-Lite0's first blocks (:class:`glaredet.backbone.LiteEncoder`,
+ImageNet-pretrained in training) instead, its own channels at each scale; the decoder is
+the same. Any H, W is accepted: the input is padded
 to a multiple of ``2 ** depth`` inside and the output cropped back.
 
 A model is its :class:`ModelConfig` (JSON) plus its weights (safetensors); see
@@ -23,6 +26,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from glaredet.backbone import LiteEncoder
 from glaredet.modelconfig import ModelConfig
 
 __all__ = ["EnsembleNet", "GlobalContext", "ModelConfig", "MultiBranchUNet", "build_model"]
@@ -75,6 +79,7 @@ class Encoder(nn.Module):
     def __init__(self, cin: int, width: int, depth: int, separable: bool) -> None:
         super().__init__()
         chans = [width * 2**i for i in range(depth + 1)]
+        self.channels = tuple(chans)
         self.blocks = nn.ModuleList(
             [
                 ConvBlock(cin if i == 0 else chans[i - 1], chans[i], separable)
@@ -113,19 +118,28 @@ class MultiBranchUNet(nn.Module):
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
         self.config = config
-        w, d, b = config.width, config.depth, len(config.representations)
+        w, d = config.width, config.depth
         self.splits = list(config.in_channels)
         self.encoders = nn.ModuleList(
-            [Encoder(c, w, d, config.separable) for c in config.in_channels]
+            [
+                LiteEncoder(w, ConvBlock(c, w, config.separable))
+                if name == "rgb" and config.encoder == "lite0"
+                else Encoder(c, w, d, config.separable)
+                for name, c in zip(config.representations, config.in_channels, strict=True)
+            ]
         )
+        # each scale's skip channels, summed over the branches
+        skips = [
+            sum(cast(tuple[int, ...], e.channels)[i] for e in self.encoders) for i in range(d + 1)
+        ]
         self.ups = nn.ModuleList()
         self.merges = nn.ModuleList()
-        cur = b * w * 2**d
+        cur = skips[d]
         self.context = GlobalContext(cur, max(cur // 8, 8)) if config.context else None
         for i in range(d - 1, -1, -1):
             ch = w * 2**i
             self.ups.append(nn.ConvTranspose2d(cur, ch, 2, stride=2))
-            self.merges.append(ConvBlock(ch + b * ch, ch, config.separable))
+            self.merges.append(ConvBlock(ch + skips[i], ch, config.separable))
             cur = ch
         self.head = nn.Conv2d(cur, 1, 1)
 

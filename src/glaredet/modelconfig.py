@@ -12,7 +12,10 @@ from typing import Any
 
 from glaredet import representations as reps
 
-__all__ = ["ModelConfig"]
+__all__ = ["ENCODERS", "ModelConfig"]
+
+# what the RGB branch's encoder can be (ModelConfig.encoder)
+ENCODERS = ("unet", "lite0")
 
 
 @dataclass(frozen=True)
@@ -32,6 +35,12 @@ class ModelConfig:
             position (each pixel's logit can depend on the whole frame, e.g. on how large
             and how bright its brightest region is). Off in the networks trained before it
             (their stored configs leave it out).
+        encoder: the RGB branch's encoder: ``"unet"``, the U-Net's from-scratch conv
+            blocks like every other branch, or ``"lite0"``, EfficientNet-Lite0's first
+            eleven blocks, which training starts from ImageNet weights
+            (:mod:`glaredet.backbone`; needs ``rgb`` among the representations and
+            ``depth`` 4). ``"unet"`` in the networks trained before it (their stored
+            configs leave it out).
         members: empty for one network; for an ensemble (:meth:`ensemble`) the member
             networks' configs, whose probabilities are averaged. The ensemble's
             representations are then the union of theirs, ``input_size``, ``window`` and
@@ -47,6 +56,7 @@ class ModelConfig:
     window: int = reps.DEFAULT_WINDOW
     separable: bool = False
     context: bool = False
+    encoder: str = "unet"
     members: tuple[ModelConfig, ...] = ()
 
     def __post_init__(self) -> None:
@@ -59,6 +69,14 @@ class ModelConfig:
             raise ValueError(f"depth must be in 1..6, got {self.depth}")
         if self.input_size < 2**self.depth:
             raise ValueError(f"input_size must be >= {2**self.depth}, got {self.input_size}")
+        if self.encoder not in ENCODERS:
+            raise ValueError(f"encoder must be one of {', '.join(ENCODERS)}, got {self.encoder!r}")
+        if self.encoder == "lite0" and not self.members:
+            if "rgb" not in self.representations or self.depth != 4:
+                raise ValueError(
+                    "the lite0 encoder reads the rgb representation at depth 4, got "
+                    f"representations {list(self.representations)} and depth {self.depth}"
+                )
 
     def _check_members(self) -> None:
         ms = tuple(
@@ -96,6 +114,8 @@ class ModelConfig:
             del d["members"]  # one network: the config as before ensembles existed
         if not self.context:
             del d["context"]  # without the context path: the config as before it existed
+        if self.encoder == "unet":
+            del d["encoder"]  # the U-Net's own encoder: the config as before lite0 existed
         return d
 
     @classmethod

@@ -22,6 +22,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from glaredet.backbone import LiteEncoder, load_imagenet_weights
 from glaredet.copypaste import paste_glare
 from glaredet.dataset import Sample, find_samples, load_sample_and_style, mask_style
 from glaredet.decision import DecisionConfig, decide, washed_out_map
@@ -138,6 +139,10 @@ class TrainConfig:
             (``"default-r256+default-r256-s2"``): the cross-validation takes each fold's
             models of those recipes; ``glaredet train`` needs their model directories
             (``--teacher DIR``). Empty when ``distill_weight`` is 0.
+        encoder_lr: the learning rate of an ImageNet-pretrained encoder's weights
+            (``ModelConfig.encoder`` ``"lite0"``) as a share of ``lr``; the rest of the
+            network (the other branches, the decoder) learns at ``lr``. Unused by a network
+            without one.
         seed: seeds the split, the shuffling, the augmentation and the initial weights.
         threads: torch CPU threads (None: torch's default).
     """
@@ -167,6 +172,7 @@ class TrainConfig:
     train_share: float = 1.0
     distill_weight: float = 0.0
     teachers: str = ""
+    encoder_lr: float = 1.0
     seed: int = 0
     threads: int | None = None
 
@@ -207,6 +213,8 @@ class TrainConfig:
             raise ValueError(f"train_share must be in (0, 1], got {self.train_share}")
         if self.distill_weight < 0:
             raise ValueError(f"distill_weight must be >= 0, got {self.distill_weight}")
+        if not 0.0 < self.encoder_lr <= 1.0:
+            raise ValueError(f"encoder_lr must be in (0, 1], got {self.encoder_lr}")
         if (self.distill_weight > 0) != bool(self.teachers):
             raise ValueError(
                 "distill_weight > 0 needs teachers (recipe names joined by '+'), and "
@@ -248,6 +256,7 @@ _NEUTRAL = {
     "scale_min": 0.7,
     "scale_max": 1.4,
     "color_jitter": 1.0,
+    "encoder_lr": 1.0,
 }
 
 
@@ -639,6 +648,15 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
         _SEPARABLE_16_256,
         replace(_R256_TRAIN, seed=2, train_share=0.25, epochs=160),
     ),
+    # default-r256 with an ImageNet-pretrained RGB encoder: EfficientNet-Lite0's blocks to
+    # stride 16 (glaredet.backbone) in place of the RGB branch's from-scratch one, learning
+    # at a tenth of the rate (the photometric branch and the decoder as before). Data is
+    # the one large effect found (the learning curve); features learnt on a million
+    # ImageNet photos are the nearest thing to more images here.
+    "default-r256-lite0": (
+        replace(_SEPARABLE_16_256, encoder="lite0"),
+        replace(_R256_TRAIN, encoder_lr=0.1),
+    ),
     # default-s1 on a 320-pixel input (crops 256 px), after default-r256's 256: does the
     # trend go on? Folds 0-1 only (results/cv_default_r320/parts): no, below default-r256
     # and default-s1 (README)
@@ -888,6 +906,32 @@ def _loss(logits: Any, target: Any, train: TrainConfig, soft: Any = None) -> Any
     return value
 
 
+def _start_pretrained(network: Any) -> int:
+    """Fill every ImageNet-pretrained encoder of ``network`` (:class:`LiteEncoder`) with
+    its ImageNet weights; the number of tensors copied (0 for a network without one)."""
+    return sum(load_imagenet_weights(m) for m in network.modules() if isinstance(m, LiteEncoder))
+
+
+def _optimizer(network: Any, train: TrainConfig) -> Any:
+    """AdamW over ``network``: one group at ``lr``, and where the network has pretrained
+    encoders a second group of their pretrained weights at ``lr * encoder_lr`` (each group's
+    ``lr_scale``, which the schedule multiplies)."""
+    import torch
+
+    pretrained = {
+        id(p)
+        for m in network.modules()
+        if isinstance(m, LiteEncoder)
+        for p in m.pretrained_parameters()
+    }
+    rest = [p for p in network.parameters() if id(p) not in pretrained]
+    groups = [{"params": rest, "lr_scale": 1.0}]
+    if pretrained:
+        own = [p for p in network.parameters() if id(p) in pretrained]
+        groups.append({"params": own, "lr_scale": train.encoder_lr})
+    return torch.optim.AdamW(groups, lr=train.lr, weight_decay=train.weight_decay)
+
+
 def lr_at(step: int, total: int, train: TrainConfig) -> float:
     """Learning rate at ``step`` of ``total``: linear warm-up (5%), then cosine to 2% of it."""
     warm = max(1, int(0.05 * total))
@@ -1129,7 +1173,7 @@ def _one_epoch(
             idx = np.concatenate([idx, order[:1]])
         x, y, q = _batch([data[i] for i in idx], model, train, aug, rng, soft)
         for g in optimizer.param_groups:
-            g["lr"] = lr_at(epoch * steps + b, total, train)
+            g["lr"] = lr_at(epoch * steps + b, total, train) * g.get("lr_scale", 1.0)
         optimizer.zero_grad(set_to_none=True)
         xt = torch.from_numpy(x)
         if train.channels_last:
@@ -1237,11 +1281,12 @@ def train_prepared(
         )
     torch.manual_seed(train.seed)
     network = build_model(model)
+    pretrained = _start_pretrained(network)
+    if pretrained:
+        say(f"the RGB encoder starts from ImageNet weights ({pretrained} tensors)")
     if train.channels_last:
         network = network.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
-    optimizer = torch.optim.AdamW(
-        network.parameters(), lr=train.lr, weight_decay=train.weight_decay
-    )
+    optimizer = _optimizer(network, train)
     state: dict[str, Any] = {
         "epoch": 0,
         "history": [],
