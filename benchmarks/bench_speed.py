@@ -9,6 +9,10 @@ split into stages, and the peak memory (max RSS of a fresh process) of detecting
 5184x3456 image.
 
 Writes ``results/bench.json`` and ``results/bench.md``, the Markdown table the README shows.
+``--extra NAME=DIR`` measures a trained model folder beside them (a recipe not shipped, e.g.
+a fold model under ``runs/``), with its frames per second as a ratio to ``default``'s:
+``python benchmarks/bench_speed.py --out results/bench_lite0.json --extra
+lite0=runs/cv_default/default-r256-lite0/rgb+photometric/fold_0``.
 """
 
 from __future__ import annotations
@@ -133,10 +137,14 @@ def peak_memory(name: str, backend: str) -> dict[str, float]:
     return {"before_detect_mb": float(out[0]), "peak_mb": float(out[1])}
 
 
-def main(repeats: int, threads: int, rounds: int = 40) -> dict[str, Any]:
+def main(
+    repeats: int, threads: int, rounds: int = 40, extra: dict[str, Path] | None = None
+) -> dict[str, Any]:
     """All configurations measured round-robin: ``rounds`` short bursts of ``repeats / rounds``
     frames each, interleaved, so that a noisy neighbour on a shared machine slows every
-    configuration alike; the median is over all frames of all bursts."""
+    configuration alike; the median is over all frames of all bursts. ``extra``: model
+    folders by name, measured beside the shipped models."""
+    extra = extra or {}
     frames = {f"{w}x{h}": example_scene(w, h, seed=1)[0] for w, h in SIZES}
     times: dict[tuple[str, str, str], list[float]] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -146,6 +154,8 @@ def main(repeats: int, threads: int, rounds: int = 40) -> dict[str, Any]:
             for m in PRETRAINED:
                 dets[(m, backend)] = GlareDetector.from_pretrained(m, backend, threads)
             dets[("paper-sized U-Net", backend)] = GlareDetector.load(paper_dir, backend, threads)
+            for name, path in extra.items():
+                dets[(name, backend)] = GlareDetector.load(path, backend, threads)
         for r in range(rounds):
             for (name, backend), det in dets.items():
                 n = max(1, repeats // rounds)
@@ -191,12 +201,21 @@ def main(repeats: int, threads: int, rounds: int = 40) -> dict[str, Any]:
             for s in frames
         }
     )
+    ratios.update(
+        {
+            f"{n} / default, {b}, {s}": fps(n, b, s) / fps("default", b, s)
+            for n in extra
+            for b in BACKENDS
+            for s in frames
+        }
+    )
     memory = {f"{n}, onnxruntime": peak_memory(n, "onnxruntime") for n in PRETRAINED}
     return {
         "cpu": cpu_model(),
         "cores": os.cpu_count(),
         "threads": threads,
         "repeats": repeats,
+        "extra": {n: str(p) for n, p in extra.items()},
         "rounds": rounds,
         "rows": rows,
         "ratios": ratios,
@@ -254,8 +273,21 @@ if __name__ == "__main__":
     ap.add_argument("--repeats", type=int, default=200)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", default=str(ROOT / "results" / "bench.json"))
+    ap.add_argument(
+        "--extra",
+        nargs="+",
+        default=[],
+        metavar="NAME=DIR",
+        help="trained model folders measured beside the shipped models",
+    )
     a = ap.parse_args()
-    result = main(a.repeats, a.threads)
+    extra = {}
+    for item in a.extra:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path:
+            ap.error(f"--extra takes NAME=DIR, got {item!r}")
+        extra[name] = Path(path)
+    result = main(a.repeats, a.threads, extra=extra)
     write_json(a.out, result)
     table = markdown(result)
     with atomic_open(Path(a.out).with_suffix(".md"), "w") as fh:
