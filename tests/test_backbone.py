@@ -209,3 +209,28 @@ def test_training_starts_from_the_imagenet_weights(tmp_path, monkeypatch):
     # one epoch of AdamW at lr * 0.1 moves each weight by at most about that per step
     moved = (stem - ck["_conv_stem.weight"]).abs().max().item()
     assert 0 < moved < 10 * tc.lr * 0.1 * 4
+
+
+def test_a_resumed_lite0_training_matches_an_uninterrupted_one(tmp_path, monkeypatch):
+    """2 epochs == 1 epoch, stopped, then resumed: the resumed run takes the encoder from
+    its checkpoint (not from the ImageNet file again) and its learning rates per group."""
+    _fake_checkpoint(tmp_path / "w.pth")
+    monkeypatch.setattr(bb, "imagenet_weights_path", lambda: tmp_path / "w.pth")
+    data = make_synthetic_dataset(tmp_path / "data", n=4, size=(64, 48))
+    tc = replace(RECIPES["tiny"][1], epochs=2, crop=32, threads=1, encoder_lr=0.1)
+    train(data, LITE, tc, tmp_path / "a", progress=False)
+
+    def stop_after_first_epoch(msg: str) -> None:
+        if '"epoch": 1' in msg:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(data, LITE, tc, tmp_path / "b", progress=False, log=stop_after_first_epoch)
+    lines: list[str] = []
+    train(data, LITE, tc, tmp_path / "b", resume=True, progress=False, log=lines.append)
+    assert not any("ImageNet" in s for s in lines)
+    from safetensors.torch import load_file
+
+    a = load_file(str(tmp_path / "a" / "checkpoint.safetensors"))
+    b = load_file(str(tmp_path / "b" / "checkpoint.safetensors"))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)

@@ -34,8 +34,11 @@ from glaredet.errors import GlareDetError
 __all__ = [
     "LITE0_BLOCKS",
     "LITE0_CHANNELS",
+    "LITE0_STAGES",
     "LiteEncoder",
+    "MBConv",
     "imagenet_weights_path",
+    "lite0_blocks",
     "load_imagenet_weights",
 ]
 

@@ -1283,9 +1283,10 @@ def train_prepared(
         )
     torch.manual_seed(train.seed)
     network = build_model(model)
-    pretrained = _start_pretrained(network)
-    if pretrained:
-        say(f"the RGB encoder starts from ImageNet weights ({pretrained} tensors)")
+    if not (resume and ckpt.exists()):  # a resumed run takes every weight from its checkpoint
+        pretrained = _start_pretrained(network)
+        if pretrained:
+            say(f"the RGB encoder starts from ImageNet weights ({pretrained} tensors)")
     if train.channels_last:
         network = network.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
     optimizer = _optimizer(network, train)
