@@ -36,3 +36,17 @@ def run_tiny_cv(root: Path, data: Path, train: Any, **kw: Any) -> Any:
         train_override=train,
         **kw,
     )
+
+
+def train_stopped_after_first_epoch(data: Path, model: Any, train_config: Any, out: Path) -> None:
+    """Train into ``out`` and stop as a Ctrl-C would, right after epoch 1's checkpoint."""
+    import pytest
+
+    from glaredet.training import train
+
+    def stop_after_first_epoch(msg: str) -> None:
+        if '"epoch": 1' in msg:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(data, model, train_config, out, progress=False, log=stop_after_first_epoch)

@@ -19,7 +19,7 @@ from glaredet.modelio import save_model
 from glaredet.onnxexport import export_onnx
 from glaredet.synthetic import example_scene
 from glaredet.training import RECIPES, _optimizer, train
-from tests.helpers import make_synthetic_dataset
+from tests.helpers import make_synthetic_dataset, train_stopped_after_first_epoch
 
 LITE = ModelConfig(("rgb", "photometric"), width=4, depth=4, input_size=64, encoder="lite0")
 
@@ -219,13 +219,7 @@ def test_a_resumed_lite0_training_matches_an_uninterrupted_one(tmp_path, monkeyp
     data = make_synthetic_dataset(tmp_path / "data", n=4, size=(64, 48))
     tc = replace(RECIPES["tiny"][1], epochs=2, crop=32, threads=1, encoder_lr=0.1)
     train(data, LITE, tc, tmp_path / "a", progress=False)
-
-    def stop_after_first_epoch(msg: str) -> None:
-        if '"epoch": 1' in msg:
-            raise KeyboardInterrupt
-
-    with pytest.raises(KeyboardInterrupt):
-        train(data, LITE, tc, tmp_path / "b", progress=False, log=stop_after_first_epoch)
+    train_stopped_after_first_epoch(data, LITE, tc, tmp_path / "b")
     lines: list[str] = []
     train(data, LITE, tc, tmp_path / "b", resume=True, progress=False, log=lines.append)
     assert not any("ImageNet" in s for s in lines)

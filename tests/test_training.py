@@ -25,7 +25,7 @@ from glaredet.training import (
     train,
     tune_decision,
 )
-from tests.helpers import make_synthetic_dataset
+from tests.helpers import make_synthetic_dataset, train_stopped_after_first_epoch
 
 
 @pytest.fixture(scope="module")
@@ -334,13 +334,7 @@ def test_weight_average_is_saved_and_resumed(tiny_data, tmp_path):
     model, tc = _tiny(2)
     tc = replace(tc, ema=0.5, val_fraction=0.0)  # no validation: every epoch is saved
     train(tiny_data, model, tc, tmp_path / "a", progress=False)
-
-    def stop_after_first_epoch(msg: str) -> None:
-        if '"epoch": 1' in msg:
-            raise KeyboardInterrupt
-
-    with pytest.raises(KeyboardInterrupt):
-        train(tiny_data, model, tc, tmp_path / "b", progress=False, log=stop_after_first_epoch)
+    train_stopped_after_first_epoch(tiny_data, model, tc, tmp_path / "b")
     train(tiny_data, model, tc, tmp_path / "b", resume=True, progress=False)
     a, b = _weights(tmp_path / "a"), _weights(tmp_path / "b")
     assert any(k.startswith("ema.") for k in a)
