@@ -137,10 +137,11 @@ class LiteEncoder(nn.Module):
         super().__init__()
         self.full = full
         self.stem = _ConvBN(3, LITE0_STEM, 3, 2)
-        self.blocks = nn.ModuleList([MBConv(*b) for b in lite0_blocks()])
+        blocks = lite0_blocks()
+        self.blocks = nn.ModuleList([MBConv(*b) for b in blocks])
         # the blocks after which a scale's features are taken (the last of each stride)
         stride, last = 2, {}
-        for i, (_cin, _cout, _e, _k, s) in enumerate(lite0_blocks()):
+        for i, (_cin, _cout, _e, _k, s) in enumerate(blocks):
             stride *= s
             last[stride] = i
         self.ends = {last[s] for s in (2, 4, 8, 16)}
@@ -187,9 +188,9 @@ def _checkpoint_names(n_blocks: int) -> list[tuple[str, str]]:
         ]
         if expand != 1:
             parts.insert(0, ("expand", "_expand_conv", "_bn0", 0))
-        for ours, conv, norm, pad in parts:
-            pairs.append((f"blocks.{i}.{ours}.{pad}.weight", f"_blocks.{i}.{conv}.weight"))
-            pairs += [(f"blocks.{i}.{ours}.{pad + 1}.{p}", f"_blocks.{i}.{norm}.{p}") for p in bn]
+        for ours, conv, norm, at in parts:  # at: the conv's place in its _ConvBN (after a pad)
+            pairs.append((f"blocks.{i}.{ours}.{at}.weight", f"_blocks.{i}.{conv}.weight"))
+            pairs += [(f"blocks.{i}.{ours}.{at + 1}.{p}", f"_blocks.{i}.{norm}.{p}") for p in bn]
     return pairs
 
 

@@ -920,16 +920,15 @@ def _optimizer(network: Any, train: TrainConfig) -> Any:
     ``lr_scale``, which the schedule multiplies)."""
     import torch
 
-    pretrained = {
-        id(p)
+    own = [
+        p
         for m in network.modules()
         if isinstance(m, LiteEncoder)
         for p in m.pretrained_parameters()
-    }
-    rest = [p for p in network.parameters() if id(p) not in pretrained]
-    groups = [{"params": rest, "lr_scale": 1.0}]
-    if pretrained:
-        own = [p for p in network.parameters() if id(p) in pretrained]
+    ]
+    ids = {id(p) for p in own}
+    groups = [{"params": [p for p in network.parameters() if id(p) not in ids], "lr_scale": 1.0}]
+    if own:
         groups.append({"params": own, "lr_scale": train.encoder_lr})
     return torch.optim.AdamW(groups, lr=train.lr, weight_decay=train.weight_decay)
 
