@@ -82,6 +82,7 @@ REPORTED_RESULTS = (
     "results/cv_default_r256_half",
     "results/cv_default_r256_quarter",
     "results/cv_default_r256_half_s2",
+    "results/cv_default_r256_lite0",
     "results/cv_fast_rerun",
     "results/cv_ablation",
     "results/cv_ensemble",
