@@ -652,9 +652,10 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # stride 16 (glaredet.backbone) in place of the RGB branch's from-scratch one, learning
     # at a tenth of the rate (the photometric branch and the decoder as before). Data is
     # the one large effect found (the learning curve); features learnt on a million
-    # ImageNet photos are the nearest thing to more images here. Folds 0-2
-    # (results/cv_default_r256_lite0/parts): +0.055 on default-r256, higher on every fold,
-    # +0.066 on its three seeds (z +5.1): the first probe above them (docs/EXPERIMENTS.md)
+    # ImageNet photos are the nearest thing to more images here. All 8 folds
+    # (results/cv_default_r256_lite0): Otsu + out-of-fold floor F1 0.6334 against
+    # default-r256's 0.5432, higher on every fold, +0.090 on its three seeds (z +9.9): the
+    # first probe above them (docs/EXPERIMENTS.md)
     "default-r256-lite0": (
         replace(_SEPARABLE_16_256, encoder="lite0"),
         replace(_R256_TRAIN, encoder_lr=0.1),
