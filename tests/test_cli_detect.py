@@ -271,6 +271,17 @@ def test_set_decision_from_cv(tmp_path):
     cv.write_text("{not json")
     assert main(["set-decision", str(d), "--from-cv", str(cv)]) == 2
     assert (d / "config.json").read_bytes() == before
+    # --grow: the growth level chosen on all folds, with the floor and checks
+    args = ["set-decision", str(d), "--from-cv", str(cv), "--floor", "cv", "--checks", "white"]
+    cv.write_text(_json.dumps(doc))
+    assert main([*args, "--grow"]) == 2  # assembled before the growth level existed
+    assert (d / "config.json").read_bytes() == before
+    doc["gate"]["cv_floor_grow_to_chosen_on_all_folds"] = 0.3
+    cv.write_text(_json.dumps(doc))
+    assert main([*args, "--grow"]) == 0
+    got = read_model_files(d).decision
+    assert (got.p_min, got.grow_to, got.min_area) == (0.7, 0.3, 0.02)
+    assert main(args) == 0 and read_model_files(d).decision.grow_to == 1.0
 
 
 def test_detect_decision_overrides(tmp_path, monkeypatch):
@@ -288,9 +299,19 @@ def test_detect_decision_overrides(tmp_path, monkeypatch):
     Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(img)
     args = ["detect", str(img), "--out", str(tmp_path / "o")]
     flags = ["--p-min", "0.4", "--min-area", "0.03", "--max-surround", "256"]
-    assert main([*args, *flags, "--white-level", "235"]) == 0
+    assert main([*args, *flags, "--white-level", "235", "--grow-to", "0.3"]) == 0
     assert (seen[0].p_min, seen[0].min_area, seen[0].max_surround) == (0.4, 0.03, 256)
-    assert seen[0].white_level == 235
+    assert (seen[0].white_level, seen[0].grow_to) == (235, 0.3)
+
+
+def test_decision_override_out_of_range_is_a_usage_error(tmp_path, capsys):
+    img = tmp_path / "a.png"
+    Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(img)
+    out = tmp_path / "o"
+    assert main(["detect", str(img), "--out", str(out), "--grow-to", "1.5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "grow_to must be in [0, 1]" in err[0] and "--grow-to" in err[0]
+    assert not out.exists()
 
 
 def test_white_level_out_of_range_is_a_usage_error(tmp_path, capsys):

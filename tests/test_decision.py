@@ -13,6 +13,7 @@ from glaredet.decision import (
     DecisionConfig,
     decide,
     feature_mask,
+    grow_regions,
     otsu_threshold,
     regions,
     rescale_white,
@@ -292,3 +293,57 @@ def test_upsample_is_the_bilinear_map_clipped_to_unit_range():
     np.testing.assert_allclose(up, ref, atol=1e-6)
     wild = upsample(np.array([[-0.5, 2.0]], np.float32), (3, 2))
     assert wild.min() >= 0.0 and wild.max() <= 1.0
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    arrays(
+        np.float32,
+        st.tuples(st.integers(1, 30), st.integers(1, 30)),
+        elements=st.floats(0, 1, width=32),
+    ),
+    st.floats(0.7, 1.0),
+    st.floats(0.0, 0.7),
+)
+def test_grow_regions_matches_an_independent_labelling(p, seed_level, level):
+    """The grown mask is every 8-connected region of ``p >= level`` (scipy's labelling)
+    that holds a seed pixel, and nothing else."""
+    ndimage = pytest.importorskip("scipy.ndimage")
+    seeds = p >= seed_level
+    labels, _ = ndimage.label(p >= level, structure=np.ones((3, 3), int))
+    want = np.isin(labels, np.unique(labels[seeds])) & (labels > 0)
+    got = grow_regions(seeds, p, level)
+    assert got.dtype == bool and got.shape == p.shape
+    np.testing.assert_array_equal(got, want)
+
+
+def test_growth_extends_found_regions_but_adds_no_region_and_flags_no_frame():
+    p = np.zeros((40, 40), np.float32)
+    p[5:25, 5:25] = 0.4  # the found region's faint halo
+    p[10:20, 10:20] = 0.9  # its core: above the floor
+    p[30:38, 30:38] = 0.45  # a faint blob of its own, never above the floor
+    base = DecisionConfig(p_min=0.6, min_area=0.01, min_saturated=0.0)
+    plain = decide(p, base)
+    grown = decide(p, replace(base, grow_to=0.3))
+    assert plain.mask.sum() == 100 and grown.mask.sum() == 400  # the halo joins the core
+    assert not grown.mask[30:38, 30:38].any()  # the blob touches no found region
+    assert len(grown.regions) == 1 and grown.glare_fraction == pytest.approx(400 / 1600)
+    assert grown.threshold == plain.threshold
+    # a frame without a found region stays glare-free however low the growth level
+    faint = np.where(p > 0.5, 0.0, p).astype(np.float32)
+    assert not decide(faint, replace(base, grow_to=0.0)).has_glare
+    # at or above the applied threshold nothing grows; out of range is refused
+    assert np.array_equal(decide(p, replace(base, grow_to=0.95)).mask, plain.mask)
+    with pytest.raises(ValueError, match="grow_to"):
+        DecisionConfig(grow_to=1.5)
+
+
+def test_growth_is_at_the_output_size():
+    p = np.zeros((10, 10), np.float32)
+    p[2:8, 2:8] = 0.4
+    p[4:6, 4:6] = 0.95
+    d = DecisionConfig(p_min=0.6, min_area=0.0, min_saturated=0.0, grow_to=0.3)
+    r = decide(p, d, out_size=(40, 40))
+    assert r.mask.shape == (40, 40)
+    want = grow_regions(r.probability >= r.threshold, r.probability, 0.3)
+    np.testing.assert_array_equal(r.mask, want)

@@ -21,7 +21,7 @@ from glaredet.report import (
     paper_comparison,
     write_report,
 )
-from glaredet.selection import WHITE_GRID
+from glaredet.selection import GROW_LEVELS, WHITE_GRID
 from glaredet.training import P_MIN_GRID, RECIPES
 from tests.helpers import make_synthetic_dataset, run_tiny_cv
 
@@ -81,7 +81,15 @@ def test_cv_end_to_end_resume_and_no_leak(setup, monkeypatch):
         "budget_5pct_cv_floor",
         "default_white_cv_floor",
         "budget_5pct_white_cv_floor",
+        "cv_floor_grow",
+        "default_white_cv_floor_grow",
     } <= set(rec)
+    # the growth level: chosen on the other fold per fold, on both for shipping, from the grid
+    levels = list(doc["gate"]["cv_floor_grow_to_nested_per_fold"].values())
+    assert len(levels) == 2 and set(levels) <= set(GROW_LEVELS)
+    assert doc["gate"]["cv_floor_grow_to_chosen_on_all_folds"] in GROW_LEVELS
+    table = doc["gate"]["cv_floor_grow_table_all_folds"]
+    assert [r["grow_to"] for r in table] == list(GROW_LEVELS)
     # the floor chosen out of fold: per fold on the other fold, and on both for shipping
     gate = doc["gate"]
     assert sorted(gate["cv_floor_p_min_nested_per_fold"]) == ["0", "1"]

@@ -7,16 +7,21 @@ from glaredet.decision import DecisionConfig
 from glaredet.errors import ResultsError
 from glaredet.selection import (
     GATE_GRID,
+    GROW_ALL_KEY,
+    MIN_RECALL,
     WHITE_GRID,
     OutOfFold,
     at_floor,
+    at_growth,
     average,
     choose_floor,
     choose_gate,
+    choose_growth,
     decision_from_cv,
     evaluate,
     nested,
     nested_floor,
+    nested_growth,
     with_gate,
 )
 
@@ -177,3 +182,58 @@ def test_decision_from_cv_reads_the_choice_asked_for():
         decision_from_cv([1, 2], base)
     with pytest.raises(ValueError, match="unknown choice"):
         decision_from_cv({"gate": gate}, base, rule="best")
+
+
+def _halo_item(i: int, fold: int, halo_is_glare: bool) -> OutOfFold:
+    """A core at 0.9 in a halo at 0.35, and apart from them a faint blob at 0.4 that is
+    never glare; the mask is the core alone or core and halo (then recall without growth
+    is 100/400)."""
+    prob = np.full((40, 40), 0.02, np.float32)
+    prob[2:22, 2:22] = 0.35
+    prob[7:17, 7:17] = 0.9
+    prob[30:38, 30:38] = 0.4
+    truth = prob >= (0.3 if halo_is_glare else 0.8)
+    truth[30:38, 30:38] = False
+    small = _rgb(np.where(prob > 0.5, 255, 120))
+    return OutOfFold(f"h{i}", fold, DecisionConfig(p_min=0.6), prob, small, truth)
+
+
+def test_choose_growth_and_nested_growth():
+    halo = [_halo_item(i, 0, halo_is_glare=True) for i in range(3)]
+    core = [_halo_item(i + 3, 1, halo_is_glare=False) for i in range(3)]
+    # the halo needs growing to 0.35 or below; the blob is never added (not connected)
+    assert choose_growth(halo) == 0.35
+    recs = evaluate(at_growth(halo, 0.35), (0.002, 0.0))[0]
+    assert all(r["f1"] == 1.0 for r in recs)
+    assert choose_growth(core) == 1.0  # full recall already: no growth
+    assert all(it.base.grow_to == 1.0 for it in halo)  # at_growth copies
+    # none reaches the recall asked for: the level of the highest recall
+    assert choose_growth(halo, min_recall=1.01) == 0.35 and 0.25 < MIN_RECALL < 1
+    # nested: each fold grows by the other's choice; the floors are the folds' own
+    recs, levels, fa, n = nested_growth(halo + core, {0: 0.6, 1: 0.6})
+    assert levels == {0: 1.0, 1: 0.35} and (fa, n) == (0, 0)
+    assert [r["id"] for r in recs] == sorted(f"h{i}" for i in range(6))
+    assert all(r["recall"] == 0.25 for r in recs if r["id"] in {"h0", "h1", "h2"})
+    # given levels and gates are applied as they are
+    _, levels, _, _ = nested_growth(halo + core, {0: 0.6, 1: 0.6}, levels={0: 0.3, 1: 0.3})
+    assert levels == {0: 0.3, 1: 0.3}
+
+
+def test_decision_from_cv_reads_the_growth_level():
+    gate = {
+        "chosen_on_all_folds": [0.01, 0.005, "max", 250, 256],
+        "cv_floor_p_min_chosen_on_all_folds": 0.6,
+        "cv_floor_white_chosen_on_all_folds": [0.005, 0.005, "min", 245, 240],
+        GROW_ALL_KEY: 0.3,
+    }
+    base = DecisionConfig(p_min=0.4)
+    d = decision_from_cv({"gate": gate}, base, floor="cv", checks="white", grow=True)
+    assert (d.p_min, d.grow_to, d.saturation_channel) == (0.6, 0.3, "min")
+    assert decision_from_cv({"gate": gate}, base, floor="cv", checks="white").grow_to == 1.0
+    with pytest.raises(ResultsError, match="--floor cv"):
+        decision_from_cv({"gate": gate}, base, grow=True)
+    del gate[GROW_ALL_KEY]
+    with pytest.raises(ResultsError, match=r"old\.json: no growth level"):
+        decision_from_cv(
+            {"gate": gate}, base, floor="cv", checks="white", grow=True, source="old.json"
+        )

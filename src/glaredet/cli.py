@@ -144,12 +144,13 @@ def _cmd_detect(args: argparse.Namespace) -> int:
         outputs.append(Path(args.jsonl))
     _refuse_existing(outputs, args.force)
     detector = _detector(args)
-    if args.p_min is not None:
-        detector.decision = replace(detector.decision, p_min=args.p_min)
-    if args.min_area is not None:
-        detector.decision = replace(detector.decision, min_area=args.min_area)
-    if args.max_surround is not None:
-        detector.decision = replace(detector.decision, max_surround=args.max_surround)
+    flags = ("p_min", "min_area", "max_surround", "grow_to")
+    overrides = {k: getattr(args, k) for k in flags if getattr(args, k) is not None}
+    try:
+        detector.decision = replace(detector.decision, **overrides)
+    except ValueError as exc:
+        names = ", ".join("--" + f.replace("_", "-") for f in overrides)
+        raise _Usage(f"{exc} (given by {names})") from exc
     progress = sys.stderr.isatty() and len(jobs) > 1
     if args.jsonl == "-":
         ok, failed = run_jobs(jobs, detector, sys.stdout, progress, args.workers)
@@ -236,7 +237,9 @@ def _cmd_set_decision(args: argparse.Namespace) -> int:
         ) from exc
     files = read_model_files(args.model)
     try:
-        d = decision_from_cv(doc, files.decision, args.rule, args.floor, args.checks, args.from_cv)
+        d = decision_from_cv(
+            doc, files.decision, args.rule, args.floor, args.checks, args.from_cv, args.grow
+        )
     except ResultsError as exc:
         raise _Usage(str(exc)) from exc
     if args.p_min is not None:
@@ -525,6 +528,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="override the surround check: a region is glare only if its surround's median "
         "min(R,G,B) is below this (256: no check)",
     )
+    det.add_argument(
+        "--grow-to",
+        type=float,
+        default=None,
+        help="grow the found regions into the connected pixels whose probability reaches "
+        "this level (e.g. 0.3: masks that miss less glare; 1: no growth)",
+    )
     det.add_argument("--force", action="store_true", help="replace existing outputs")
     det.set_defaults(func=_cmd_detect)
 
@@ -587,6 +597,13 @@ def build_parser() -> argparse.ArgumentParser:
         default="all",
         help="the checks chosen from the whole grid (all; default) or from the gates that "
         "call a region washed out only where every channel clips (white; needs --floor cv)",
+    )
+    sd.add_argument(
+        "--grow",
+        action="store_true",
+        help="also grow the found regions to the lower level the CV chose for a mean recall "
+        "of at least selection.MIN_RECALL (grow_to; needs --floor cv): a mask that misses "
+        "less glare, at some cost in precision, with the same frames flagged",
     )
     sd.set_defaults(func=_cmd_set_decision)
 

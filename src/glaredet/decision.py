@@ -15,6 +15,12 @@ surroundings (``max_surround``): a light source is far brighter than what lies a
 while a blown-out sky, snow field or white wall of an over-exposed frame is surrounded by
 more of the same.
 
+The floor that keeps false regions out also cuts the found ones short. ``grow_to`` (off at
+1.0) grows each kept region into the connected pixels whose probability reaches that lower
+level: the mask then covers more of the glare (recall) at some cost in precision, while
+whether a frame has glare, and which regions are found, is decided before the growth —
+growing adds no region and flags no frame.
+
 Both checks assume that the camera clips at 255. One that clips lower — limited-range
 video (white at 235), highlights tinted by white balance, a scaled output — has no pixel
 that counts as washed out, so nothing would ever be reported; ``white_level`` says where
@@ -39,6 +45,7 @@ __all__ = [
     "decide",
     "ensemble_decision",
     "feature_mask",
+    "grow_regions",
     "otsu_threshold",
     "regions",
     "rescale_white",
@@ -72,6 +79,10 @@ class DecisionConfig:
             image).
         white_level: the level the camera clips at (128..255; 235 for limited-range video):
             the checks read the image rescaled so that it becomes 255.
+        grow_to: probability level in [0, 1] that the kept regions are grown to (the
+            connected pixels reaching it, 8-connected, at the output size); at or above
+            the applied threshold nothing grows (the default 1.0: off). ``has_glare`` and
+            the regions found are decided before the growth.
     """
 
     method: str = "otsu+floor"
@@ -82,6 +93,7 @@ class DecisionConfig:
     saturation_channel: str = "min"
     max_surround: int = 256
     white_level: int = 255
+    grow_to: float = 1.0
 
     def __post_init__(self) -> None:
         if self.method not in ("otsu+floor", "otsu", "fixed"):
@@ -90,6 +102,8 @@ class DecisionConfig:
             )
         if not 0.0 <= self.p_min <= 1.0:
             raise ValueError(f"p_min must be in [0, 1], got {self.p_min}")
+        if not 0.0 <= self.grow_to <= 1.0:
+            raise ValueError(f"grow_to must be in [0, 1], got {self.grow_to}")
         if not 0.0 <= self.min_area <= 1.0:
             raise ValueError(f"min_area must be in [0, 1], got {self.min_area}")
         if not 0.0 <= self.min_saturated <= 1.0:
@@ -291,6 +305,19 @@ def cut(prob: np.ndarray, t: float, t_otsu: float, method: str) -> np.ndarray:
     return np.asarray(mask, bool)
 
 
+def grow_regions(mask: np.ndarray, prob: np.ndarray, level: float) -> np.ndarray:
+    """``mask (H, W) bool``, ``prob (H, W) float32`` -> ``(H, W) bool``: the connected
+    regions (8-connected) of ``prob >= level`` that hold a pixel of ``mask``, with ``mask``
+    itself. A region of ``prob >= level`` that ``mask`` does not touch stays out."""
+    low = np.asarray(prob >= level, np.uint8)
+    low[mask] = 1
+    n, labels = cv2.connectedComponents(low, connectivity=8)
+    keep = np.zeros(n, bool)
+    keep[np.unique(labels[mask])] = True
+    keep[0] = False  # the background label
+    return np.asarray(keep[labels], bool)
+
+
 def washed_out_map(image: np.ndarray, channel: str = "min") -> np.ndarray:
     """``(h, w, 3) uint8 -> (h, w) uint8``: min or max over R, G, B (see DecisionConfig)."""
     r, g, b = image[..., 0], image[..., 1], image[..., 2]
@@ -394,6 +421,9 @@ def decide(
     if not has and config.method != "otsu":
         mask[:] = False
         fraction = 0.0
+    elif has and config.grow_to < t:
+        mask = grow_regions(mask, p, config.grow_to)
+        fraction = np.count_nonzero(mask) / mask.size
     return GlareResult(
         mask=mask,
         probability=p,

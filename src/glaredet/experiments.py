@@ -370,6 +370,11 @@ DECISIONS = {
     "white-clipping gates only (washed out where min(R, G, B) clips)",
     "budget_5pct_white_cv_floor": "as budget_5pct_cv_floor, with the checks chosen from "
     "the white-clipping gates only",
+    "cv_floor_grow": "as cv_floor, with the found regions grown to a lower level "
+    "(grow_to) chosen by nested CV: the best mean F1 among levels whose mean recall on the "
+    f"other folds reaches {selection.MIN_RECALL}",
+    "default_white_cv_floor_grow": "as default_white_cv_floor, with the found regions "
+    "grown to the level of cv_floor_grow",
 }
 
 
@@ -386,6 +391,9 @@ def _assemble_cv(
     for r, c in at_cv_floor:
         recs, _, per_fold, a, m = selection.nested_floor(items, cache, r, selection.CHECKS[c])
         cv_rules[r, c] = (recs, per_fold, a, m)
+    grown, levels, gfa, gn = selection.nested_growth(items, floors, cache=cache)
+    white_gates = cv_rules["default", "white"][1]
+    grown_white = selection.nested_growth(items, floors, white_gates, levels, cache)
     others = {
         "budget_5pct": (budget, bfa, bn),
         "floor_only": selection.evaluate(items, selection.FLOOR_ONLY),
@@ -398,6 +406,8 @@ def _assemble_cv(
             + "_cv_floor": (recs, a, m)
             for (r, c), (recs, _, a, m) in cv_rules.items()
         },
+        "cv_floor_grow": (grown, gfa, gn),
+        "default_white_cv_floor_grow": (grown_white[0], *grown_white[2:]),
     }
     by_rule = {r: {x["id"]: x for x in recs} for r, (recs, _, _) in others.items()}
     keep = ("precision", "recall", "f1", "accuracy", "iou", "tp", "fp", "fn", "tn", "false_alarms")
@@ -416,6 +426,9 @@ def _assemble_cv(
         }
         chosen, _ = selection.choose_gate(at_p, cache, r, selection.CHECKS[c])
         cv_gate_entries[stem + "chosen_on_all_folds"] = list(chosen)
+    cv_gate_entries[selection.GROW_NESTED_KEY] = {str(k): v for k, v in levels.items()}
+    cv_gate_entries[selection.GROW_ALL_KEY] = selection.choose_growth(at_p, cache=cache)
+    cv_gate_entries["cv_floor_grow_table_all_folds"] = selection.growth_table(at_p, cache=cache)
     false_alarms = {
         "default": fa / n if n else 0.0,
         **{r: (a / m if m else 0.0) for r, (_, a, m) in others.items()},

@@ -38,6 +38,8 @@ RULES = (
     "budget_5pct_cv_floor",
     "default_white_cv_floor",
     "budget_5pct_white_cv_floor",
+    "cv_floor_grow",
+    "default_white_cv_floor_grow",
 )
 # the stored out-of-fold results of each shipped model's recipe (and decision): the CV of
 # the default's recipe, of the fast one (rerun on this host) and the accurate ensemble's
@@ -325,6 +327,8 @@ def write_report(
     bars compare representations, not recipes), else everything collected. ``by_size``
     (model name -> stored CV file) adds a section and ``by_size.png`` (:mod:`glaredet.bysize`):
     those models' per-image metrics by the size of the glare."""
+    from glaredet.selection import MIN_RECALL  # the recall the *_grow rules ask for
+
     paper = load_paper_table(paper_csv)
     sections = [
         "# Cross-validation results\n",
@@ -347,7 +351,9 @@ def write_report(
             "Otsu; fixed_0.5; where present, cv_floor, default_cv_floor and budget_5pct_cv_floor: "
             "floor_only, default and budget_5pct with the floor p_min chosen on the other "
             "folds' out-of-fold images; *_white_cv_floor: the same with the checks chosen "
-            "from the white-clipping gates only), with "
+            "from the white-clipping gates only; *_grow: the same with the found regions "
+            "grown to the lower level chosen on the other folds for a mean recall of at least "
+            f"{MIN_RECALL}), with "
             "the false-alarm rate on glare-free crops of the test images:\n",
             decision_table(res),
             "",

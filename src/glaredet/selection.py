@@ -15,6 +15,12 @@ The floor ``p_min`` itself can be chosen the same way (:func:`choose_floor`,
 model's 18 validation images, which is a less noisy choice; the gate is then chosen at
 that floor.
 
+The found regions can also be grown to a lower level (``DecisionConfig.grow_to``) for a
+mask that covers more of the glare: :func:`choose_growth` picks the level with the best
+mean F1 among those whose mean per-image recall reaches :data:`MIN_RECALL` (nested as the
+floor by :func:`nested_growth`). Growing adds no region, so it leaves the false alarms of
+the gate as they are.
+
 Two rules pick a gate (:data:`RULES`): ``"default"`` maximises mean per-image F1 minus the
 false-alarm rate on glare-free crops (a false alarm on a glare-free frame weighs as much
 as a point of F1 on a glare frame); ``"budget"`` takes the best F1 among gates with at
@@ -46,15 +52,21 @@ __all__ = [
     "FLOOR_NESTED_KEY",
     "FLOOR_ONLY",
     "GATE_GRID",
+    "GROW_ALL_KEY",
+    "GROW_LEVELS",
+    "GROW_NESTED_KEY",
     "MAX_FALSE_ALARMS",
+    "MIN_RECALL",
     "RULES",
     "WHITE_GRID",
     "Gate",
     "OutOfFold",
     "at_floor",
+    "at_growth",
     "average",
     "choose_floor",
     "choose_gate",
+    "choose_growth",
     "collect",
     "collect_members",
     "decision_from_cv",
@@ -62,6 +74,7 @@ __all__ = [
     "gate_key",
     "nested",
     "nested_floor",
+    "nested_growth",
     "with_gate",
 ]
 
@@ -92,6 +105,12 @@ MAX_FALSE_ALARMS = 0.05
 RULES = ("default", "budget")
 # Otsu + floor alone (the CV files' "floor_only"): minimum area 0.2%, no washed-out check
 FLOOR_ONLY = (0.002, 0.0)
+# The levels the found regions may be grown to (1.0: no growth), and the mean per-image
+# recall the growth must reach out of fold: a mask for keeping features off glare should
+# miss little of it; 0.77 lies above the recall of the paper's best combination (0.762,
+# RGB + photometric, its Table I).
+GROW_LEVELS = (1.0, 0.5, 0.45, 0.4, 0.35, 0.3, 0.25, 0.2)
+MIN_RECALL = 0.77
 
 
 @dataclass
@@ -268,7 +287,7 @@ def evaluate(
 
 
 def _mean_f1(recs: Sequence[dict[str, Any]]) -> float:
-    return float(np.mean([r["f1"] for r in recs])) if recs else 0.0
+    return _mean(recs, "f1")
 
 
 def choose_gate(
@@ -370,10 +389,79 @@ def nested_floor(
     return sorted(recs, key=lambda r: r["id"]), floors, gates, alarms, n
 
 
+def at_growth(items: Sequence[OutOfFold], level: float) -> list[OutOfFold]:
+    """The items with their decision's found regions grown to ``level`` (``grow_to``)."""
+    return [replace(it, base=replace(it.base, grow_to=level)) for it in items]
+
+
+def _mean(recs: Sequence[dict[str, Any]], key: str) -> float:
+    return float(np.mean([r[key] for r in recs])) if recs else 0.0
+
+
+def growth_table(
+    items: Sequence[OutOfFold], gate: Sequence[Any] = FLOOR_ONLY, cache: Cache | None = None
+) -> list[dict[str, float]]:
+    """Mean per-image precision, recall and F1 of ``items`` under ``gate`` at each level
+    of :data:`GROW_LEVELS` (the items keep their floors)."""
+    rows = []
+    for level in GROW_LEVELS:
+        recs = evaluate(at_growth(items, level), gate, cache)[0]
+        rows.append(
+            {"grow_to": level, **{k: _mean(recs, k) for k in ("precision", "recall", "f1")}}
+        )
+    return rows
+
+
+def choose_growth(
+    items: Sequence[OutOfFold],
+    gate: Sequence[Any] = FLOOR_ONLY,
+    cache: Cache | None = None,
+    min_recall: float = MIN_RECALL,
+) -> float:
+    """The level of :data:`GROW_LEVELS` with the best mean per-image F1 among those whose
+    mean recall on ``items`` reaches ``min_recall``; the one with the highest recall if
+    none does."""
+    rows = growth_table(items, gate, cache)
+    ok = [r for r in rows if r["recall"] >= min_recall]
+    best = max(ok, key=lambda r: r["f1"]) if ok else max(rows, key=lambda r: r["recall"])
+    return best["grow_to"]
+
+
+def nested_growth(
+    items: Sequence[OutOfFold],
+    floors: dict[int, float],
+    gates: dict[int, Gate] | None = None,
+    levels: dict[int, float] | None = None,
+    cache: Cache | None = None,
+) -> tuple[list[dict[str, Any]], dict[int, float], int, int]:
+    """Nested growth: each fold at its out-of-fold floor (``floors``, from
+    :func:`nested_floor`) with its regions grown to the level :func:`choose_growth` picks
+    on the other folds (Otsu + floor alone), or to ``levels`` when given; under the gate
+    of ``gates`` per fold (Otsu + floor alone when None). Returns ``(records sorted by
+    id, level per fold, false alarms, glare-free crops)``."""
+    cache = {} if cache is None else cache
+    recs: list[dict[str, Any]] = []
+    chosen: dict[int, float] = {}
+    alarms = n = 0
+    for k in sorted({it.fold for it in items}):
+        train = at_floor([it for it in items if it.fold != k], floors[k])
+        test = at_floor([it for it in items if it.fold == k], floors[k])
+        g = chosen[k] = levels[k] if levels is not None else choose_growth(train, cache=cache)
+        gate: Sequence[Any] = FLOOR_ONLY if gates is None else gates[k]
+        r, fa, m = evaluate(at_growth(test, g), gate, cache)
+        recs += r
+        alarms += fa
+        n += m
+    return sorted(recs, key=lambda r: r["id"]), chosen, alarms, n
+
+
 # the ``gate`` keys of an assembled CV file that hold the out-of-fold floor ``p_min``: the
 # one chosen on each fold's other folds, and the one chosen on all folds (the model's)
 FLOOR_NESTED_KEY = "cv_floor_p_min_nested_per_fold"
 FLOOR_ALL_KEY = "cv_floor_p_min_chosen_on_all_folds"
+# ... and the growth level (:func:`nested_growth`), per fold and chosen on all folds
+GROW_NESTED_KEY = "cv_floor_grow_to_nested_per_fold"
+GROW_ALL_KEY = "cv_floor_grow_to_chosen_on_all_folds"
 
 
 def gate_key(rule: str = "default", floor: str = "own", checks: str = "all") -> str:
@@ -395,19 +483,26 @@ def decision_from_cv(
     floor: str = "own",
     checks: str = "all",
     source: str = "the file",
+    grow: bool = False,
 ) -> DecisionConfig:
     """``base`` with the checks an assembled CV file (``doc``, the parsed JSON of
     ``glaredet cv``) chose on all its out-of-fold images: by ``rule`` (see :data:`RULES`),
     at each fold model's own floor (``floor="own"``: ``base.p_min`` is kept) or at the
     floor the CV chose (``"cv"``: its ``p_min`` too), from the whole grid or the
-    white-clipping gates (``checks``, see :data:`CHECKS`; ``"white"`` needs ``floor="cv"``).
-    Raises :class:`ResultsError` (naming ``source``) when the file does not hold that choice."""
+    white-clipping gates (``checks``, see :data:`CHECKS`; ``"white"`` needs ``floor="cv"``);
+    ``grow``: also the growth level chosen on all folds (:func:`choose_growth`; needs
+    ``floor="cv"``; without it no growth). Raises :class:`ResultsError` (naming
+    ``source``) when the file does not hold that choice."""
     if rule not in RULES or floor not in ("own", "cv") or checks not in CHECKS:
         raise ValueError(f"unknown choice rule={rule!r}, floor={floor!r}, checks={checks!r}")
     if checks == "white" and floor == "own":
         raise ResultsError(
             "the white-clipping checks are chosen at the CV's floor only: "
             "use floor='cv' (CLI: --floor cv)"
+        )
+    if grow and floor == "own":
+        raise ResultsError(
+            "the growth level is chosen at the CV's floor only: use floor='cv' (CLI: --floor cv)"
         )
     gates = doc.get("gate") if isinstance(doc, dict) else None
     if not isinstance(gates, dict) or "chosen_on_all_folds" not in gates:
@@ -422,4 +517,11 @@ def decision_from_cv(
     d = with_gate(base, tuple(gates[key]))
     if floor == "cv":
         d = replace(d, p_min=float(gates[FLOOR_ALL_KEY]))
-    return d
+    if grow:
+        if GROW_ALL_KEY not in gates:
+            raise ResultsError(
+                f"{source}: no growth level (assembled before it existed); rerun its "
+                "glaredet cv command to reassemble it"
+            )
+        return replace(d, grow_to=float(gates[GROW_ALL_KEY]))
+    return replace(d, grow_to=1.0)
