@@ -15,6 +15,7 @@ from glaredet.io import to_rgb8
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import save_model
 from glaredet.report import SHIPPED_CV_FILES
+from glaredet.selection import GROW_ALL_KEY
 from glaredet.synthetic import example_scene, night_scene
 from glaredet.training import SHIPPED_DEFAULT_RECIPE, recipe
 
@@ -73,11 +74,12 @@ def test_shipped_config_records_the_recipe():
     assert cfg["model"]["representations"] == ["rgb", "photometric"]
     t = cfg["training"]
     assert t["recipe"]["epochs"] >= 1 and t["dataset_version"].endswith("27d26f9")
-    assert t["images"] == 199 and t["recipe_name"] == SHIPPED_DEFAULT_RECIPE == "default-r256"
+    assert t["images"] == 199 and t["recipe_name"] == SHIPPED_DEFAULT_RECIPE == "default-r256-lite0"
     assert cfg["model"] == recipe(SHIPPED_DEFAULT_RECIPE)[0].to_dict()
     assert {"method", "p_min", "min_area"} <= set(cfg["decision"])
     size = sum(p.stat().st_size for p in pretrained_dir().iterdir())
-    assert size < 8_000_000  # weights twice: safetensors (torch) and ONNX
+    # weights twice, safetensors (torch) and ONNX: 2 x 4.8 MB with the pretrained encoder
+    assert size < 11_000_000
 
 
 @pytest.mark.parametrize("name", sorted(SHIPPED_CV_FILES))
@@ -85,17 +87,16 @@ def test_shipped_decision_is_the_cross_validated_choice(name):
     """A shipped model's decision is the one chosen on all 199 out-of-fold images of its
     8-fold CV (its recipe's, or its members' averaged for the ensemble): the CV's floor
     p_min and the white-clipping checks chosen at it (``set-decision --floor cv --checks
-    white``); for the default the decision study chose the same."""
+    white``); the default's found regions also grow to the level the CV chose for its
+    recall (``--grow``), the others' do not."""
     results = Path(__file__).parents[1] / "results"
     cv = json.loads((results.parent / SHIPPED_CV_FILES[name]).read_text())
     dec = json.loads((pretrained_dir(name) / "config.json").read_text())["decision"]
     assert dec["method"] == "otsu+floor"
     assert dec["p_min"] == cv["gate"]["cv_floor_p_min_chosen_on_all_folds"]
     chosen = cv["gate"]["cv_floor_white_chosen_on_all_folds"]
-    if name == "default":
-        study = json.loads((results / "study_decision_default-r256.json").read_text())
-        white = study["p_min_by_nested_cv"]["default_white_only"]["chosen_on_all_folds"]
-        assert chosen == white
+    grow = cv["gate"][GROW_ALL_KEY] if name == "default" else 1.0
+    assert dec.get("grow_to", 1.0) == grow and (grow < 1.0) == (name == "default")
     gate = dict(zip(cv["gate"]["fields"], chosen, strict=True))
     assert {k: dec[k] for k in gate} == gate and dec["saturation_channel"] == "min"
 
@@ -121,10 +122,12 @@ def test_shipped_finds_oncoming_headlights_at_night(name):
 
 
 def test_small_headlights_are_masked_in_a_stream_but_do_not_blind(shipped):
-    """Lamps that cover a quarter of a percent of a 720p frame (under the decision's
+    """Lamps of 0.6% of the width, 0.04% of a 720p frame (their bloom under the decision's
     min_area): the frame is not reported blinded, but a stream (where the per-frame minimum
-    area is left to the hysteresis) still keeps features off them."""
-    image, truth = night_scene(1280, 720, radius=0.01, seed=2)
+    area is left to the hysteresis) still keeps features off them. (From a radius of 0.8%
+    the shipped default's bloom reaches min_area and flags the frame:
+    benchmarks/bench_headlights.py.)"""
+    image, truth = night_scene(1280, 720, radius=0.006, seed=2)
     assert 0 < truth.mean() < shipped.decision.min_area
     assert not shipped.detect(image).has_glare
     last = list(shipped.stream([image] * 4, fps=30))[-1]
@@ -189,20 +192,17 @@ def test_a_12bit_mono_camera_file_is_read_and_its_glare_found(shipped, tmp_path)
 
 def test_accurate_is_the_cross_validated_ensemble():
     """The shipped ``accurate`` model is the ensemble scored in results/cv_ensemble: two
-    trainings of the default's recipe (seeds 1 and 2, the shipped default first); its CV
-    file is the one the decision test and the report read for it."""
+    trainings of ``default-r256`` (seeds 1 and 2; the first the default shipped before the
+    pretrained encoder); its CV file is the one the decision test and the report read for
+    it."""
     cfg = json.loads((pretrained_dir("accurate") / "config.json").read_text())
-    default = json.loads((pretrained_dir("default") / "config.json").read_text())
-    assert cfg["model"]["members"] == [default["model"]] * 2
+    assert cfg["model"]["members"] == [recipe("default-r256")[0].to_dict()] * 2
     names = [m["recipe_name"] for m in cfg["training"]["ensemble_of"]]
     assert names == ["default-r256", "default-r256-s2"]
-    first = cfg["training"]["ensemble_of"][0]  # the shipped default's own training
-    assert (first["recipe"], first["epoch"]) == (
-        default["training"]["recipe"],
-        default["training"]["epoch"],
-    )
     # its decision is that file's choice (test_shipped_decision_is_the_cross_validated_choice)
     name = "ensemble-" + "-".join(n + ".rgb+photometric" for n in names)
     assert SHIPPED_CV_FILES["accurate"] == f"results/cv_ensemble/{name}.json"
-    # the second member held out the default's validation images (train --val-like)
+    # the second member held out the first's validation images (train --val-like), which
+    # are the shipped default's too (the same seed draws the same split)
+    default = json.loads((pretrained_dir("default") / "config.json").read_text())
     assert cfg["training"]["val_ids"] == default["training"]["val_ids"]

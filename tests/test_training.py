@@ -453,7 +453,7 @@ def test_train_cli_without_recipe_trains_the_shipped_defaults(tiny_data, tmp_pat
     monkeypatch.setattr(training, "train", fake_train)
     assert main(["train", "--data", str(tiny_data), "--out", str(tmp_path / "m")]) == 0
     model, tcfg = recipe(training.SHIPPED_DEFAULT_RECIPE)
-    assert seen == {"model": model, "train": tcfg, "name": "default-r256"}
+    assert seen == {"model": model, "train": tcfg, "name": "default-r256-lite0"}
 
 
 def test_drop_red_masks_leaves_red_masks_out_of_training_and_validation(tmp_path):

@@ -35,7 +35,8 @@ __all__ = [
 # bin edges of the ground-truth glare share of the frame (the last bin is closed)
 BINS = (0.0, 0.01, 0.03, 0.1, 0.3, 1.0)
 # the decision rules shown, as stored in the CV files: Otsu + the out-of-fold floor, and the
-# shipped rule (that floor and the white-clipping checks chosen at it)
+# shipped rule (that floor and the white-clipping checks chosen at it; the shipped default
+# also grows its found regions, default_white_cv_floor_grow, which not every CV file holds)
 RULE_NAMES = {"cv_floor": "Otsu + floor", "default_white_cv_floor": "shipped rule"}
 METRICS = ("f1", "precision", "recall")
 

@@ -44,7 +44,7 @@ RULES = (
 # the stored out-of-fold results of each shipped model's recipe (and decision): the CV of
 # the default's recipe, of the fast one (rerun on this host) and the accurate ensemble's
 SHIPPED_CV_FILES = {
-    "default": "results/cv_default_r256/rgb+photometric.json",
+    "default": "results/cv_default_r256_lite0/rgb+photometric.json",
     "accurate": "results/cv_ensemble/"
     "ensemble-default-r256.rgb+photometric-default-r256-s2.rgb+photometric.json",
     "fast": "results/cv_fast_rerun/rgb+photometric.json",

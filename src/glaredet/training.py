@@ -286,7 +286,7 @@ _FAST_TRAIN = TrainConfig(epochs=40, batch_size=8, crop=128)
 
 # the named recipe (RECIPES) that trained the shipped "default" model: what `glaredet train`
 # trains unless told otherwise
-SHIPPED_DEFAULT_RECIPE = "default-r256"
+SHIPPED_DEFAULT_RECIPE = "default-r256-lite0"
 
 # the default-r256 family: the separable network on a 256-px input, 208-px crops,
 # channels-last, seed 1; each recipe of it below varies the seed or one field
