@@ -313,7 +313,7 @@ def grow_regions(mask: np.ndarray, prob: np.ndarray, level: float) -> np.ndarray
     low[mask] = 1
     n, labels = cv2.connectedComponents(low, connectivity=8)
     keep = np.zeros(n, bool)
-    keep[np.unique(labels[mask])] = True
+    keep[labels[mask]] = True  # (repeated labels are fine: no np.unique sort)
     keep[0] = False  # the background label
     return np.asarray(keep[labels], bool)
 

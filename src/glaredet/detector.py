@@ -128,10 +128,11 @@ class GlareDetector:
     def from_pretrained(
         cls, name: str = "default", backend: str = "auto", threads: int | None = None
     ) -> GlareDetector:
-        """Load a model shipped with the package: ``"default"`` (RGB + G, 256-px input),
-        ``"fast"`` (the same network on a 160-px input) or ``"accurate"`` (the default's
-        network and a second training of its recipe, averaged: twice the network work, a
-        higher F1 out of fold and fewer false alarms)."""
+        """Load a model shipped with the package: ``"default"`` (RGB + G, 256-px input, an
+        ImageNet-pretrained RGB encoder; the best out of fold), ``"fast"`` (a from-scratch
+        network on a 160-px input) or ``"accurate"`` (two from-scratch 256-px trainings
+        averaged: twice the network work, and since the pretrained default a lower F1 out
+        of fold than it; kept for code that names it)."""
         return cls.load(pretrained_dir(name), backend=backend, threads=threads)
 
     @property
