@@ -328,6 +328,7 @@ def test_growth_extends_found_regions_but_adds_no_region_and_flags_no_frame():
     assert plain.mask.sum() == 100 and grown.mask.sum() == 400  # the halo joins the core
     assert not grown.mask[30:38, 30:38].any()  # the blob touches no found region
     assert len(grown.regions) == 1 and grown.glare_fraction == pytest.approx(400 / 1600)
+    assert grown.found_fraction == pytest.approx(100 / 1600) and plain.found_fraction is None
     assert grown.threshold == plain.threshold
     # a frame without a found region stays glare-free however low the growth level
     faint = np.where(p > 0.5, 0.0, p).astype(np.float32)

@@ -233,3 +233,32 @@ def test_video_that_never_clips_at_255_suggests_white_level(tmp_path, capsys):
     src = write_video(tmp_path / "full.avi", full)
     assert main(["video", str(src), "--jsonl", str(tmp_path / "c.jsonl")]) == 0
     assert "--white-level" not in capsys.readouterr().err
+
+
+def test_stream_status_reads_the_glare_found_before_growth():
+    """A found core under min_area whose halo, grown, would reach it: neither the frame nor
+    the smoothed status turns on (growing flags no frame), yet the mask is the grown one."""
+    from dataclasses import replace
+
+    from glaredet.decision import DecisionConfig, decide
+    from glaredet.stream import stream
+
+    p = np.zeros((40, 40), np.float32)
+    p[10:30, 10:30] = 0.4  # halo: 400 px, 25% of the frame
+    p[18:22, 18:22] = 0.9  # core: 16 px, 1% of the frame
+    decision = DecisionConfig(p_min=0.6, min_area=0.05, min_saturated=0.0, grow_to=0.3)
+
+    class Fixed:  # a detector that answers every frame with the map above
+        def __init__(self, d: DecisionConfig) -> None:
+            self.decision = d
+
+        def detect(self, frame, decision=None):
+            return decide(p, decision or self.decision)
+
+    frames = [np.zeros((40, 40, 3), np.uint8)] * 6
+    res = list(stream(Fixed(decision), frames, fps=30))
+    assert not any(r.has_glare or r.raw_has_glare for r in res)
+    assert res[-1].mask.sum() == 400  # the stream still masks the grown region
+    # without growth the same: the status never read the halo
+    res = list(stream(Fixed(replace(decision, grow_to=1.0)), frames, fps=30))
+    assert not any(r.has_glare for r in res) and res[-1].mask.sum() == 16

@@ -237,6 +237,9 @@ class GlareResult:
         threshold: the probability threshold applied (Otsu, floored by ``p_min``).
         otsu_threshold: Otsu's threshold on this image's probabilities alone.
         regions: connected glare regions, largest first.
+        found_fraction: fraction of pixels found before the regions were grown
+            (``DecisionConfig.grow_to``); ``has_glare`` and a stream's status read it.
+            None: the same as ``glare_fraction`` (nothing grown).
     """
 
     mask: np.ndarray
@@ -246,6 +249,7 @@ class GlareResult:
     threshold: float
     otsu_threshold: float
     regions: list[Region] = field(default_factory=list)
+    found_fraction: float | None = None
 
     def feature_mask(self, margin: int = 8) -> np.ndarray:
         """255 where features may be extracted, 0 on glare and ``margin`` px around it."""
@@ -421,7 +425,9 @@ def decide(
     if not has and config.method != "otsu":
         mask[:] = False
         fraction = 0.0
-    elif has and config.grow_to < t:
+    found = None
+    if has and config.grow_to < t:
+        found = fraction
         mask = grow_regions(mask, p, config.grow_to)
         fraction = np.count_nonzero(mask) / mask.size
     return GlareResult(
@@ -432,4 +438,5 @@ def decide(
         threshold=float(t),
         otsu_threshold=float(t_otsu),
         regions=regions(mask) if with_regions else [],
+        found_fraction=found,
     )

@@ -99,11 +99,14 @@ def stream(
         t0 = time.perf_counter()
         r = detector.detect(frame, decision=per_frame)
         latency = (time.perf_counter() - t0) * 1000
-        raw = r.glare_fraction > 0 and r.glare_fraction >= decision.min_area
+        # the status reads the fraction found before any growth (DecisionConfig.grow_to):
+        # growing the found regions flags no frame that was not flagged
+        found = r.glare_fraction if r.found_fraction is None else r.found_fraction
+        raw = found > 0 and found >= decision.min_area
         yield FrameResult(
             frame=i,
             time_s=i / fps if fps else t0 - start,
-            has_glare=hyst.update(r.glare_fraction),
+            has_glare=hyst.update(found),
             raw_has_glare=bool(raw),
             result=r,
             latency_ms=latency,
