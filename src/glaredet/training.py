@@ -655,10 +655,17 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # ImageNet photos are the nearest thing to more images here. All 8 folds
     # (results/cv_default_r256_lite0): Otsu + out-of-fold floor F1 0.6334 against
     # default-r256's 0.5432, higher on every fold, +0.090 on its three seeds (z +9.9): the
-    # first probe above them (docs/EXPERIMENTS.md)
+    # first probe above them (docs/EXPERIMENTS.md); the shipped default since (with its
+    # found regions grown for recall: F1 0.6179, precision 0.5768, recall 0.7753)
     "default-r256-lite0": (
         replace(_SEPARABLE_16_256, encoder="lite0"),
         replace(_R256_TRAIN, encoder_lr=0.1),
+    ),
+    # the same, seed 2: a second training of the shipped default's recipe, for an accurate
+    # ensemble of two pretrained-encoder networks (its 8-fold CV first; not run yet)
+    "default-r256-lite0-s2": (
+        replace(_SEPARABLE_16_256, encoder="lite0"),
+        replace(_R256_TRAIN, encoder_lr=0.1, seed=2),
     ),
     # default-s1 on a 320-pixel input (crops 256 px), after default-r256's 256: does the
     # trend go on? Folds 0-1 only (results/cv_default_r320/parts): no, below default-r256
