@@ -602,7 +602,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--grow",
         action="store_true",
         help="also grow the found regions to the lower level the CV chose for a mean recall "
-        "of at least selection.MIN_RECALL (grow_to; needs --floor cv): a mask that misses "
+        "of at least decision.MIN_RECALL (grow_to; needs --floor cv): a mask that misses "
         "less glare, at some cost in precision, with the same frames flagged",
     )
     sd.set_defaults(func=_cmd_set_decision)

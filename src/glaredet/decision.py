@@ -38,6 +38,7 @@ import cv2
 import numpy as np
 
 __all__ = [
+    "MIN_RECALL",
     "DecisionConfig",
     "GlareResult",
     "Region",
@@ -54,6 +55,13 @@ __all__ = [
     "upsample",
     "washed_out_map",
 ]
+
+# The mean per-image recall the growth level (``grow_to``) is chosen to reach out of fold
+# (glaredet.selection.choose_growth): a mask for keeping features off glare should miss
+# little of it; 0.77 lies above the recall of the paper's best combination (0.762, RGB +
+# photometric, its Table I). Here rather than in selection so that the torch-free report
+# can name it.
+MIN_RECALL = 0.77
 
 
 @dataclass(frozen=True)

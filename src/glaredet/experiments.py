@@ -427,8 +427,9 @@ def _assemble_cv(
         chosen, _ = selection.choose_gate(at_p, cache, r, selection.CHECKS[c])
         cv_gate_entries[stem + "chosen_on_all_folds"] = list(chosen)
     cv_gate_entries[selection.GROW_NESTED_KEY] = {str(k): v for k, v in levels.items()}
-    cv_gate_entries[selection.GROW_ALL_KEY] = selection.choose_growth(at_p, cache=cache)
-    cv_gate_entries["cv_floor_grow_table_all_folds"] = selection.growth_table(at_p, cache=cache)
+    grow_table = selection.growth_table(at_p, cache=cache)
+    cv_gate_entries[selection.GROW_ALL_KEY] = selection.pick_growth(grow_table)
+    cv_gate_entries["cv_floor_grow_table_all_folds"] = grow_table
     false_alarms = {
         "default": fa / n if n else 0.0,
         **{r: (a / m if m else 0.0) for r, (_, a, m) in others.items()},

@@ -11,6 +11,7 @@ from typing import Any
 
 from glaredet import bysize
 from glaredet import representations as reps
+from glaredet.decision import MIN_RECALL
 from glaredet.io import atomic_open
 from glaredet.metrics import frames_flagged, summarize
 
@@ -327,8 +328,6 @@ def write_report(
     bars compare representations, not recipes), else everything collected. ``by_size``
     (model name -> stored CV file) adds a section and ``by_size.png`` (:mod:`glaredet.bysize`):
     those models' per-image metrics by the size of the glare."""
-    from glaredet.selection import MIN_RECALL  # the recall the *_grow rules ask for
-
     paper = load_paper_table(paper_csv)
     sections = [
         "# Cross-validation results\n",

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from glaredet.dataset import Sample, load_sample
-from glaredet.decision import DecisionConfig, decide, ensemble_decision
+from glaredet.decision import MIN_RECALL, DecisionConfig, decide, ensemble_decision
 from glaredet.errors import ResultsError
 from glaredet.glarefree import glare_free_crops
 from glaredet.metrics import counts, scores
@@ -75,6 +75,7 @@ __all__ = [
     "nested",
     "nested_floor",
     "nested_growth",
+    "pick_growth",
     "with_gate",
 ]
 
@@ -105,12 +106,9 @@ MAX_FALSE_ALARMS = 0.05
 RULES = ("default", "budget")
 # Otsu + floor alone (the CV files' "floor_only"): minimum area 0.2%, no washed-out check
 FLOOR_ONLY = (0.002, 0.0)
-# The levels the found regions may be grown to (1.0: no growth), and the mean per-image
-# recall the growth must reach out of fold: a mask for keeping features off glare should
-# miss little of it; 0.77 lies above the recall of the paper's best combination (0.762,
-# RGB + photometric, its Table I).
+# The levels the found regions may be grown to (1.0: no growth); the mean per-image recall
+# the growth must reach out of fold is glaredet.decision.MIN_RECALL
 GROW_LEVELS = (1.0, 0.5, 0.45, 0.4, 0.35, 0.3, 0.25, 0.2)
-MIN_RECALL = 0.77
 
 
 @dataclass
@@ -421,7 +419,11 @@ def choose_growth(
     """The level of :data:`GROW_LEVELS` with the best mean per-image F1 among those whose
     mean recall on ``items`` reaches ``min_recall``; the one with the highest recall if
     none does."""
-    rows = growth_table(items, gate, cache)
+    return pick_growth(growth_table(items, gate, cache), min_recall)
+
+
+def pick_growth(rows: Sequence[dict[str, float]], min_recall: float = MIN_RECALL) -> float:
+    """The ``grow_to`` that :func:`choose_growth` picks from a :func:`growth_table`."""
     ok = [r for r in rows if r["recall"] >= min_recall]
     best = max(ok, key=lambda r: r["f1"]) if ok else max(rows, key=lambda r: r["recall"])
     return best["grow_to"]

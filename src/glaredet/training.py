@@ -292,6 +292,8 @@ SHIPPED_DEFAULT_RECIPE = "default-r256-lite0"
 # channels-last, seed 1; each recipe of it below varies the seed or one field
 _SEPARABLE_16_256 = replace(_SEPARABLE_16, input_size=256)
 _R256_TRAIN = replace(_DEFAULT_TRAIN, crop=208, seed=1, channels_last=True)
+# the 256-px network with the ImageNet-pretrained EfficientNet-Lite0 RGB branch
+_LITE0_256 = replace(_SEPARABLE_16_256, encoder="lite0")
 
 # Named recipes: a model config and a training config. "default-r256" trains the shipped
 # "default" model, "fast" the shipped "fast", "default-r256" and "default-r256-s2" the two
@@ -658,13 +660,13 @@ RECIPES: dict[str, tuple[ModelConfig, TrainConfig]] = {
     # first probe above them (docs/EXPERIMENTS.md); the shipped default since (with its
     # found regions grown for recall: F1 0.6179, precision 0.5768, recall 0.7753)
     "default-r256-lite0": (
-        replace(_SEPARABLE_16_256, encoder="lite0"),
+        _LITE0_256,
         replace(_R256_TRAIN, encoder_lr=0.1),
     ),
     # the same, seed 2: a second training of the shipped default's recipe, for an accurate
-    # ensemble of two pretrained-encoder networks (its 8-fold CV first; not run yet)
+    # ensemble of two pretrained-encoder networks (its 8-fold CV first, started in session 40)
     "default-r256-lite0-s2": (
-        replace(_SEPARABLE_16_256, encoder="lite0"),
+        _LITE0_256,
         replace(_R256_TRAIN, encoder_lr=0.1, seed=2),
     ),
     # default-s1 on a 320-pixel input (crops 256 px), after default-r256's 256: does the
