@@ -304,21 +304,18 @@ def test_detect_decision_overrides(tmp_path, monkeypatch):
     assert (seen[0].white_level, seen[0].grow_to) == (235, 0.3)
 
 
-def test_decision_override_out_of_range_is_a_usage_error(tmp_path, capsys):
+@pytest.mark.parametrize(
+    ("flag", "value", "says"),
+    [
+        ("--grow-to", "1.5", ["grow_to must be in [0, 1]", "--grow-to"]),
+        ("--white-level", "100", ["white_level must be in [128, 255]"]),
+    ],
+)
+def test_decision_override_out_of_range_is_a_usage_error(tmp_path, capsys, flag, value, says):
     img = tmp_path / "a.png"
     Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(img)
     out = tmp_path / "o"
-    assert main(["detect", str(img), "--out", str(out), "--grow-to", "1.5"]) == 2
+    assert main(["detect", str(img), "--out", str(out), flag, value]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "grow_to must be in [0, 1]" in err[0] and "--grow-to" in err[0]
-    assert not out.exists()
-
-
-def test_white_level_out_of_range_is_a_usage_error(tmp_path, capsys):
-    img = tmp_path / "a.png"
-    Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(img)
-    out = tmp_path / "o"
-    assert main(["detect", str(img), "--out", str(out), "--white-level", "100"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "white_level must be in [128, 255]" in err[0]
+    assert len(err) == 1 and all(w in err[0] for w in says)
     assert not out.exists()

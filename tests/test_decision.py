@@ -21,6 +21,13 @@ from glaredet.decision import (
 )
 from glaredet.metrics import Counts, counts, scores, summarize
 
+# any probability map, 1x1 to 30x30
+PROB_MAPS = arrays(
+    np.float32,
+    st.tuples(st.integers(1, 30), st.integers(1, 30)),
+    elements=st.floats(0, 1, width=32),
+)
+
 
 def test_otsu_matches_opencv_on_uint8():
     rng = np.random.default_rng(0)
@@ -90,13 +97,7 @@ def test_bad_decision_config():
 
 
 @settings(max_examples=40, deadline=None)
-@given(
-    arrays(
-        np.float32,
-        st.tuples(st.integers(1, 30), st.integers(1, 30)),
-        elements=st.floats(0, 1, width=32),
-    )
-)
+@given(PROB_MAPS)
 def test_decide_any_probability_map(p):
     for method in ("otsu+floor", "otsu", "fixed"):
         r = decide(p, DecisionConfig(method))
@@ -297,11 +298,7 @@ def test_upsample_is_the_bilinear_map_clipped_to_unit_range():
 
 @settings(max_examples=150, deadline=None)
 @given(
-    arrays(
-        np.float32,
-        st.tuples(st.integers(1, 30), st.integers(1, 30)),
-        elements=st.floats(0, 1, width=32),
-    ),
+    PROB_MAPS,
     st.floats(0.7, 1.0),
     st.floats(0.0, 0.7),
 )
