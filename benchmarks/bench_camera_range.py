@@ -20,7 +20,7 @@ as JPEG at quality 20, blurred (Gaussian, sigma 1.5 px) and with noise (Gaussian
 
 Run: ``python benchmarks/bench_camera_range.py [--data DIR]``. Writes
 ``results/bench_camera_range.json``. ``--models`` takes shipped names or model folders
-(each with its own decision, e.g. one set with ``glaredet set-decision``) and ``--out``
+(each with its own decision, e.g. one set with ``python -m lab set-decision``) and ``--out``
 another file.
 """
 
@@ -33,40 +33,27 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
+
+from glaredet import GlareDetector
+from glaredet.detector import PRETRAINED
+from glaredet.io import write_json
+from glaredet.metrics import counts, scores
+from glaredet.synthetic import (
+    GLARE_FREE_KINDS,
+    blur,
+    example_scene,
+    glare_free_scene,
+    jpeg,
+    limited_range,
+    night_scene,
+    noise,
+    tinted_highlights,
+)
+from lab.glarefree import held_out_pairs
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
-
-from glaredet import GlareDetector  # noqa: E402
-from glaredet.detector import PRETRAINED  # noqa: E402
-from glaredet.glarefree import held_out_pairs  # noqa: E402
-from glaredet.io import write_json  # noqa: E402
-from glaredet.metrics import counts, scores  # noqa: E402
-from glaredet.synthetic import (  # noqa: E402
-    GLARE_FREE_KINDS,
-    example_scene,
-    glare_free_scene,
-    limited_range,
-    night_scene,
-    tinted_highlights,
-)
-
-
-def jpeg(image: np.ndarray, quality: int = 20) -> np.ndarray:
-    _, buf = cv2.imencode(".jpg", image[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
-    return np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])
-
-
-def blur(image: np.ndarray) -> np.ndarray:
-    return np.asarray(cv2.GaussianBlur(image, (0, 0), 1.5))
-
-
-def noise(image: np.ndarray) -> np.ndarray:
-    n = np.random.default_rng(0).normal(0.0, 6.0, image.shape)
-    return np.asarray(np.clip(image + n, 0, 255).round(), np.uint8)
-
 
 # (row name, camera transform, white_level)
 CONDITIONS: tuple[tuple[str, Callable[[np.ndarray], np.ndarray], int], ...] = (

@@ -21,7 +21,7 @@ folders (e.g. the fold models of a CV under ``runs/``) to compare recipes; a fol
 model keeps its own ``p_min`` and gets the shipped default's checks (minimum area and
 washed-out check, chosen by the nested CV), so that recipes are compared under one rule;
 with ``--own-checks`` it keeps its whole decision (to compare decisions set with
-``glaredet set-decision``).
+``python -m lab set-decision``).
 """
 
 from __future__ import annotations
@@ -32,15 +32,15 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from glaredet import GlareDetector
+from glaredet.detector import PRETRAINED, pretrained_dir
+from glaredet.io import write_json
+from glaredet.modelio import read_model_files
+from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene, overexposed
+from lab.glarefree import false_alarm_rate, held_out_crops
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
-
-from glaredet import GlareDetector  # noqa: E402
-from glaredet.detector import PRETRAINED, pretrained_dir  # noqa: E402
-from glaredet.glarefree import false_alarm_rate, held_out_crops  # noqa: E402
-from glaredet.io import write_json  # noqa: E402
-from glaredet.modelio import read_model_files  # noqa: E402
-from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene, overexposed  # noqa: E402
 
 # (row name, exposure gain) of the synthetic scene sets
 EXPOSURES = (("synthetic", 1.0), ("synthetic_overexposed_1.2", 1.2))

@@ -17,11 +17,10 @@ import cv2
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tests.reference import ref_contrast_raw  # noqa: E402
-
 from glaredet import representations as reps  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
 from glaredet.synthetic import example_scene  # noqa: E402
+from tests.reference import ref_contrast_raw  # noqa: E402
 
 
 def median_time(fn, repeats: int = 7) -> float:

@@ -20,24 +20,6 @@ def make_synthetic_dataset(root: Path, n: int = 6, size: tuple[int, int] = (64, 
     return root
 
 
-def run_tiny_cv(root: Path, data: Path, train: Any, **kw: Any) -> Any:
-    """The tiny recipe's CV of RGB over ``root/folds.json``, its training config replaced
-    by ``train``: results in ``root/results``, fold models in ``root/work``."""
-    import glaredet.experiments as ex
-
-    return ex.run_cv(
-        data,
-        "rgb",
-        "tiny",
-        root / "folds.json",
-        root / "results",
-        root / "work",
-        progress=False,
-        train_override=train,
-        **kw,
-    )
-
-
 def train_stopped_after_first_epoch(data: Path, model: Any, train_config: Any, out: Path) -> None:
     """Train into ``out`` and stop as a Ctrl-C would, right after epoch 1's checkpoint."""
     import pytest

@@ -196,18 +196,6 @@ def test_surround_check_keeps_a_light_source_and_drops_a_blown_out_field():
         DecisionConfig(max_surround=300)
 
 
-def test_gates_old_and_new():
-    from glaredet.selection import GATE_GRID, with_gate
-
-    base = DecisionConfig(max_surround=200)
-    assert with_gate(base, (0.02, 0.0)).max_surround == 200  # 2 values keep the base's
-    assert with_gate(base, (0.02, 0.01, "min", 245)).max_surround == 256  # stored before
-    assert with_gate(base, (0.02, 0.01, "max", 250, 220)).max_surround == 220
-    assert all(len(g) == 5 for g in GATE_GRID) and any(g[4] == 256 for g in GATE_GRID)
-    with pytest.raises(ValueError, match="gate"):
-        with_gate(base, (0.02,))
-
-
 def test_decision_from_a_legacy_config_means_the_value_channel():
     old = {"method": "otsu+floor", "p_min": 0.7, "min_area": 0.01, "min_saturated": 0.005}
     d = DecisionConfig.from_dict(old)

@@ -14,8 +14,6 @@ from glaredet.errors import InvalidImageError, UnknownNameError
 from glaredet.io import to_rgb8
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import save_model
-from glaredet.report import SHIPPED_CV_FILES
-from glaredet.selection import GROW_ALL_KEY
 from glaredet.synthetic import example_scene, night_scene
 from glaredet.training import SHIPPED_DEFAULT_RECIPE, recipe
 
@@ -80,25 +78,6 @@ def test_shipped_config_records_the_recipe():
     size = sum(p.stat().st_size for p in pretrained_dir().iterdir())
     # weights twice, safetensors (torch) and ONNX: 2 x 4.8 MB with the pretrained encoder
     assert size < 11_000_000
-
-
-@pytest.mark.parametrize("name", sorted(SHIPPED_CV_FILES))
-def test_shipped_decision_is_the_cross_validated_choice(name):
-    """A shipped model's decision is the one chosen on all 199 out-of-fold images of its
-    8-fold CV (its recipe's, or its members' averaged for the ensemble): the CV's floor
-    p_min and the white-clipping checks chosen at it (``set-decision --floor cv --checks
-    white``); the default's found regions also grow to the level the CV chose for its
-    recall (``--grow``), the others' do not."""
-    results = Path(__file__).parents[1] / "results"
-    cv = json.loads((results.parent / SHIPPED_CV_FILES[name]).read_text())
-    dec = json.loads((pretrained_dir(name) / "config.json").read_text())["decision"]
-    assert dec["method"] == "otsu+floor"
-    assert dec["p_min"] == cv["gate"]["cv_floor_p_min_chosen_on_all_folds"]
-    chosen = cv["gate"]["cv_floor_white_chosen_on_all_folds"]
-    grow = cv["gate"][GROW_ALL_KEY] if name == "default" else 1.0
-    assert dec.get("grow_to", 1.0) == grow and (grow < 1.0) == (name == "default")
-    gate = dict(zip(cv["gate"]["fields"], chosen, strict=True))
-    assert {k: dec[k] for k in gate} == gate and dec["saturation_channel"] == "min"
 
 
 @pytest.mark.parametrize("name", PRETRAINED)
@@ -188,21 +167,3 @@ def test_a_12bit_mono_camera_file_is_read_and_its_glare_found(shipped, tmp_path)
     Image.fromarray(mono12.astype(np.uint16)).save(tmp_path / "mono12.png")
     r = shipped.detect(read_image(tmp_path / "mono12.png"))
     assert r.has_glare and r.mask[truth].mean() > 0.5
-
-
-def test_accurate_is_the_cross_validated_ensemble():
-    """The shipped ``accurate`` model is the ensemble scored in results/cv_ensemble: two
-    trainings of ``default-r256`` (seeds 1 and 2; the first the default shipped before the
-    pretrained encoder); its CV file is the one the decision test and the report read for
-    it."""
-    cfg = json.loads((pretrained_dir("accurate") / "config.json").read_text())
-    assert cfg["model"]["members"] == [recipe("default-r256")[0].to_dict()] * 2
-    names = [m["recipe_name"] for m in cfg["training"]["ensemble_of"]]
-    assert names == ["default-r256", "default-r256-s2"]
-    # its decision is that file's choice (test_shipped_decision_is_the_cross_validated_choice)
-    name = "ensemble-" + "-".join(n + ".rgb+photometric" for n in names)
-    assert SHIPPED_CV_FILES["accurate"] == f"results/cv_ensemble/{name}.json"
-    # the second member held out the first's validation images (train --val-like), which
-    # are the shipped default's too (the same seed draws the same split)
-    default = json.loads((pretrained_dir("default") / "config.json").read_text())
-    assert cfg["training"]["val_ids"] == default["training"]["val_ids"]

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import itertools
 import json
 
 import numpy as np
@@ -8,9 +9,12 @@ import torch
 
 from glaredet.decision import DecisionConfig
 from glaredet.errors import ModelFileError, UnknownNameError
-from glaredet.experiments import ALL_COMBOS
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import load_network, read_model_files, save_model
+from glaredet.representations import NAMES
+
+# every non-empty subset of the four representations, in canonical order
+ALL_COMBOS = [c for r in range(1, 5) for c in itertools.combinations(NAMES, r)]
 
 
 def test_fifteen_combos():

@@ -38,7 +38,7 @@ import cv2
 import numpy as np
 
 __all__ = [
-    "MIN_RECALL",
+    "P_MIN_GRID",
     "DecisionConfig",
     "GlareResult",
     "Region",
@@ -56,12 +56,9 @@ __all__ = [
     "washed_out_map",
 ]
 
-# The mean per-image recall the growth level (``grow_to``) is chosen to reach out of fold
-# (glaredet.selection.choose_growth): a mask for keeping features off glare should miss
-# little of it; 0.77 lies above the recall of the paper's best combination (0.762, RGB +
-# photometric, its Table I). Here rather than in selection so that the torch-free report
-# can name it.
-MIN_RECALL = 0.77
+# The probability floors ``p_min`` that a training tunes on its validation images
+# (glaredet.training.tune_decision) and that a cross-validation chooses among.
+P_MIN_GRID = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
 
 
 @dataclass(frozen=True)

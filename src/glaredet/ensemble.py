@@ -1,7 +1,7 @@
 """Ensembles: several trained models as one, their glare probabilities averaged.
 
 Models trained on different representations see glare differently; the mean of their
-probabilities is better than any one of them (out of fold: ``glaredet cv-ensemble``,
+probabilities is better than any one of them (out of fold: ``python -m lab cv-ensemble``,
 ``results/cv_ensemble/``). :func:`build_ensemble` joins trained model directories into
 one model directory — a :class:`glaredet.modelconfig.ModelConfig` with ``members`` and
 one safetensors file holding every member's weights — that loads, detects, exports to
@@ -33,7 +33,7 @@ def build_ensemble(
     The members must share ``input_size``, ``window`` and ``depth`` and not be ensembles
     themselves (ValueError otherwise). The decision is
     :func:`glaredet.decision.ensemble_decision` of the members' (as ``glaredet
-    cv-ensemble`` scores it); ``glaredet set-decision`` can then set the checks chosen for
+    cv-ensemble`` scores it); ``python -m lab set-decision`` can then set the checks chosen for
     the ensemble. ``val_ids`` are the
     images that every member held out of its training.
     """

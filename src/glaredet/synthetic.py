@@ -8,6 +8,8 @@
 - :func:`night_scene`: a dark road at night with the headlights of an oncoming car.
 - :func:`limited_range`, :func:`tinted_highlights`: what a camera that clips below 255
   delivers (limited-range video, white-balance gains applied after clipping).
+- :func:`jpeg`, :func:`blur`, :func:`noise`: other cameras' renderings of an image (strong
+  compression, soft optics, sensor noise).
 
 All return ``(H, W, 3) uint8`` RGB and are deterministic in ``seed``.
 """
@@ -19,10 +21,13 @@ import numpy as np
 
 __all__ = [
     "GLARE_FREE_KINDS",
+    "blur",
     "example_scene",
     "glare_free_scene",
+    "jpeg",
     "limited_range",
     "night_scene",
+    "noise",
     "overexposed",
     "sun_video",
     "tinted_highlights",
@@ -176,6 +181,26 @@ def tinted_highlights(
     if g.shape != (3,) or np.any(g <= 0) or np.any(g > 1):
         raise ValueError(f"gains must be three values in (0, 1], got {gains}")
     return np.asarray(np.rint(image.astype(np.float32) * g), np.uint8)
+
+
+def jpeg(image: np.ndarray, quality: int = 20) -> np.ndarray:
+    """``image (H, W, 3) uint8`` RGB through JPEG at ``quality`` (1-100) and back."""
+    _, buf = cv2.imencode(".jpg", image[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
+    decoded = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+    if decoded is None:  # pragma: no cover - OpenCV decodes what it encoded
+        raise RuntimeError("OpenCV could not decode its own JPEG")
+    return np.ascontiguousarray(decoded[..., ::-1])
+
+
+def blur(image: np.ndarray, sigma: float = 1.5) -> np.ndarray:
+    """``image (H, W, 3) uint8`` under a Gaussian blur of ``sigma`` px (soft optics)."""
+    return np.asarray(cv2.GaussianBlur(image, (0, 0), sigma))
+
+
+def noise(image: np.ndarray, sigma: float = 6.0, seed: int = 0) -> np.ndarray:
+    """``image (H, W, 3) uint8`` plus seeded Gaussian noise of ``sigma`` grey levels."""
+    n = np.random.default_rng(seed).normal(0.0, sigma, image.shape)
+    return np.asarray(np.clip(image + n, 0, 255).round(), np.uint8)
 
 
 def glare_free_scene(

@@ -25,7 +25,7 @@ import numpy as np
 from glaredet.backbone import LiteEncoder, load_imagenet_weights
 from glaredet.copypaste import paste_glare
 from glaredet.dataset import Sample, find_samples, load_sample_and_style, mask_style
-from glaredet.decision import DecisionConfig, decide, washed_out_map
+from glaredet.decision import P_MIN_GRID, DecisionConfig, decide, washed_out_map
 from glaredet.distill import teacher_maps
 from glaredet.errors import DatasetError, GlareDetError, ModelFileError, UnknownNameError
 from glaredet.io import atomic_open
@@ -980,8 +980,6 @@ def _mean_f1(
     ]
     return float(np.mean(f1)) if f1 else 0.0
 
-
-P_MIN_GRID = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
 
 # The decision p_min is tuned under during training (and that a trained model's config
 # starts with): V >= 250 on 0.5% of a region, 1% minimum area. Kept fixed so that training

@@ -1,0 +1,24 @@
+"""Fixtures shared by tests/ and lab/tests/: the real dataset (skipped with a reason when absent)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+DATASET = Path(__file__).resolve().parents[1] / "shared" / "data" / "glare-dataset"
+
+
+@pytest.fixture(scope="session")
+def dataset_dir() -> Path:
+    if not (DATASET / "RGB").is_dir():
+        pytest.skip(f"real dataset not found at {DATASET} (clone maesfahani/glaredetection there)")
+    return DATASET
+
+
+@pytest.fixture(scope="session")
+def real_report(dataset_dir):
+    """The dataset report, computed once per test session (it reads every mask)."""
+    from glaredet.dataset import check_dataset
+
+    return check_dataset(dataset_dir)

@@ -1,0 +1,1 @@
+"""The studies: one question each, run as ``python -m lab.studies.<name>``."""

@@ -1,0 +1,52 @@
+"""The ``glaredet`` command: parse arguments, call the library, print.
+
+Each subcommand registers itself with one small function (``add_<name>``) in the module of
+its concern; :mod:`glaredet.cli.common` holds what they share and the error handling.
+Exit codes: 0 success, 1 a failure (bad input, bad model, no usable data), 2 usage error.
+Every failure prints one line ``glaredet: error: ...`` on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from glaredet.cli.common import run
+from glaredet.cli.images import add_data, add_demo, add_detect, add_represent
+from glaredet.cli.models import add_ensemble, add_export, add_train
+from glaredet.cli.video import add_video
+
+__all__ = ["build_parser", "main"]
+
+SUBCOMMANDS = (
+    add_data,
+    add_represent,
+    add_demo,
+    add_detect,
+    add_video,
+    add_export,
+    add_ensemble,
+    add_train,
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of every product subcommand."""
+    from glaredet import __version__
+
+    p = argparse.ArgumentParser(prog="glaredet", description="Find glare in camera images.")
+    p.add_argument("--version", action="version", version=f"glaredet {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+    for add in SUBCOMMANDS:
+        add(sub)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit code (also used as the console script)."""
+    return run(build_parser(), argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,64 @@
+"""The ``video`` subcommand: a video file or camera, frame by frame."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from glaredet.cli.common import (
+    Subparsers,
+    Usage,
+    add_model_args,
+    detector_from_args,
+    refuse_existing,
+)
+
+__all__ = ["add_video"]
+
+
+def _cmd_video(args: argparse.Namespace) -> int:
+    from glaredet.smoothing import HysteresisConfig
+    from glaredet.video import run_video
+
+    if not (args.out or args.jsonl or args.feature_mask):
+        raise Usage("give at least one of --out, --jsonl, --feature-mask")
+    refuse_existing([Path(p) for p in (args.out, args.jsonl) if p], args.force)
+    if args.feature_mask and Path(args.feature_mask).is_dir() and not args.force:
+        if any(Path(args.feature_mask).glob("frame_*.png")):
+            raise Usage(f"{args.feature_mask} holds feature masks; pass --force to replace them")
+    smoothing = HysteresisConfig(
+        args.on_fraction, args.off_fraction, args.min_on_frames, args.min_off_frames
+    )
+    detector = detector_from_args(args)
+    s = run_video(
+        detector,
+        args.input,
+        out=args.out,
+        jsonl=args.jsonl,
+        feature_dir=args.feature_mask,
+        margin=args.margin,
+        smoothing=smoothing,
+        max_frames=args.max_frames,
+        progress=sys.stderr.isatty(),
+    )
+    print(f"{args.input}: {s.to_text()}; wrote {', '.join(s.outputs)}", file=sys.stderr)
+    return 130 if s.interrupted else 0
+
+
+def add_video(sub: Subparsers) -> None:
+    """``glaredet video INPUT``: status, annotated video and feature masks per frame."""
+    vid = sub.add_parser("video", help="glare status of a video file or camera, frame by frame")
+    vid.add_argument("input", help="video file, or a camera index (0, 1, ...)")
+    vid.add_argument("--out", default=None, help="annotated video (.mp4, .avi, .mov, .mkv)")
+    vid.add_argument("--jsonl", default=None, help="one JSON status line per frame")
+    vid.add_argument("--feature-mask", default=None, help="folder for per-frame feature masks")
+    vid.add_argument("--margin", type=int, default=8, help="feature-mask margin around glare (px)")
+    vid.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
+    vid.add_argument("--on-fraction", type=float, default=None, help="default: model's min_area")
+    vid.add_argument("--off-fraction", type=float, default=None, help="default: on-fraction/2")
+    vid.add_argument("--min-on-frames", type=int, default=3)
+    vid.add_argument("--min-off-frames", type=int, default=5)
+    add_model_args(vid)
+    vid.add_argument("--force", action="store_true", help="replace existing outputs")
+    vid.set_defaults(func=_cmd_video)
