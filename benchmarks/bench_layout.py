@@ -35,9 +35,11 @@ from glaredet.model import build_model  # noqa: E402
 from glaredet.modelio import load_network, read_model_files  # noqa: E402
 from glaredet.preprocess import network_input  # noqa: E402
 from glaredet.synthetic import example_scene  # noqa: E402
-from glaredet.training import _loss, recipe  # noqa: E402
+from glaredet.training.loop import loss_of as _loss  # noqa: E402
+from lab.recipes import recipe  # noqa: E402
 
-RECIPES = ("default", "fast", "plain256")
+# the separable 192-px network (the default before sep256), the fast one, the plain U-Net
+RECIPES = ("sep192", "fast", "plain256")
 ROUNDS = 12
 
 

@@ -95,8 +95,9 @@ def print_cv(doc: dict[str, Any] | None, combo: object) -> None:
 
 def _cmd_ablation(args: argparse.Namespace) -> int:
     from glaredet.dataset import find_samples
-    from glaredet.training import prepare, recipe
+    from glaredet.training import prepare
     from lab.experiments import ALL_COMBOS, check_same_recipe, combo_name, recipe_doc, run_cv
+    from lab.recipes import recipe
 
     log = logger(args.log, echo=True)
     combos = ALL_COMBOS

@@ -1,4 +1,4 @@
-"""Cross-validation and the representation ablation (SPEC section 5), resumable.
+"""Cross-validation and the representation ablation (docs/DESIGN.md, Evaluation), resumable.
 
 For each fold of ``results/folds.json`` the model is trained on the other folds (its
 validation images, used for checkpoint selection and the decision floor, are taken from
@@ -36,11 +36,11 @@ from glaredet.training import (
     TrainConfig,
     checkpoint_progress,
     prepare,
-    recipe,
     recipe_identity,
     train_prepared,
 )
 from lab import selection
+from lab.recipes import recipe, recipe_path
 
 __all__ = [
     "ALL_COMBOS",
@@ -247,6 +247,7 @@ def run_cv(
     items = selection.collect(samples, folds, fold_dirs, progress=progress)
     meta = {
         "recipe_name": recipe_name,
+        "recipe_file": recipe_path(recipe_name),
         "model": model.to_dict(),
         "train": tcfg.to_dict(),
         "protocol": PROTOCOL,

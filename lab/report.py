@@ -43,52 +43,18 @@ RULES = (
     "default_white_cv_floor_grow",
 )
 # the stored out-of-fold results of each shipped model's recipe (and decision): the CV of
-# the default's recipe, of the fast one (rerun on this host) and the accurate ensemble's
+# the default's recipe and of the fast one (rerun on this host)
 SHIPPED_CV_FILES = {
     "default": "results/cv_default_r256_lite0/rgb+photometric.json",
-    "accurate": "results/cv_ensemble/"
-    "ensemble-default-r256.rgb+photometric-default-r256-s2.rgb+photometric.json",
     "fast": "results/cv_fast_rerun/rgb+photometric.json",
 }
-# the results folders `python -m lab report` reads unless told others: every full
-# cross-validation (the stopped probes, with fold records under parts/ only, are compared
-# with `python -m lab compare` instead)
+# the results folders `python -m lab report` reads unless told others: the shipped models'
+# cross-validations, the Table I ablation, and the baselines (every other cross-validation
+# is in git history, listed in docs/EXPERIMENTS.md by `python -m lab.index`)
 REPORTED_RESULTS = (
-    "results/cv_default",
-    "results/cv_fast",
-    "results/cv_plain256",
-    "results/cv_fast_hn",
-    "results/cv_default_hn",
-    "results/cv_default_s1",
-    "results/cv_default_s2",
-    "results/cv_default_r256",
-    "results/cv_default_r256_s2",
-    "results/cv_default_r256_s3",
-    "results/cv_default_r256_gc",
-    "results/cv_default_r256_thin",
-    "results/cv_default_r256_thin_s2",
-    "results/cv_default_r256_thin_s3",
-    "results/cv_default_r256_white",
-    "results/cv_default_r256_all",
-    "results/cv_default_r256_paste",
-    "results/cv_default_r256_lr4",
-    "results/cv_default_r256_d3",
-    "results/cv_default_r256_pw1",
-    "results/cv_default_r256_b4",
-    "results/cv_default_r256_wd",
-    "results/cv_default_r256_neg5",
-    "results/cv_default_r256_c256",
-    "results/cv_default_r256_sc",
-    "results/cv_default_r256_cj2",
-    "results/cv_default_r256_cj0",
-    "results/cv_default_r256_tbw",
-    "results/cv_default_r256_half",
-    "results/cv_default_r256_quarter",
-    "results/cv_default_r256_half_s2",
     "results/cv_default_r256_lite0",
     "results/cv_fast_rerun",
     "results/cv_ablation",
-    "results/cv_ensemble",
     "results/cv",
 )
 BAR = 0.2  # bar width in the figures (the paper's bar and three of ours per combination)
@@ -332,7 +298,7 @@ def write_report(
     sections = [
         "# Cross-validation results\n",
         "Made by `python -m lab report`; per-image metrics, mean ± std over the 199 test images "
-        "(SPEC section 5).\n",
+        "(docs/DESIGN.md, Evaluation).\n",
     ]
     allres: dict[str, dict[str, Any]] = {}
     loaded: dict[Path, dict[str, dict[str, Any]]] = {}

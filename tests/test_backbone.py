@@ -18,7 +18,8 @@ from glaredet.model import ConvBlock, ModelConfig, build_model
 from glaredet.modelio import save_model
 from glaredet.onnxexport import export_onnx
 from glaredet.synthetic import example_scene
-from glaredet.training import RECIPES, _optimizer, train
+from glaredet.training import RECIPES, train
+from glaredet.training.loop import optimizer_for as _optimizer
 from tests.helpers import make_synthetic_dataset, train_stopped_after_first_epoch
 
 LITE = ModelConfig(("rgb", "photometric"), width=4, depth=4, input_size=64, encoder="lite0")

@@ -15,7 +15,7 @@ from glaredet.io import to_rgb8
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import save_model
 from glaredet.synthetic import example_scene, night_scene
-from glaredet.training import SHIPPED_DEFAULT_RECIPE, recipe
+from glaredet.training import SHIPPED_DEFAULT_RECIPE, recipe, recipe_identity
 
 GOLDEN_DIR = Path(__file__).parent / "data"
 
@@ -72,8 +72,11 @@ def test_shipped_config_records_the_recipe():
     assert cfg["model"]["representations"] == ["rgb", "photometric"]
     t = cfg["training"]
     assert t["recipe"]["epochs"] >= 1 and t["dataset_version"].endswith("27d26f9")
-    assert t["images"] == 199 and t["recipe_name"] == SHIPPED_DEFAULT_RECIPE == "default-r256-lite0"
-    assert cfg["model"] == recipe(SHIPPED_DEFAULT_RECIPE)[0].to_dict()
+    # trained by the shipped "default" recipe (its name then: default-r256-lite0)
+    model, tcfg = recipe(SHIPPED_DEFAULT_RECIPE)
+    assert t["images"] == 199 and t["recipe_name"] == "default-r256-lite0"
+    assert cfg["model"] == model.to_dict()
+    assert recipe_identity(t["recipe"]) == tcfg.identity()
     assert {"method", "p_min", "min_area"} <= set(cfg["decision"])
     size = sum(p.stat().st_size for p in pretrained_dir().iterdir())
     # weights twice, safetensors (torch) and ONNX: 2 x 4.8 MB with the pretrained encoder

@@ -16,14 +16,17 @@ from safetensors.numpy import load_file
 from glaredet.dataset import find_samples
 from glaredet.errors import DatasetError, GlareDetError, UnknownNameError
 from glaredet.training import (
+    RECIPE_DIR,
     RECIPES,
     TrainConfig,
     held_out_ids,
     lr_at,
     prepare,
+    read_recipe,
     recipe,
     train,
     tune_decision,
+    write_recipe,
 )
 from tests.helpers import make_synthetic_dataset, train_stopped_after_first_epoch
 
@@ -115,13 +118,52 @@ def test_resume_with_another_recipe_is_refused(tiny_data, tmp_path):
 def test_recipes_and_config():
     with pytest.raises(UnknownNameError):
         recipe("nope")
-    m, _ = recipe("default", "hsv,contrast")
+    m, _ = recipe("fast", "hsv,contrast")
     assert m.representations == ("hsv", "contrast")
     with pytest.raises(UnknownNameError):
         TrainConfig(loss="focal")
     tc = TrainConfig(epochs=10)
     lrs = [lr_at(s, 100, tc) for s in range(100)]
     assert max(lrs) == pytest.approx(tc.lr) and lrs[-1] < 0.1 * tc.lr
+
+
+def test_shipped_recipes_are_the_four_files():
+    """default, fast, paper and tiny ship as JSON files, each loading to valid configs."""
+    assert set(RECIPES) == {"default", "fast", "paper", "tiny"}
+    for name in RECIPES:
+        got_name, (m, t) = read_recipe(RECIPE_DIR / f"{name}.json")
+        assert got_name == name and (m, t) == RECIPES[name]
+
+
+def test_a_recipe_file_round_trips_and_trains_by_path(tmp_path):
+    """A user's recipe: written, read back equal, and taken by path by recipe()."""
+    m, t = RECIPES["tiny"]
+    path = write_recipe(tmp_path / "mine.json", "mine", m, replace(t, seed=3), about="seed 3")
+    assert recipe(path) == (m, replace(t, seed=3))
+    assert recipe(str(path), ["hsv"])[0].representations == ("hsv",)
+    assert read_recipe(path)[0] == "mine"
+
+
+@pytest.mark.parametrize(
+    ("text", "why"),
+    [
+        ("{not json", "not a readable recipe"),
+        ('{"model": {}}', "not a recipe"),
+        ('{"format": "glaredet-recipe"}', "needs a \"model\""),
+        ('{"format": "glaredet-recipe", "model": {}, "train": {"epoch": 3}}', "unknown training"),
+        ('{"format": "glaredet-recipe", "model": {}, "train": {"epochs": 0}}', "bad recipe"),
+        ('{"format": "glaredet-recipe", "model": {"width": 0}}', "bad recipe"),
+    ],
+)
+def test_a_bad_recipe_file_says_what_is_wrong(tmp_path, text, why):
+    from glaredet.training.recipes import RecipeError
+
+    path = tmp_path / "bad.json"
+    path.write_text(text)
+    with pytest.raises(RecipeError, match=why):
+        recipe(path)
+    with pytest.raises(RecipeError, match="no such recipe file"):
+        recipe(tmp_path / "absent.json")
 
 
 def test_tune_decision_picks_best_floor():
@@ -134,7 +176,8 @@ def test_tune_decision_picks_best_floor():
 
 
 def test_hard_negative_windows_are_the_washed_out_ones():
-    from glaredet.training import Prepared, _negative_crop
+    from glaredet.training import Prepared
+    from glaredet.training.augment import negative_crop as _negative_crop
 
     img = np.zeros((100, 100, 3), np.uint8)
     img[:30, 60:] = 255  # a white patch (clipped sky), not labelled glare
@@ -216,7 +259,8 @@ def test_overexposed_clips_whites_and_keeps_darks_in_order():
 def test_overexpose_draws_only_when_enabled(tiny_data, tmp_path):
     """overexpose=0 leaves the random draws, so older recipes' weights, unchanged; > 0
     changes the batches."""
-    from glaredet.training import _augmenter, _batch
+    from glaredet.training.augment import augmenter as _augmenter
+    from glaredet.training.augment import make_batch as _batch
 
     model, tc = _tiny(1)
     items = prepare(find_samples(tiny_data), model.input_size, progress=False)
@@ -236,7 +280,7 @@ def test_zoom_range_sets_how_large_the_glare_is_in_the_crops():
     """The augmenter's zoom range reaches the crops: glare drawn at 2x covers more than
     three times the share of a crop that it covers at 0.5x (about five times here: the
     zoom is drawn for seven crops in ten); the default range stays 0.7-1.4."""
-    from glaredet.training import _augmenter
+    from glaredet.training.augment import augmenter as _augmenter
 
     img = np.full((128, 128, 3), 60, np.uint8)
     mask = np.zeros((128, 128), np.uint8)
@@ -260,7 +304,8 @@ def test_color_jitter_sets_how_far_the_crops_brightness_moves():
     """color_jitter scales the photometric changes: at 1 they are the ranges the augmenter
     always had; a clipped white frame's mean level spreads more over the crops at 2 than at
     1, and at 0 only noise and compression touch it (it stays near 255)."""
-    from glaredet.training import MAX_COLOR_JITTER, _augmenter
+    from glaredet.training import MAX_COLOR_JITTER
+    from glaredet.training.augment import augmenter as _augmenter
 
     img = np.full((96, 96, 3), 255, np.uint8)
     mask = np.zeros((96, 96), np.uint8)
@@ -453,7 +498,7 @@ def test_train_cli_without_recipe_trains_the_shipped_defaults(tiny_data, tmp_pat
     monkeypatch.setattr(training, "train", fake_train)
     assert main(["train", "--data", str(tiny_data), "--out", str(tmp_path / "m")]) == 0
     model, tcfg = recipe(training.SHIPPED_DEFAULT_RECIPE)
-    assert seen == {"model": model, "train": tcfg, "name": "default-r256-lite0"}
+    assert seen == {"model": model, "train": tcfg, "name": "default"}
 
 
 def test_drop_red_masks_leaves_red_masks_out_of_training_and_validation(tmp_path):
@@ -557,15 +602,16 @@ def test_distill_fields_are_validated():
         TrainConfig(teachers="default-r256")
     with pytest.raises(ValueError, match="distill_weight must be >= 0"):
         TrainConfig(distill_weight=-1.0, teachers="a")
-    _, tc = recipe("default-r256-distill")
-    assert tc.teacher_recipes == ["default-r256", "default-r256-s2", "default-r256-s3"]
-    assert all(t in RECIPES for t in tc.teacher_recipes)
+    tc = TrainConfig(distill_weight=1.0, teachers="a+b")
+    assert tc.teacher_recipes == ["a", "b"]
 
 
 def test_soft_targets_move_with_the_mask_and_fall_back_to_it(tiny_data):
     """The teachers' map is warped and cropped with the mask (a map equal to the mask
     stays equal to it), and glare-free or brightened crops take the mask as target."""
-    from glaredet.training import Prepared, _augmenter, _batch
+    from glaredet.training import Prepared
+    from glaredet.training.augment import augmenter as _augmenter
+    from glaredet.training.augment import make_batch as _batch
 
     model, tc = _tiny(1)
     rs = np.random.default_rng(0)
@@ -661,6 +707,10 @@ def test_distilled_training_needs_its_teachers_and_records_them(tiny_data, tmp_p
 def test_train_cli_teacher(tiny_data, tmp_path, monkeypatch):
     from glaredet import cli
 
+    m, t = RECIPES["tiny"]
+    distilling = write_recipe(
+        tmp_path / "distil.json", "distil", m, replace(t, distill_weight=1.0, teachers="a+b")
+    )
     seen = {}
 
     def fake_train(data_dir, model, train_config, out_dir, **kw):
@@ -676,7 +726,7 @@ def test_train_cli_teacher(tiny_data, tmp_path, monkeypatch):
             "--out",
             str(tmp_path / "m"),
             "--recipe",
-            "default-r256-distill",
+            str(distilling),
             "--teacher",
             "a",
             "--teacher",
@@ -689,7 +739,8 @@ def test_train_cli_teacher(tiny_data, tmp_path, monkeypatch):
 def test_paste_glare_draws_only_when_enabled_and_adds_glare(tiny_data):
     """paste_glare=0 leaves the random draws (older recipes' weights) unchanged; 1 pastes
     glare onto the crops of an image, whose masks gain glare pixels and never lose any."""
-    from glaredet.training import _augmenter, _batch
+    from glaredet.training.augment import augmenter as _augmenter
+    from glaredet.training.augment import make_batch as _batch
 
     model, tc = _tiny(1)
     tc = replace(tc, negative_crops=0.0)

@@ -44,9 +44,10 @@ from glaredet.io import write_json
 from glaredet.metrics import counts, scores
 from glaredet.modelio import load_network, read_model_files
 from glaredet.preprocess import resize_long_side
-from glaredet.training import predict_probabilities, recipe
+from glaredet.training import predict_probabilities
 from lab import selection
 from lab.experiments import combo_name, fold_dir, has_model
+from lab.recipes import recipe
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"

@@ -40,8 +40,8 @@ from typing import Any
 import numpy as np
 
 from glaredet.decision import P_MIN_GRID, upsample
-from glaredet.training import recipe
 from lab import selection
+from lab.recipes import recipe
 from lab.studies.area import (
     cut_mask,
     floor_and_cuts_table,

@@ -35,9 +35,9 @@ import numpy as np
 from glaredet.dataset import find_samples, load_folds
 from glaredet.decision import P_MIN_GRID, otsu_threshold
 from glaredet.io import write_json
-from glaredet.training import recipe
 from lab import selection
 from lab.experiments import combo_name, fold_dir, has_model
+from lab.recipes import recipe
 from lab.studies.decision import paired
 
 ROOT = Path(__file__).resolve().parents[2]

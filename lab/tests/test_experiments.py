@@ -387,7 +387,8 @@ def test_committed_cv_files_match_their_recipes_as_committed(doc):
     """A committed CV file is the output of the committed code: the model and training
     configs it stores are its named recipe's today (an edited recipe would need its CV
     rerun), up to ``threads`` and fields added later at their neutral value."""
-    from glaredet.training import recipe, recipe_identity
+    from glaredet.training import recipe_identity
+    from lab.recipes import recipe
 
     model, tcfg = recipe(doc["recipe_name"], doc["model"]["representations"])
     assert doc["model"] == model.to_dict()

@@ -1,4 +1,4 @@
-"""From glare probabilities to a decision (SPEC section 4 and 6).
+"""From glare probabilities to a decision (docs/DESIGN.md, Decision and Outputs).
 
 The paper thresholds the network output with Otsu's method. Otsu always splits an image
 in two, so on a glare-free frame it still "finds" glare. glaredet keeps Otsu and adds what
@@ -216,7 +216,7 @@ def regions(mask: np.ndarray) -> list[Region]:
 
 
 def feature_mask(mask: np.ndarray, margin: int = 8) -> np.ndarray:
-    """SPEC section 6: 255 where a feature detector may look, 0 on glare plus ``margin`` px.
+    """docs/DESIGN.md, Outputs: 255 where a feature detector may look, 0 on glare plus ``margin`` px.
 
     ``(H, W) bool -> (H, W) uint8``, usable as the ``mask`` argument of OpenCV detectors
     (``cv2.ORB_create().detect(gray, feature_mask(m))``).
@@ -261,7 +261,7 @@ class GlareResult:
         return feature_mask(self.mask, margin)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready summary (no arrays): SPEC section 6 stats."""
+        """JSON-ready summary (no arrays): docs/DESIGN.md, Outputs stats."""
         h, w = self.mask.shape
         return {
             "width": int(w),

@@ -1,4 +1,4 @@
-"""Per-image segmentation metrics and their summaries (SPEC section 5)."""
+"""Per-image segmentation metrics and their summaries (docs/DESIGN.md, Evaluation)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The multi-branch U-Net of the paper (SPEC section 3) and its config.
+"""The multi-branch U-Net of the paper (docs/DESIGN.md, Network) and its config.
 
 One encoder branch per selected representation; each branch is a stack of conv blocks
 (3x3 conv, batch norm, ReLU, twice) with 2x2 max-pooling in between, ``depth`` poolings.

@@ -1,4 +1,4 @@
-"""The four image representations of the paper (SPEC section 1).
+"""The four image representations of the paper (docs/DESIGN.md, Representations).
 
 Every function takes an ``(H, W, 3) uint8`` RGB image and returns ``(H, W, C) float32``
 in ``[0, 1]``. Canonical names and order: ``rgb`` (C=3), ``hsv`` (C=3), ``contrast``

@@ -120,8 +120,8 @@ def add_train(sub: Subparsers) -> None:
     tr.add_argument(
         "--recipe",
         default=None,
-        help="a named recipe of glaredet.training.RECIPES (an unknown name lists them; "
-        "default: the shipped default model's, training.SHIPPED_DEFAULT_RECIPE)",
+        help="a shipped recipe (default, fast, paper, tiny) or the path of a recipe JSON "
+        "file (glaredet.training.recipes; default: the shipped default model's)",
     )
     tr.add_argument("--out", required=True, help="model directory to write")
     tr.add_argument("--epochs", type=int, default=None)

@@ -1,0 +1,178 @@
+"""The crop augmentation of a training batch: zoom, flip, photometric changes, glare-free
+crops, pasted glare, painted look-alikes and over-exposure (what each recipe field asks)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import cv2
+import numpy as np
+
+from glaredet.copypaste import paste_glare
+from glaredet.decision import washed_out_map
+from glaredet.model import ModelConfig
+from glaredet.preprocess import network_input
+from glaredet.synthetic import overexposed
+from glaredet.training.config import HARD_NEGATIVE_LEVEL, OVEREXPOSE_GAIN, TrainConfig
+from glaredet.training.data import Prepared
+
+__all__ = ["augmenter", "make_batch", "negative_crop", "with_lookalike"]
+
+
+def augmenter(train: TrainConfig) -> Any:
+    """The crop augmentation of ``train``: a random zoom in ``scale_min..scale_max`` with a
+    small rotation, a flip, padding and a ``crop`` x ``crop`` window, then photometric
+    changes (``color_jitter`` times the base ranges) and noise and compression."""
+    import albumentations as A
+
+    j = train.color_jitter
+    photometric = []
+    if j > 0:
+        photometric = [
+            A.ColorJitter(
+                brightness=0.15 * j, contrast=0.15 * j, saturation=0.2 * j, hue=0.02 * j, p=0.6
+            ),
+            A.RandomGamma(gamma_limit=(100 - 15 * j, 100 + 15 * j), p=0.3),
+        ]
+    return A.Compose(
+        [
+            A.Affine(
+                scale=(train.scale_min, train.scale_max),
+                rotate=(-10, 10),
+                border_mode=cv2.BORDER_REFLECT_101,
+                p=0.7,
+            ),
+            A.HorizontalFlip(p=0.5),
+            A.PadIfNeeded(train.crop, train.crop, border_mode=cv2.BORDER_REFLECT_101),
+            A.RandomCrop(train.crop, train.crop),
+            *photometric,
+            A.GaussNoise(std_range=(0.01, 0.04), p=0.3),
+            A.ImageCompression(quality_range=(50, 95), p=0.3),
+        ],
+        seed=0,
+    )
+
+
+def _near_glare(mask: np.ndarray) -> np.ndarray:
+    """``(h, w) bool`` glare mask grown by 4 px: where a glare-free crop or a painted
+    look-alike must not reach."""
+    return np.asarray(cv2.dilate(mask.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0)
+
+
+def negative_crop(
+    s: Prepared, crop: int, rng: np.random.Generator, hard: bool = False
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """A glare-free window of ``s`` (no glare pixel within 4 px), zoomed to ``crop x crop``.
+
+    The window side is 35-100% of ``crop`` (so bright sky, clouds or walls are also seen
+    enlarged, as in a close-up frame); None if no such window is found in a few tries.
+    ``hard``: of the glare-free windows among the tries, the one with the most washed-out
+    pixels (min(R, G, B) >= ``HARD_NEGATIVE_LEVEL``), the look-alikes a detector must learn
+    to refuse.
+    """
+    h, w = s.mask.shape
+    side = int(min(h, w, crop) * rng.uniform(0.35, 1.0))
+    if side < 16:
+        return None
+    grown = _near_glare(s.mask)
+    best, best_white = None, -1
+    for _ in range(10):
+        y = int(rng.integers(0, h - side + 1))
+        x = int(rng.integers(0, w - side + 1))
+        if grown[y : y + side, x : x + side].any():
+            continue
+        win = s.image[y : y + side, x : x + side]
+        if not hard:
+            best = win
+            break
+        white = int(np.count_nonzero(washed_out_map(win, "min") >= HARD_NEGATIVE_LEVEL))
+        if white > best_white:
+            best, best_white = win, white
+    if best is None:
+        return None
+    zoomed = cv2.resize(best, (crop, crop), interpolation=cv2.INTER_LINEAR)
+    return zoomed, np.zeros((crop, crop), bool)
+
+
+def with_lookalike(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``image (h, w, 3) uint8`` with one clipped white shape painted where ``mask (h, w)
+    bool`` (the glare) is not, within 4 px: a blob of overlapping ellipses (a clipped
+    cloud), a plane from the bottom edge (a snow field, a white floor) or a
+    rectangle (a panel, a wall); edges softened by a blur of 0.5-3 px."""
+    h, w = mask.shape
+    shape = np.zeros((h, w), np.uint8)
+    kind = int(rng.integers(0, 3))
+    if kind == 0:
+        cx, cy = rng.uniform(0, w), rng.uniform(0, h)
+        for _ in range(int(rng.integers(3, 8))):
+            c = (int(cx + rng.normal(0, w * 0.12)), int(cy + rng.normal(0, h * 0.06)))
+            ax = (
+                max(1, int(rng.uniform(0.08, 0.25) * w)),
+                max(1, int(rng.uniform(0.05, 0.15) * h)),
+            )
+            cv2.ellipse(shape, c, ax, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+    elif kind == 1:
+        top = rng.uniform(0.4, 0.85) * h
+        xs = np.linspace(0, w, 6)
+        ys = top + rng.normal(0, h * 0.04, xs.size)
+        poly = np.array([*zip(xs, ys, strict=True), (w, h), (0, h)], np.int32)
+        cv2.fillPoly(shape, [poly], 1)
+    else:
+        x0, y0 = rng.uniform(0, 0.8) * w, rng.uniform(0, 0.8) * h
+        x1, y1 = x0 + rng.uniform(0.1, 0.5) * w, y0 + rng.uniform(0.05, 0.3) * h
+        cv2.rectangle(shape, (int(x0), int(y0)), (int(x1), int(y1)), 1, -1)
+    grown = _near_glare(mask)
+    sigma = float(rng.uniform(0.5, 3.0))
+    alpha = np.asarray(cv2.GaussianBlur(shape.astype(np.float32), (0, 0), sigma), np.float32)
+    alpha[grown] = 0.0
+    level = float(rng.uniform(250, 255))
+    out = image.astype(np.float32) * (1 - alpha[..., None]) + level * alpha[..., None]
+    return np.asarray(np.clip(out, 0, 255).round(), np.uint8)
+
+
+def make_batch(
+    items: Sequence[Prepared],
+    model: ModelConfig,
+    train: TrainConfig,
+    aug: Any,
+    rng: np.random.Generator,
+    soft: Mapping[str, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Network inputs ``(B, C, crop, crop) float32``, masks ``(B, 1, crop, crop) float32``
+    in {0, 1} and, with ``soft`` (the teachers' maps by image id, :mod:`glaredet.distill`),
+    soft targets of the same shape in [0, 1]: the teachers' map warped and cropped with the
+    mask, or the mask itself on glare-free, pasted, painted and brightened crops (the teachers saw
+    none of those)."""
+    xs, ys, qs = [], [], []
+    for i, s in enumerate(items):
+        image, mask = s.image, s.mask
+        own = True  # the crop is the image itself, as the teachers saw it
+        if rng.random() < train.negative_crops:
+            hard = train.hard_negatives > 0 and rng.random() < train.hard_negatives
+            neg = negative_crop(s, train.crop, rng, hard)
+            if neg is not None:
+                image, mask = neg
+                own = False
+        if soft is not None and own:
+            out = aug(image=image, mask=mask.astype(np.uint8), masks=[soft[s.id]])
+        else:
+            out = aug(image=image, mask=mask.astype(np.uint8))
+        if own and train.paste_glare > 0 and rng.random() < train.paste_glare:
+            others = [d for j, d in enumerate(items) if j != i] or [s]
+            donor = others[int(rng.integers(len(others)))]
+            pasted, pmask = paste_glare(out["image"], out["mask"] > 0, donor.image, donor.mask, rng)
+            out["image"], out["mask"] = pasted, pmask.astype(np.uint8)
+            own = False
+        if train.lookalikes > 0 and rng.random() < train.lookalikes:
+            out["image"] = with_lookalike(out["image"], out["mask"] > 0, rng)
+            own = False
+        if train.overexpose > 0 and rng.random() < train.overexpose:
+            out["image"] = overexposed(out["image"], float(rng.uniform(*OVEREXPOSE_GAIN)))
+            own = False
+        xs.append(network_input(out["image"], model, resize=False))
+        ys.append(out["mask"][None].astype(np.float32))
+        if soft is not None:
+            q = out["masks"][0] if own else out["mask"]
+            qs.append(np.asarray(q, np.float32)[None])
+    return np.stack(xs), np.stack(ys), (np.stack(qs) if soft is not None else None)

@@ -1,0 +1,88 @@
+"""Training data at network scale: prepared samples, splits and shares of the images."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from glaredet.dataset import Sample, load_sample_and_style
+from glaredet.errors import ModelFileError
+from glaredet.modelio import read_model_files
+from glaredet.preprocess import resize_long_side
+
+__all__ = ["Prepared", "held_out_ids", "network_mask", "prepare", "share_of_ids", "split_ids"]
+
+
+@dataclass
+class Prepared:
+    """A sample at network scale: ``image (h, w, 3) uint8`` and ``mask (h, w) bool``;
+    ``white_share`` in [0, 1] is its mask file's :func:`glaredet.dataset.mask_white_share`
+    (which :attr:`TrainConfig.drop_red_masks` reads)."""
+
+    id: str
+    image: np.ndarray
+    mask: np.ndarray
+    white_share: float = 1.0
+
+
+def network_mask(mask: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """``mask (H, W) bool`` brought to network scale ``size`` = ``(w, h)`` as training
+    learns it: area-averaged, then > 0.5. ``-> (h, w) bool``."""
+    m = cv2.resize(mask.astype(np.float32), tuple(size), interpolation=cv2.INTER_AREA)
+    return np.asarray(m > 0.5)
+
+
+def prepare(samples: Sequence[Sample], long_side: int, progress: bool = True) -> list[Prepared]:
+    """Load complete samples and bring them to network scale (:func:`network_mask`), with
+    the share of each mask's glare drawn white."""
+    from tqdm import tqdm
+
+    out = []
+    for s in tqdm(samples, desc="loading", unit="img", disable=not progress, leave=False):
+        image, mask, share = load_sample_and_style(s)
+        small = resize_long_side(image, long_side)
+        small_mask = network_mask(mask, (small.shape[1], small.shape[0]))
+        out.append(Prepared(s.id, small, small_mask, share))
+    return out
+
+
+def share_of_ids(ids: Sequence[str], share: float, seed: int) -> list[str]:
+    """The seeded ``share`` of ``ids`` that :attr:`TrainConfig.train_share` keeps, sorted.
+
+    ``round(len(ids) * share)`` ids, at least 2 (training needs two images) and at most all
+    of them: the first of one permutation of the sorted ids, seeded by ``seed`` alone, so
+    that a smaller share's ids are always among a larger share's.
+    """
+    order = sorted(ids)
+    n = min(len(order), max(2, round(len(order) * share)))
+    perm = np.random.default_rng([seed, 11]).permutation(len(order))
+    return sorted(order[i] for i in perm[:n])
+
+
+def split_ids(ids: Sequence[str], fraction: float, seed: int) -> tuple[list[str], list[str]]:
+    """``(training ids, validation ids)``: a seeded ``fraction`` of ``ids`` held out (at
+    least one and never all of them when ``fraction`` > 0), both sorted."""
+    order = sorted(ids)
+    n_val = round(len(order) * fraction) if fraction > 0 else 0
+    if fraction > 0 and len(order) > 1:
+        n_val = min(max(1, n_val), len(order) - 1)
+    perm = np.random.default_rng([seed, 7]).permutation(len(order))
+    val = sorted(order[i] for i in perm[:n_val])
+    return [i for i in order if i not in set(val)], val
+
+
+def held_out_ids(model_dir: str | os.PathLike[str]) -> list[str]:
+    """The validation images a trained model held out (``val_ids`` of its config.json)."""
+    files = read_model_files(model_dir)
+    ids = files.training.get("val_ids")
+    if not ids:
+        raise ModelFileError(
+            model_dir,
+            "its config.json records no held-out validation images (val_ids); "
+            "give a model trained by glaredet train",
+        )
+    return [str(i) for i in ids]

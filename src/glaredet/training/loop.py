@@ -1,0 +1,480 @@
+"""The training loop: one epoch, the schedule, and :func:`train` / :func:`train_prepared`.
+
+Every epoch draws its shuffling and augmentation from a generator seeded by ``(seed,
+epoch)``, and the checkpoint written after every epoch holds the weights, the optimizer
+state, the history and the epoch in one safetensors file (written atomically), so
+``resume`` continues an interrupted run (``kill -9`` included) losing at most the epoch in
+progress, and 2 epochs in one go give the same weights as 1 epoch + resume + 1 epoch.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from glaredet.backbone import LiteEncoder, load_imagenet_weights
+from glaredet.dataset import find_samples, mask_style
+from glaredet.decision import DecisionConfig
+from glaredet.distill import teacher_maps
+from glaredet.errors import DatasetError, GlareDetError
+from glaredet.losses import soft_bce, training_loss
+from glaredet.model import ModelConfig, build_model
+from glaredet.modelio import save_model
+from glaredet.training.augment import augmenter, make_batch
+from glaredet.training.checkpoints import (
+    CHECKPOINT_NAME,
+    WeightAverage,
+    load_checkpoint,
+    save_checkpoint,
+)
+from glaredet.training.config import TrainConfig, recipe_identity
+from glaredet.training.data import Prepared, prepare, share_of_ids, split_ids
+from glaredet.training.validate import TRAIN_DECISION, predict_probabilities, tune_decision
+
+__all__ = ["TrainResult", "lr_at", "train", "train_prepared"]
+
+
+def loss_of(logits: Any, target: Any, train: TrainConfig, soft: Any = None) -> Any:
+    value = training_loss(
+        logits,
+        target,
+        train.loss,
+        train.pos_weight,
+        train.dice_weight,
+        train.thin_weight,
+        train.edge_weight,
+    )
+    if soft is not None and train.distill_weight > 0:
+        value = value + train.distill_weight * soft_bce(logits, soft)
+    return value
+
+
+def _start_pretrained(network: Any) -> int:
+    """Fill every ImageNet-pretrained encoder of ``network`` (:class:`LiteEncoder`) with
+    its ImageNet weights; the number of tensors copied (0 for a network without one)."""
+    return sum(load_imagenet_weights(m) for m in network.modules() if isinstance(m, LiteEncoder))
+
+
+def optimizer_for(network: Any, train: TrainConfig) -> Any:
+    """AdamW over ``network``: one group at ``lr``, and where the network has pretrained
+    encoders a second group of their pretrained weights at ``lr * encoder_lr`` (each group's
+    ``lr_scale``, which the schedule multiplies)."""
+    import torch
+
+    own = [
+        p
+        for m in network.modules()
+        if isinstance(m, LiteEncoder)
+        for p in m.pretrained_parameters()
+    ]
+    ids = {id(p) for p in own}
+    groups = [{"params": [p for p in network.parameters() if id(p) not in ids], "lr_scale": 1.0}]
+    if own:
+        groups.append({"params": own, "lr_scale": train.encoder_lr})
+    return torch.optim.AdamW(groups, lr=train.lr, weight_decay=train.weight_decay)
+
+
+def lr_at(step: int, total: int, train: TrainConfig) -> float:
+    """Learning rate at ``step`` of ``total``: linear warm-up (5%), then cosine to 2% of it."""
+    warm = max(1, int(0.05 * total))
+    if step < warm:
+        return train.lr * (step + 1) / warm
+    t = (step - warm) / max(1, total - warm)
+    return train.lr * (0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * min(1.0, t))))
+
+
+@dataclass
+class TrainResult:
+    """Where the model went and how training went."""
+
+    out_dir: Path
+    best_epoch: int
+    best_val_f1: float
+    decision: DecisionConfig
+    history: list[dict[str, float]] = field(default_factory=list)
+
+
+def _one_epoch(
+    network: Any,
+    optimizer: Any,
+    data: Sequence[Prepared],
+    model: ModelConfig,
+    train: TrainConfig,
+    epoch: int,
+    aug: Any,
+    progress: bool,
+    average: WeightAverage | None = None,
+    soft: Mapping[str, np.ndarray] | None = None,
+) -> float:
+    import torch
+    from tqdm import tqdm
+
+    rng = np.random.default_rng([train.seed, epoch])
+    aug.set_random_seed(int(rng.integers(2**31)))
+    torch.manual_seed(int(rng.integers(2**31)))
+    order = rng.permutation(len(data))
+    steps = math.ceil(len(order) / train.batch_size)
+    total = steps * train.epochs
+    network.train()
+    losses = []
+    bar = tqdm(
+        range(steps),
+        desc=f"epoch {epoch + 1}/{train.epochs}",
+        unit="batch",
+        leave=False,
+        disable=not progress,
+    )
+    for b in bar:
+        idx = order[b * train.batch_size : (b + 1) * train.batch_size]
+        if len(idx) < 2 and len(order) >= 2:  # batch norm needs 2+ samples
+            idx = np.concatenate([idx, order[:1]])
+        x, y, q = make_batch([data[i] for i in idx], model, train, aug, rng, soft)
+        for g in optimizer.param_groups:
+            g["lr"] = lr_at(epoch * steps + b, total, train) * g.get("lr_scale", 1.0)
+        optimizer.zero_grad(set_to_none=True)
+        xt = torch.from_numpy(x)
+        if train.channels_last:
+            xt = xt.contiguous(memory_format=torch.channels_last)
+        qt = torch.from_numpy(q) if q is not None else None
+        loss = loss_of(network(xt), torch.from_numpy(y), train, qt)
+        loss.backward()
+        optimizer.step()
+        if average is not None:
+            average.update(network)
+        losses.append(float(loss.detach()))
+        bar.set_postfix(loss=f"{np.mean(losses):.4f}")
+    return float(np.mean(losses))
+
+
+def _taking_part(
+    data: Sequence[Prepared],
+    train: TrainConfig,
+    val_ids: Sequence[str] | None,
+    say: Callable[[str], None],
+) -> tuple[list[Prepared], list[str] | None]:
+    """The samples that take part (``drop_red_masks``, ``train_share``) and the asked
+    validation ids among them."""
+    kept = list(data)
+    wanted = list(val_ids) if val_ids is not None else None
+    if train.drop_red_masks:
+        red = {d.id for d in kept if mask_style(d.white_share) == "red"}
+        kept = [d for d in kept if d.id not in red]
+        wanted = [i for i in wanted if i not in red] if wanted is not None else None
+        say(f"drop_red_masks: left out {len(red)} images with red masks: {', '.join(sorted(red))}")
+    if train.train_share < 1.0:
+        share = set(share_of_ids([d.id for d in kept], train.train_share, train.seed))
+        left = len(kept) - len(share)
+        kept = [d for d in kept if d.id in share]
+        wanted = [i for i in wanted if i in share] if wanted is not None else None
+        say(f"train_share {train.train_share:g}: {len(kept)} images take part, {left} left out")
+    if len(kept) < 2:
+        raise DatasetError(f"need at least 2 training images, got {len(kept)}")
+    return kept, wanted
+
+
+def _split_validation(
+    data: Sequence[Prepared], train: TrainConfig, val_ids: Sequence[str] | None
+) -> tuple[list[Prepared], list[Prepared], list[str]]:
+    """``(training samples, validation samples, validation ids)``: a seeded share of
+    ``data``, or exactly ``val_ids``."""
+    by_id = {d.id: d for d in data}
+    if val_ids is None:
+        train_ids, held = split_ids(list(by_id), train.val_fraction, train.seed)
+    else:
+        held = sorted(set(val_ids))
+        absent = [i for i in held if i not in by_id]
+        if absent:
+            raise DatasetError(
+                f"validation ids not among the training images: {absent[:5]}; "
+                "hold out only images of this dataset"
+            )
+        train_ids = [i for i in sorted(by_id) if i not in set(held)]
+        if not train_ids:
+            raise DatasetError("every image is a validation image; nothing left to train on")
+    return [by_id[i] for i in train_ids], [by_id[i] for i in held], held
+
+
+def _teachers(
+    tr: Sequence[Prepared],
+    model: ModelConfig,
+    train: TrainConfig,
+    teacher_dirs: Sequence[str | os.PathLike[str]] | None,
+    progress: bool,
+) -> dict[str, np.ndarray] | None:
+    """The teachers' maps of the training images when the recipe distils, else None;
+    refuses teachers the recipe does not ask for, and a wrong number of them."""
+    if train.distill_weight <= 0:
+        if teacher_dirs:
+            raise GlareDetError(
+                "teacher models were given but the recipe does not distil (distill_weight 0); "
+                "use a recipe with teachers"
+            )
+        return None
+    names = ", ".join(train.teacher_recipes)
+    if not teacher_dirs:
+        raise GlareDetError(
+            f"the recipe learns from teachers ({names}): give their trained models "
+            "(glaredet train --teacher DIR, one per teacher)"
+        )
+    if len(teacher_dirs) != len(train.teacher_recipes):
+        raise GlareDetError(
+            f"the recipe learns from {len(train.teacher_recipes)} teachers ({names}) but "
+            f"{len(teacher_dirs)} were given; give one trained model per teacher"
+        )
+    return teacher_maps(tr, model, teacher_dirs, progress=progress)
+
+
+def _fresh_state(model: ModelConfig, train: TrainConfig, val_ids: list[str]) -> dict[str, Any]:
+    """The checkpoint state of a training before its first epoch."""
+    return {
+        "epoch": 0,
+        "history": [],
+        "best_val_f1": -1.0,
+        "best_epoch": -1,
+        "decision": TRAIN_DECISION.to_dict(),
+        "train_config": train.to_dict(),
+        "model_config": model.to_dict(),
+        "val_ids": val_ids,
+    }
+
+
+def _resumed_state(
+    ckpt: Path,
+    parts: tuple[Any, Any, WeightAverage | None],
+    model: ModelConfig,
+    train: TrainConfig,
+    val_ids: list[str],
+) -> dict[str, Any]:
+    """Load ``ckpt`` into ``parts`` (network, optimizer, average) and return its state,
+    refusing a checkpoint of another recipe or other validation images."""
+    state = load_checkpoint(ckpt, *parts)
+    if (
+        recipe_identity(state["train_config"]) != train.identity()
+        or state["model_config"] != model.to_dict()
+    ):
+        raise GlareDetError(f"{ckpt} was made with another recipe; use another --out")
+    if state["val_ids"] != val_ids:
+        raise GlareDetError(
+            f"{ckpt} held out other validation images; resume with the same --val-like "
+            "(or none) as the run that made it, or use another --out"
+        )
+    return state
+
+
+def _network(
+    model: ModelConfig, train: TrainConfig, fresh: bool, say: Callable[[str], None]
+) -> tuple[Any, Any, WeightAverage | None]:
+    """``(network, optimizer, weight average or None)``, seeded; a fresh run's pretrained
+    encoder starts from ImageNet (a resumed one takes every weight from its checkpoint)."""
+    import torch
+
+    torch.manual_seed(train.seed)
+    network = build_model(model)
+    if fresh:
+        pretrained = _start_pretrained(network)
+        if pretrained:
+            say(f"the RGB encoder starts from ImageNet weights ({pretrained} tensors)")
+    if train.channels_last:
+        network = network.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+    optimizer = optimizer_for(network, train)
+    average = WeightAverage(network, train.ema) if train.ema > 0 else None
+    return network, optimizer, average
+
+
+def _validate(
+    judged: Any, va: Sequence[Prepared], model: ModelConfig
+) -> tuple[float, DecisionConfig, dict[str, float]]:
+    """Validation F1 at the tuned floor, that decision and the F1 by floor (NaN, the
+    training decision and an empty table without validation images)."""
+    if not va:
+        return float("nan"), TRAIN_DECISION, {}
+    probs = predict_probabilities(judged, [s.image for s in va], model)
+    decision, table = tune_decision(probs, [s.mask for s in va], images=[s.image for s in va])
+    return table[str(decision.p_min)], decision, table
+
+
+@dataclass
+class _Run:
+    """What one training holds while its epochs run."""
+
+    out: Path
+    model: ModelConfig
+    train: TrainConfig
+    tr: list[Prepared]
+    va: list[Prepared]
+    held: list[str]
+    soft: dict[str, np.ndarray] | None
+    extra_info: dict[str, Any]
+    teacher_dirs: Sequence[str | os.PathLike[str]] | None
+
+
+def _run_epoch(
+    run: _Run,
+    parts: tuple[Any, Any, WeightAverage | None],
+    state: dict[str, Any],
+    epoch: int,
+    aug: Any,
+    progress: bool,
+) -> dict[str, Any]:
+    """One epoch, its validation, the model saved if it improved and the checkpoint
+    written; ``state`` updated; returns the epoch's record."""
+    network, optimizer, average = parts
+    t0 = time.perf_counter()
+    loss = _one_epoch(
+        network, optimizer, run.tr, run.model, run.train, epoch, aug, progress, average, run.soft
+    )
+    judged = average.network if average is not None else network
+    val_f1, decision, table = _validate(judged, run.va, run.model)
+    rec = {
+        "epoch": epoch + 1,
+        "loss": loss,
+        "val_f1": val_f1 if run.va else None,  # strict JSON: no NaN without a validation set
+        "p_min": decision.p_min,
+        "seconds": time.perf_counter() - t0,
+    }
+    state["history"].append(rec)
+    if not run.va or val_f1 > state["best_val_f1"]:
+        state.update(best_val_f1=val_f1, best_epoch=epoch + 1, decision=decision.to_dict())
+        teachers = [str(t) for t in run.teacher_dirs or []]
+        info = {
+            "recipe": run.train.to_dict(),
+            "epoch": epoch + 1,
+            "val_f1": rec["val_f1"],
+            "val_p_min_table": table,
+            "train_ids": len(run.tr),
+            "val_ids": run.held,
+            **({"teacher_dirs": teachers} if run.soft is not None else {}),
+            **run.extra_info,
+        }
+        save_model(run.out, judged, decision, info)
+    state["epoch"] = epoch + 1
+    save_checkpoint(run.out / CHECKPOINT_NAME, network, optimizer, state, average)
+    return rec
+
+
+def val_shown(rec: dict[str, Any]) -> float:
+    """An epoch record's validation F1 for the progress bar (NaN without validation)."""
+    return float("nan") if rec["val_f1"] is None else float(rec["val_f1"])
+
+
+def train_prepared(
+    data: Sequence[Prepared],
+    model: ModelConfig,
+    train: TrainConfig,
+    out_dir: str | os.PathLike[str],
+    resume: bool = False,
+    progress: bool = True,
+    log: Callable[[str], None] | None = None,
+    extra_info: dict[str, Any] | None = None,
+    val_ids: Sequence[str] | None = None,
+    teacher_dirs: Sequence[str | os.PathLike[str]] | None = None,
+) -> TrainResult:
+    """Train on prepared samples; write the best model (by validation F1) to ``out_dir``.
+
+    The validation images (checkpoint selection and the floor) are a seeded
+    ``train.val_fraction`` of ``data``, or exactly ``val_ids`` when given (e.g. another
+    model's, :func:`~glaredet.training.data.held_out_ids`, so that an ensemble of the two
+    keeps a common held-out set). ``out_dir`` receives ``config.json`` +
+    ``model.safetensors`` (the model, updated when validation F1 improves) and
+    ``checkpoint.safetensors`` (after every epoch, for ``resume``). Without ``resume`` an
+    existing checkpoint is an error.
+
+    ``teacher_dirs``: the trained models that teach when ``train.distill_weight > 0`` (one
+    per recipe of ``train.teachers``, trained without this training's test images); their
+    maps of the training images are computed once, before the first epoch.
+    """
+    import torch
+    from tqdm import tqdm
+
+    out = Path(out_dir)
+    ckpt = out / CHECKPOINT_NAME
+    if ckpt.exists() and not resume:
+        raise GlareDetError(
+            f"{ckpt} exists; pass resume (--resume) to continue it or use another --out"
+        )
+    say = log or (lambda s: None)
+    data, val_ids = _taking_part(data, train, val_ids, say)
+    if train.threads:
+        torch.set_num_threads(train.threads)
+        cv2.setNumThreads(train.threads)
+    tr, va, held = _split_validation(data, train, val_ids)
+    soft = _teachers(tr, model, train, teacher_dirs, progress)
+    if soft is not None:
+        n = len(teacher_dirs or [])
+        say(f"distillation: {n} teachers' maps of {len(tr)} training images")
+    fresh = not (resume and ckpt.exists())
+    parts = _network(model, train, fresh, say)
+    state = (
+        _fresh_state(model, train, held)
+        if fresh
+        else _resumed_state(ckpt, parts, model, train, held)
+    )
+    aug = augmenter(train)
+    bar = tqdm(
+        total=train.epochs,
+        initial=state["epoch"],
+        desc="training",
+        unit="epoch",
+        disable=not progress,
+    )
+    run = _Run(out, model, train, tr, va, held, soft, extra_info or {}, teacher_dirs)
+    for epoch in range(state["epoch"], train.epochs):
+        rec = _run_epoch(run, parts, state, epoch, aug, progress)
+        say(json.dumps(rec))
+        bar.update(1)
+        best = f"{state['best_val_f1']:.3f}@{state['best_epoch']}"
+        bar.set_postfix(loss=f"{rec['loss']:.4f}", val_f1=f"{val_shown(rec):.3f}", best=best)
+    bar.close()
+    return TrainResult(
+        out,
+        int(state["best_epoch"]),
+        float(state["best_val_f1"]),
+        DecisionConfig.from_dict(state["decision"]),
+        list(state["history"]),
+    )
+
+
+def train(
+    data_dir: str | os.PathLike[str],
+    model: ModelConfig,
+    train_config: TrainConfig,
+    out_dir: str | os.PathLike[str],
+    resume: bool = False,
+    ids: Sequence[str] | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] | None = None,
+    extra: dict[str, Any] | None = None,
+    val_ids: Sequence[str] | None = None,
+    teacher_dirs: Sequence[str | os.PathLike[str]] | None = None,
+) -> TrainResult:
+    """Train on the complete pairs of a dataset folder (or only those in ``ids``),
+    validating on ``val_ids`` when given, distilling from ``teacher_dirs`` when the recipe
+    does (see :func:`train_prepared`)."""
+    samples = [s for s in find_samples(data_dir) if s.complete]
+    if ids is not None:
+        wanted = set(ids)
+        samples = [s for s in samples if s.id in wanted]
+    if not samples:
+        raise DatasetError(f"{data_dir}: no usable image/mask pair to train on")
+    data = prepare(samples, model.input_size, progress=progress)
+    return train_prepared(
+        data,
+        model,
+        train_config,
+        out_dir,
+        resume=resume,
+        progress=progress,
+        log=log,
+        extra_info={"images": len(data), **(extra or {})},
+        val_ids=val_ids,
+        teacher_dirs=teacher_dirs,
+    )
