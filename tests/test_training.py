@@ -149,7 +149,7 @@ def test_a_recipe_file_round_trips_and_trains_by_path(tmp_path):
     [
         ("{not json", "not a readable recipe"),
         ('{"model": {}}', "not a recipe"),
-        ('{"format": "glaredet-recipe"}', "needs a \"model\""),
+        ('{"format": "glaredet-recipe"}', 'needs a "model"'),
         ('{"format": "glaredet-recipe", "model": {}, "train": {"epoch": 3}}', "unknown training"),
         ('{"format": "glaredet-recipe", "model": {}, "train": {"epochs": 0}}', "bad recipe"),
         ('{"format": "glaredet-recipe", "model": {"width": 0}}', "bad recipe"),

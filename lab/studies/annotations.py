@@ -5,7 +5,7 @@ dataset): traces of different annotators or tools. If they also drew the glare's
 differently, no detector can match all of them with one cut. This study groups the 199
 images by mask colour — ``red`` (under ``RED_BELOW`` of the glare pixels white), ``white``
 (at least ``WHITE_FROM``), ``mixed`` between; a glare pixel is white when its smallest
-channel is > 127 (the binarization rule of docs/DESIGN.md, Data: the largest > 127 makes it glare) — and gives, per group,
+channel is > 127 (docs/DESIGN.md, Data: the largest > 127 makes it glare) — and gives, per group,
 the stored per-image scores of CV result files under one decision key, the glare's median
 share of the frame and the median ratio of predicted to true glare area
 (``(tp + fp) / (tp + fn)``). The groups are :func:`glaredet.dataset.mask_style`'s. All red

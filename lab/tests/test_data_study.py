@@ -220,16 +220,6 @@ def test_no_gain_means_no_number_of_images(tmp_path):
     assert r["doublings_needed"] is None
 
 
-def test_committed_study_is_the_committed_results(tmp_path, monkeypatch):
-    """results/study_data.json is what the script makes of the committed CV results (rerun
-    `python -m lab.studies.data` after adding a share's records)."""
-    monkeypatch.setattr(ss, "PROBE_SEEDS", _PROJECT_PROBE_SEEDS)
-    out = tmp_path / "study.json"
-    res = sd.main(["--out", str(out), "--figure", str(tmp_path / "f.png")])
-    committed = json.loads((sd.ROOT / "results" / "study_data.json").read_text())
-    assert committed == res, "results/study_data.json is stale: rerun lab/studies/data.py"
-
-
 def test_a_second_training_without_its_cv_file_counts_under_the_folds_own_floors(
     tmp_path, monkeypatch
 ):

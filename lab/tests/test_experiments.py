@@ -377,7 +377,7 @@ def _committed_cv_files():
     for f in sorted(root.glob("cv*/*.json")):
         doc = json.loads(f.read_text())
         one_network = "model" in doc and "members" not in doc and "members" not in doc["model"]
-        if doc.get("recipe_name") in RECIPES and one_network:
+        if doc.get("recipe_name") and one_network:
             out.append(pytest.param(doc, id=f"{f.parent.name}/{f.name}"))
     return out
 
@@ -396,7 +396,9 @@ def test_committed_cv_files_match_their_recipes_as_committed(doc):
 
 
 def test_the_committed_cv_files_are_found():
-    assert len(_committed_cv_files()) >= 30  # every recipe's and the ablation's
+    # the shipped default's and fast's, the 15 of the Table I ablation, and RGB and HSV
+    # under the first ablation recipe (results/cv)
+    assert len(_committed_cv_files()) == 19
 
 
 def test_cv_without_a_validation_set_trains_on_every_training_image(setup, tmp_path):

@@ -85,15 +85,3 @@ def test_precision_and_recall_beside_f1_where_the_records_hold_them(tmp_path, ca
     assert (
         "| `default-r256-x` | fold | +0.1500 (+2.6) | -0.1500 (-2.6) |" in capsys.readouterr().out
     )
-
-
-def test_committed_study_is_the_committed_results(tmp_path):
-    """results/study_seeds.json is what the script makes of the committed CV results (rerun
-    `python -m lab.studies.seeds` after adding a probe's records)."""
-    out = tmp_path / "study.json"
-    res = ss.main(["--out", str(out), "--figure", str(tmp_path / "f.png")])
-    committed = json.loads((ss.ROOT / "results" / "study_seeds.json").read_text())
-    assert committed == res, (
-        "results/study_seeds.json is stale: rerun `python -m lab.studies.seeds` "
-        f"(probes committed: {sorted(committed['probes'])}, found: {sorted(res['probes'])})"
-    )

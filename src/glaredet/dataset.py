@@ -6,9 +6,9 @@ Layout of the release (``maesfahani/glaredetection``)::
     ROOT/RGB/try_NNN/masks/try_NNN_GT.jpg    its hand-drawn mask
 
 ``ROOT`` may be the dataset folder or its ``RGB`` folder. Masks are binarized as
-docs/DESIGN.md (Data) says: a pixel is glare where the maximum over its channels is > 127 (masks are JPEG
-and drawn white, red or pink). A mask whose size differs from its image is resized to the
-image with nearest-neighbour and a warning.
+docs/DESIGN.md (Data) says: a pixel is glare where the maximum over its channels is > 127
+(masks are JPEG and drawn white, red or pink). A mask whose size differs from its image is
+resized to the image with nearest-neighbour and a warning.
 """
 
 from __future__ import annotations
@@ -145,7 +145,9 @@ def find_samples(root: str | os.PathLike[str]) -> list[Sample]:
 
 
 def binarize_mask(mask: np.ndarray) -> np.ndarray:
-    """docs/DESIGN.md, Data: glare where max over channels > 127. ``(H, W[, C]) uint8 -> (H, W) bool``."""
+    """Glare where max over channels > 127 (docs/DESIGN.md, Data).
+
+    ``(H, W[, C]) uint8 -> (H, W) bool``."""
     m = np.asarray(mask)
     if m.ndim == 3:
         m = m.max(axis=2)

@@ -216,7 +216,8 @@ def regions(mask: np.ndarray) -> list[Region]:
 
 
 def feature_mask(mask: np.ndarray, margin: int = 8) -> np.ndarray:
-    """docs/DESIGN.md, Outputs: 255 where a feature detector may look, 0 on glare plus ``margin`` px.
+    """255 where a feature detector may look, 0 on glare plus ``margin`` px (docs/DESIGN.md,
+    Outputs).
 
     ``(H, W) bool -> (H, W) uint8``, usable as the ``mask`` argument of OpenCV detectors
     (``cv2.ORB_create().detect(gray, feature_mask(m))``).
