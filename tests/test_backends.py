@@ -68,8 +68,15 @@ def test_backends_give_the_same_probabilities_and_masks(model_dir):
 
 
 def test_onnx_file_alone_is_a_model(model_dir, tmp_path):
-    alone = tmp_path / "alone.onnx"
-    alone.write_bytes((model_dir / ONNX_NAME).read_bytes())
+    """Exported outside its model directory, an ONNX file is self-contained and a model on
+    its own; the one inside reads its weights from model.safetensors beside it, and copied
+    away alone it says so."""
+    alone = export_onnx(model_dir, tmp_path / "alone.onnx").path
+    assert alone.stat().st_size > (model_dir / ONNX_NAME).stat().st_size
+    copied = tmp_path / "copied.onnx"
+    copied.write_bytes((model_dir / ONNX_NAME).read_bytes())
+    with pytest.raises(ModelFileError, match="model.safetensors beside it"):
+        GlareDetector.load(copied)
     det = GlareDetector.load(alone)
     assert det.backend_name == "onnxruntime"
     assert det.config == GlareDetector.load(model_dir, backend="torch").config

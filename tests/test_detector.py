@@ -79,8 +79,20 @@ def test_shipped_config_records_the_recipe():
     assert recipe_identity(t["recipe"]) == tcfg.identity()
     assert {"method", "p_min", "min_area"} <= set(cfg["decision"])
     size = sum(p.stat().st_size for p in pretrained_dir().iterdir())
-    # weights twice, safetensors (torch) and ONNX: 2 x 4.8 MB with the pretrained encoder
-    assert size < 11_000_000
+    # the weights once (4.7 MB with the pretrained encoder): model.onnx reads them from
+    # model.safetensors, holding the graph only
+    assert size < 5_500_000
+
+
+def test_the_shipped_weights_fit_the_wheel_budget():
+    """Every shipped model together stays within 12 MB, each ONNX file a graph that reads
+    its weights from the safetensors beside it."""
+    total = 0
+    for name in PRETRAINED:
+        d = pretrained_dir(name)
+        total += sum(p.stat().st_size for p in d.iterdir())
+        assert (d / "model.onnx").stat().st_size < 0.2 * (d / "model.safetensors").stat().st_size
+    assert total <= 12_000_000
 
 
 @pytest.mark.parametrize("name", PRETRAINED)

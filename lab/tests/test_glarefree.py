@@ -6,20 +6,21 @@ import numpy as np
 import pytest
 
 from glaredet import GlareDetector
+from glaredet.detector import PRETRAINED
 from glaredet.synthetic import GLARE_FREE_KINDS, glare_free_scene
 from lab.glarefree import false_alarm_rate, glare_free_crops, held_out_crops
 
 # Synthetic bright scenes (overcast, clouds, a white car and wall, snow): the 5% target.
 MAX_FALSE_ALARMS = 0.05
-# Real glare-free crops cut from glare photos: the 8-fold CV measured 2.9% for the shipped
-# default's recipe and decision, 4.6% for the fast one and 2.3% for the accurate ensemble
-# (173 crops; results/cv_default_r256, results/cv_fast_rerun, results/cv_ensemble); the shipped
+# Real glare-free crops cut from glare photos: the 8-fold CV of each shipped model's recipe
+# and decision measured their false-alarm rate (173 crops; results/cv_default_r256_lite0,
+# results/cv_fast_rerun, "false_alarm_rate"); the shipped
 # weights flag at most 1 of the crops of their held-out images (results/bench_false_alarms.json).
 # This bound guards against regressions (see the README's results).
 MAX_FALSE_ALARMS_REAL_CROPS = 0.10
 
 
-@pytest.fixture(scope="module", params=["default", "fast", "accurate"])
+@pytest.fixture(scope="module", params=list(PRETRAINED))
 def detector(request):
     return GlareDetector.from_pretrained(request.param)
 

@@ -176,6 +176,13 @@ class OnnxBackend:
             self.session = ort.InferenceSession(src, opts, providers=["CPUExecutionProvider"])
         except Exception as exc:  # onnxruntime raises its own exception types
             where = "<in memory>" if isinstance(model, bytes) else model
+            if "External data path" in str(exc):
+                raise ModelFileError(
+                    where,
+                    "reads its weights from the model.safetensors beside it, which is not "
+                    "there; keep the model directory together, or write a self-contained "
+                    "file with `glaredet export MODEL_DIR --onnx FILE`",
+                ) from exc
             raise ModelFileError(
                 where, f"not a valid ONNX model ({str(exc).splitlines()[0][:200]})"
             ) from exc

@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 __all__ = ["PRETRAINED", "GlareDetector", "pretrained_dir"]
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
-PRETRAINED = ("default", "fast", "accurate")
+PRETRAINED = ("default", "fast")
 
 
 def pretrained_dir(name: str = "default") -> Path:
@@ -130,9 +130,7 @@ class GlareDetector:
     ) -> GlareDetector:
         """Load a model shipped with the package: ``"default"`` (RGB + G, 256-px input, an
         ImageNet-pretrained RGB encoder; the best out of fold), ``"fast"`` (a from-scratch
-        network on a 160-px input) or ``"accurate"`` (two from-scratch 256-px trainings
-        averaged: twice the network work, and since the pretrained default a lower F1 out
-        of fold than it; kept for code that names it)."""
+        network on a 160-px input, about 2.5x the default's frames per second)."""
         return cls.load(pretrained_dir(name), backend=backend, threads=threads)
 
     @property

@@ -8,7 +8,10 @@ returning ``(N, 1, H, W)`` probabilities. Its metadata holds the whole ``config.
 padding multiple (``pad_multiple``). After writing, it runs the torch model and the ONNX
 file side by side on random inputs of several sizes (1x1 and odd sizes included) and on
 real images, and refuses the file (no output left) if any probability differs by more
-than ``tolerance`` (1e-4).
+than ``tolerance`` (1e-4). Written into the model directory, the ONNX file holds the graph
+only and reads its weights from ``model.safetensors`` beside it (ONNX external data at each
+tensor's offset in that file: one copy of the weights per model); written elsewhere, it is
+self-contained.
 
 :func:`onnx_for` gives a detector a current ONNX file for a model directory: its
 ``model.onnx`` when that matches the weights, else one exported once (with torch) into the
@@ -30,7 +33,6 @@ from typing import Any
 import numpy as np
 
 from glaredet.errors import GlareDetError, ModelFileError
-from glaredet.io import atomic_open
 from glaredet.modelconfig import ModelConfig
 
 __all__ = [
@@ -42,6 +44,7 @@ __all__ = [
     "open_current_onnx",
     "open_onnx",
     "read_onnx_metadata",
+    "share_weights",
     "verify_onnx",
     "weights_sha256",
 ]
@@ -71,6 +74,78 @@ def weights_sha256(path: str | os.PathLike[str]) -> str:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+# Constant folding during export stops at tensors of this many elements: shape arithmetic
+# folds, the weights stay the state dict's own tensors (onnxruntime fuses batch norm into
+# the convolutions when it loads the file), so that model.onnx can read them from
+# model.safetensors instead of holding a second copy (:func:`share_weights`).
+FOLD_LIMIT = 64
+
+
+def _fold_small_constants(model: Any) -> None:
+    """Simplify the exported graph in place without folding any weight tensor."""
+    import onnxscript.optimizer
+
+    onnxscript.optimizer.optimize_ir(
+        model, input_size_limit=FOLD_LIMIT, output_size_limit=FOLD_LIMIT
+    )
+
+
+def _with_weights_by_name(proto: Any) -> None:
+    """Name each initializer after its state-dict key (the exporter prefixes the wrapper's
+    attribute, ``net.``)."""
+    for init in proto.graph.initializer:
+        if init.name.startswith("net."):
+            old, init.name = init.name, init.name[4:]
+            for node in proto.graph.node:
+                node.input[:] = [init.name if i == old else i for i in node.input]
+
+
+def _safetensors_layout(path: Path) -> tuple[int, dict[str, Any]]:
+    """``(offset of the data, header)`` of a safetensors file: its tensors' dtypes, shapes
+    and ``data_offsets`` (from the start of the data)."""
+    import struct
+
+    with open(path, "rb") as fh:
+        (n,) = struct.unpack("<Q", fh.read(8))
+        header = json.loads(fh.read(n))
+    return 8 + n, header
+
+
+_ONNX_DTYPES = {1: "F32", 7: "I64"}
+
+
+def share_weights(blob: bytes, weights: Path) -> tuple[bytes, int]:
+    """``blob`` (a self-contained ONNX model) with every initializer that equals a tensor
+    of ``weights`` (the model's safetensors file, beside the ONNX file) read from that
+    file instead: ONNX external data at the tensor's offset. Returns the new bytes and the
+    number of bytes no longer stored twice. onnxruntime resolves ``location`` beside the
+    ONNX file, so the pair must stay together (:func:`onnx_for` rebuilds a stale one)."""
+    import onnx
+
+    proto = onnx.load_from_string(blob)
+    start, header = _safetensors_layout(weights)
+    raw = weights.read_bytes()
+    saved = 0
+    for init in proto.graph.initializer:
+        entry = header.get(init.name)
+        if entry is None or not init.HasField("raw_data"):
+            continue
+        lo, hi = entry["data_offsets"]
+        same_kind = _ONNX_DTYPES.get(init.data_type) == entry["dtype"]
+        if not same_kind or list(init.dims) != entry["shape"]:
+            continue
+        if raw[start + lo : start + hi] != init.raw_data:
+            continue
+        init.ClearField("raw_data")
+        del init.external_data[:]
+        for key, value in (("location", weights.name), ("offset", start + lo), ("length", hi - lo)):
+            item = init.external_data.add()
+            item.key, item.value = key, str(value)
+        init.data_location = onnx.TensorProto.EXTERNAL
+        saved += hi - lo
+    return proto.SerializeToString(), saved
 
 
 def _onnx_bytes(network: Any, metadata: dict[str, str]) -> bytes:
@@ -107,6 +182,7 @@ def _onnx_bytes(network: Any, metadata: dict[str, str]) -> bytes:
                 output_names=["probability"],
                 dynamic_shapes=shapes,
                 dynamo=True,
+                optimize=False,
                 verbose=False,
             )
     finally:
@@ -114,7 +190,13 @@ def _onnx_bytes(network: Any, metadata: dict[str, str]) -> bytes:
             lg.setLevel(lvl)
     if program is None:  # pragma: no cover - torch returns None only for the legacy exporter
         raise ExportCheckError("torch.onnx.export returned no program")
+    _fold_small_constants(program.model)
     proto = program.model_proto
+    _with_weights_by_name(proto)
+    for node in proto.graph.node:  # the exporter's trace of the Python source, per node
+        node.doc_string = ""
+        del node.metadata_props[:]
+    del proto.graph.value_info[:]  # intermediate shapes: onnxruntime infers them again
     for k, v in metadata.items():
         entry = proto.metadata_props.add()
         entry.key, entry.value = k, v
@@ -222,8 +304,18 @@ def export_onnx(
     worst, n = verify_onnx(network, blob, checks, tolerance=tolerance)
     target = Path(out) if out is not None else files.path / ONNX_NAME
     target.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_open(target, "wb") as fh:
-        fh.write(blob)
+    weights = files.path / WEIGHTS_NAME
+    if target.parent.resolve() == files.path.resolve():
+        blob, _ = share_weights(blob, weights)
+    # written beside the target (where its external weights resolve), checked as written,
+    # then moved into place: a failed check leaves any previous file as it was
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_bytes(blob)
+        verify_onnx(network, tmp, checks[:1], tolerance=tolerance)
+        os.replace(tmp, target)
+    finally:
+        tmp.unlink(missing_ok=True)
     return ExportReport(target, worst, n, len(blob))
 
 
