@@ -5,39 +5,63 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 IMAGE  ?=
 OUT    ?= demo_out
+# Local wheel folders (this machine's torch 2.13.0+cpu among them). With them, uv installs
+# the whole set in seconds; without them uv would fetch a multi-GB CUDA torch, so pip does.
+FIND_LINKS ?= $(PIP_FIND_LINKS)
+EXTRAS := .[train,onnx,export,dev]
+PYTEST := $(BIN)/pytest --durations=15
+# every folder of Python the checks read
+CODE   := src lab tests benchmarks conftest.py
 
-.PHONY: demo test lint typecheck pytest bench clean
+.PHONY: demo test test-fast lint typecheck pytest pytest-fast bench lab-report clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
+ifneq ($(strip $(FIND_LINKS)),)
+	$(BIN)/pip install -q -c constraints.txt uv
+	$(BIN)/uv pip install -q --python $(BIN)/python $(foreach d,$(FIND_LINKS),--find-links $(d)) \
+		-c constraints.txt -e '$(EXTRAS)'
+else
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -c constraints.txt -e '.[train,onnx,export,dev]'
+	$(BIN)/pip install -q -c constraints.txt uv -e '$(EXTRAS)'
+endif
 	touch $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/glaredet demo $(if $(IMAGE),--image "$(IMAGE)") --out $(OUT)
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff check $(CODE)
+	$(BIN)/ruff format --check $(CODE)
 
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
+# every test, the slow ones included (CI runs this)
 pytest: $(STAMP)
-	$(BIN)/pytest
+	$(PYTEST)
+
+# the edit loop: the tests not marked slow
+pytest-fast: $(STAMP)
+	$(PYTEST) -m "not slow"
 
 test: lint typecheck pytest
 
+test-fast: lint typecheck pytest-fast
+
+# the lab's report of the kept results (results/REPORT.md and results/figures)
+lab-report: $(STAMP)
+	$(BIN)/python -m lab report
+
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_representations.py
-	$(BIN)/python benchmarks/bench_speed.py
-	$(BIN)/python benchmarks/bench_layout.py
-	$(BIN)/python benchmarks/bench_video.py
-	$(BIN)/python benchmarks/bench_feature_mask.py
-	$(BIN)/python benchmarks/bench_false_alarms.py
-	$(BIN)/python benchmarks/bench_headlights.py
-	$(BIN)/python benchmarks/bench_camera_range.py
+	PYTHONPATH=. $(BIN)/python benchmarks/bench_representations.py
+	PYTHONPATH=. $(BIN)/python benchmarks/bench_speed.py
+	PYTHONPATH=. $(BIN)/python benchmarks/bench_layout.py
+	PYTHONPATH=. $(BIN)/python benchmarks/bench_video.py
+	PYTHONPATH=. $(BIN)/python benchmarks/bench_feature_mask.py
+	PYTHONPATH=. $(BIN)/python benchmarks/bench_false_alarms.py
+	PYTHONPATH=. $(BIN)/python benchmarks/bench_headlights.py
+	PYTHONPATH=. $(BIN)/python benchmarks/bench_camera_range.py
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache .ruff_cache .mypy_cache

@@ -75,7 +75,7 @@ def test_onnx_file_alone_is_a_model(model_dir, tmp_path):
     assert alone.stat().st_size > (model_dir / ONNX_NAME).stat().st_size
     copied = tmp_path / "copied.onnx"
     copied.write_bytes((model_dir / ONNX_NAME).read_bytes())
-    with pytest.raises(ModelFileError, match="model.safetensors beside it"):
+    with pytest.raises(ModelFileError, match=r"model\.safetensors beside it"):
         GlareDetector.load(copied)
     det = GlareDetector.load(alone)
     assert det.backend_name == "onnxruntime"
