@@ -9,7 +9,9 @@ OUT    ?= demo_out
 # the whole set in seconds; without them uv would fetch a multi-GB CUDA torch, so pip does.
 FIND_LINKS ?= $(PIP_FIND_LINKS)
 EXTRAS := .[train,onnx,export,dev]
-PYTEST := $(BIN)/pytest --durations=15
+# two workers on a 2-core machine, one thread each (torch and onnxruntime would otherwise
+# start two threads per worker and share the cores four ways)
+PYTEST := OMP_NUM_THREADS=1 $(BIN)/pytest -n 2 --durations=15
 # every folder of Python the checks read
 CODE   := src lab tests benchmarks conftest.py
 

@@ -1,4 +1,4 @@
-"""Fixtures shared by tests/ and lab/tests/: the real dataset (skipped with a reason when absent)."""
+"""Fixtures shared by tests/ and lab/tests/: the real dataset (skipped, with why, when absent)."""
 
 from __future__ import annotations
 

@@ -8,7 +8,7 @@ backends, and for the learning-free V >= 240 threshold. Also each shipped model'
 split into stages, and the peak memory (max RSS of a fresh process) of detecting a
 5184x3456 image.
 
-Writes ``results/bench.json`` and ``results/bench.md``, the Markdown table the README shows.
+Writes ``results/bench.json`` and ``results/bench.md``, the Markdown table docs/RESULTS.md draws on.
 ``--extra NAME=DIR`` measures a trained model folder beside them (a recipe not shipped, e.g.
 a fold model under ``runs/``), with its frames per second as a ratio to ``default``'s:
 ``python benchmarks/bench_speed.py --out results/bench_lite0.json --extra

@@ -165,6 +165,7 @@ def test_lite0_network_takes_any_size(hw):
     assert y.shape == (1, 1, *hw) and torch.isfinite(y).all()
 
 
+@pytest.mark.slow
 def test_lite0_network_exports_and_both_backends_agree(tmp_path):
     torch.manual_seed(3)
     d = save_model(tmp_path / "model", build_model(LITE), DecisionConfig(p_min=0.5))

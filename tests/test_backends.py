@@ -67,6 +67,7 @@ def test_backends_give_the_same_probabilities_and_masks(model_dir):
         assert rt.threshold == pytest.approx(ro.threshold, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_onnx_file_alone_is_a_model(model_dir, tmp_path):
     """Exported outside its model directory, an ONNX file is self-contained and a model on
     its own; the one inside reads its weights from model.safetensors beside it, and copied
@@ -96,6 +97,7 @@ def test_verify_refuses_a_wrong_export(model_dir):
     assert worst <= 1e-4 and n == 5
 
 
+@pytest.mark.slow
 def test_stale_onnx_is_rebuilt(tmp_path):
     torch.manual_seed(2)
     cfg = ModelConfig(("rgb",), width=2, depth=2, input_size=32)
@@ -179,6 +181,7 @@ def test_shipped_onnx_is_current(name):
     assert meta["weights_sha256"] == weights_sha256(d / "model.safetensors")
 
 
+@pytest.mark.slow
 def test_cli_export(model_dir, tmp_path):
     from glaredet.cli import main
 
@@ -243,6 +246,7 @@ def test_torch_backend_layouts_agree(separable):
         np.testing.assert_allclose(a, b, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_context_network_exports_and_matches_torch(tmp_path):
     torch.manual_seed(2)
     cfg = ModelConfig(("rgb", "photometric"), width=4, depth=3, input_size=64, context=True)

@@ -72,6 +72,7 @@ def test_data_check_json_and_errors(tmp_path, capsys):
     assert "no such folder" in _one_line_error(capsys)
 
 
+@pytest.mark.slow
 def test_data_check_real(dataset_dir, capsys):
     assert main(["data", "check", str(dataset_dir)]) == 0
     text = capsys.readouterr().out

@@ -88,6 +88,7 @@ def test_folds_are_a_seeded_partition():
 
 
 # ------------------------------------------------------------- the real dataset
+@pytest.mark.slow
 def test_real_dataset_report(real_report):
     rep = real_report
     assert len(rep.usable) == 199 and rep.folders == 200

@@ -84,6 +84,7 @@ def test_network_is_the_mean_of_its_members(members):
     assert not any("channels" in k for k in e.state_dict())  # routing is not a weight
 
 
+@pytest.mark.slow
 def test_build_ensemble_directory_loads_and_runs_on_both_backends(members, tmp_path):
     out = build_ensemble(members, tmp_path / "ens")
     files = read_model_files(out)

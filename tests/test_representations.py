@@ -67,8 +67,8 @@ def test_contrast_is_high_on_edges_and_zero_on_flat():
     assert c[20, 19] > 1.0  # raw I_C may exceed 1 near a strong edge
 
 
-# Documented tolerance of the paper's stride approximation (README): on a natural-looking
-# scene the mean abs error of clipped I_C at stride 4 stays below 0.02.
+# Documented tolerance of the paper's stride approximation (representations.contrast): on a
+# natural-looking scene the mean abs error of clipped I_C at stride 4 stays below 0.02.
 def test_stride_mode_approximates_exact():
     img, _ = example_scene(160, 120, seed=0)
     exact = reps.contrast(img)

@@ -78,6 +78,7 @@ def _run_cli(args, **kw):
     return subprocess.Popen([sys.executable, "-m", "glaredet.cli", *args], **kw)
 
 
+@pytest.mark.slow
 def test_kill_9_then_resume_matches_uninterrupted(tiny_data, tmp_path):
     args = [
         "train",

@@ -127,6 +127,7 @@ def test_stream_accepts_any_iterable_and_sizes(det):
 
 
 # ------------------------------------------------------------------ glaredet video
+@pytest.mark.slow
 def test_cli_video_writes_video_status_and_feature_masks(tmp_path):
     src = write_video(tmp_path / "in.avi", sun_video(N, SUN, width=160, height=120))
     out, status, fm = tmp_path / "out.mp4", tmp_path / "s.jsonl", tmp_path / "fm"

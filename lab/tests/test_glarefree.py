@@ -16,7 +16,7 @@ MAX_FALSE_ALARMS = 0.05
 # and decision measured their false-alarm rate (173 crops; results/cv_default_r256_lite0,
 # results/cv_fast_rerun, "false_alarm_rate"); the shipped
 # weights flag at most 1 of the crops of their held-out images (results/bench_false_alarms.json).
-# This bound guards against regressions (see the README's results).
+# This bound guards against regressions (see docs/RESULTS.md).
 MAX_FALSE_ALARMS_REAL_CROPS = 0.10
 
 
@@ -55,8 +55,8 @@ def test_synthetic_glare_free_scenes(detector):
 
 
 # Over-exposed glare-free scenes (x1.2: white clouds, car, wall and snow clip): a known
-# weakness (README). The white-clipping check alone let 11 (default) and 15 (fast) of the
-# 20 through; with the surround check 5 and 6 are flagged. This bound guards the check.
+# weakness (README, Known limits). The white-clipping check alone let 11 (default) and 15
+# (fast) of the 20 through; with the surround check 5 and 6 are flagged. This bound guards it.
 MAX_FALSE_ALARMS_OVEREXPOSED = 0.35
 
 

@@ -1,6 +1,6 @@
 """Teachers for distillation: the averaged maps of trained networks as soft targets.
 
-An ensemble of networks scores higher than any one of them (README, Ensembles) but costs
+An ensemble of networks scores higher than any one of them (docs/EXPERIMENTS.md) but costs
 one network pass per member. Distillation trains one network towards the ensemble's
 averaged probabilities as well as towards the masks (``TrainConfig.distill_weight``,
 :func:`glaredet.losses.soft_bce`), so that one pass may keep some of the ensemble's gain.
@@ -9,7 +9,7 @@ The teachers' maps are computed once per training, on the training images at net
 scale, and then cropped and warped with their masks by the augmentation. A teacher must
 read the same input as the student (representations, contrast window, input size), and
 must not have trained on the student's test images: the cross-validation takes the fold
-models of the same fold (:func:`glaredet.experiments.run_cv`).
+models of the same fold (the lab's ``lab.experiments.run_cv``).
 """
 
 from __future__ import annotations

@@ -108,7 +108,7 @@ def contrast_raw(image: np.ndarray, window: int = DEFAULT_WINDOW, stride: int = 
 
     ``stride=k > 1`` is the paper's speed-up: the window statistics are evaluated only on a
     grid every k pixels and bilinearly interpolated in between (an approximation, for
-    comparison; see the README for its error).
+    comparison; its error is measured in tests/test_representations.py).
     """
     if window < 1 or window % 2 == 0:
         raise ValueError(f"window must be an odd integer >= 1, got {window}")
