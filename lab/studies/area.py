@@ -28,25 +28,22 @@ Writes ``results/study_area_<members>.json``.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from glaredet.decision import P_MIN_GRID, upsample
-from glaredet.metrics import counts, scores
 from lab import selection
-from lab.studies.decision import paired
-from lab.studies.floor import (
+from lab.studies.common import (
     ensemble_items,
     ensemble_parser,
+    floor_and_cuts_table,
     means_by_floor,
+    nested_rules,
+    print_rules,
     study_header,
     write_study,
 )
-from lab.studies.guided import floor_mask
-from lab.studies.rays import nested_choice
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -73,68 +70,12 @@ def fit_share(means: np.ndarray, shares: np.ndarray) -> tuple[float, float]:
     return float(a), float(b)
 
 
-def cut_mask(up: np.ndarray, t: float, min_area: float) -> np.ndarray:
-    """``up >= t`` (``(H, W)``), emptied when it covers less than ``min_area`` of it."""
-    mask = up >= t
-    if np.count_nonzero(mask) < max(min_area, 1e-12) * mask.size:
-        mask[:] = False
-    return np.asarray(mask, bool)
-
-
 def image_table(it: selection.OutOfFold, fitted_share: float) -> np.ndarray:
     """F1 of the image at each floor (rows, ``P_MIN_GRID``) for each of ``COLUMNS``;
     ``fitted_share``: the share the fitted line predicts for this image."""
     mean = float(np.mean(it.prob))
     shares = [c * mean for c in SCALES] + [fitted_share, float(it.truth.astype(bool).mean())]
     return floor_and_cuts_table(it, [area_cut(it.prob, s) for s in shares])
-
-
-def floor_and_cuts_table(it: selection.OutOfFold, cuts: Sequence[float]) -> np.ndarray:
-    """F1 of the image at each floor (rows, ``P_MIN_GRID``): Otsu + floor (column 0), then
-    each threshold of ``cuts`` never below the floor, with Otsu + floor's minimum area
-    (columns 1..), on the map upsampled to the mask's size. ``-> (floors, 1 + len(cuts))``."""
-    truth = it.truth.astype(bool)
-    h, w = truth.shape
-    up = upsample(it.prob, (w, h))
-    table = np.zeros((len(P_MIN_GRID), 1 + len(cuts)))
-    for a, q in enumerate(P_MIN_GRID):
-        d = selection.with_gate(replace(it.base, p_min=q), selection.FLOOR_ONLY)
-        table[a, 0] = scores(counts(floor_mask(it.prob, up, d), truth))["f1"]
-        for b, t in enumerate(cuts, start=1):
-            table[a, b] = scores(counts(cut_mask(up, max(t, q), d.min_area), truth))["f1"]
-    return table
-
-
-def nested_rules(
-    t: np.ndarray,
-    folds: np.ndarray,
-    names: Sequence[str],
-    any_name: str,
-    any_columns: Sequence[int],
-) -> tuple[np.ndarray, dict[str, dict[str, float]]]:
-    """``(plain, rules)``: per image, Otsu + floor with the floor chosen on the other folds
-    (column 0 of ``t`` ``(images, floors, columns)``); and for each column ``b >= 1``
-    (named ``names[b]``) the (floor, column) chosen the same way between the plain floors
-    and that column's, paired against ``plain``; ``any_name``: the choice among
-    ``any_columns``."""
-    plain = nested_choice(t, folds, [0])
-    rules = {
-        name: paired(nested_choice(t, folds, [0, b]), plain, "minus_plain_floor")
-        for b, name in enumerate(names)
-        if b > 0
-    }
-    rules[any_name] = paired(nested_choice(t, folds, any_columns), plain, "minus_plain_floor")
-    return plain, rules
-
-
-def print_rules(name: str, plain: np.ndarray, rules: dict[str, dict[str, float]]) -> None:
-    """One line for the plain floor, one for each of :func:`nested_rules`' rules."""
-    print(f"{name}: plain floor {float(plain.mean()):.4f}")
-    for n, r in rules.items():
-        print(
-            f"  {n}: {r['f1']:.4f} {r['minus_plain_floor']:+.4f} (se {r['standard_error']:.4f}; "
-            f"higher {r['higher']}, lower {r['lower']})"
-        )
 
 
 def fitted_shares(means: np.ndarray, shares: np.ndarray, folds: np.ndarray) -> np.ndarray:

@@ -45,7 +45,7 @@ from glaredet.io import write_json
 from glaredet.synthetic import blur, jpeg, limited_range, noise, tinted_highlights
 from lab import selection
 from lab.experiments import fold_dir
-from lab.studies.decision import paired
+from lab.studies.common import paired
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"

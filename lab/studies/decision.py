@@ -48,6 +48,7 @@ from glaredet.training import predict_probabilities
 from lab import selection
 from lab.experiments import combo_name, fold_dir, has_model
 from lab.recipes import recipe
+from lab.studies.common import paired
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
@@ -66,19 +67,6 @@ def tta_sizes(input_size: int) -> tuple[int, int]:
 
 def _f1s(recs: Sequence[dict[str, Any]]) -> np.ndarray:
     return np.array([r["f1"] for r in sorted(recs, key=lambda r: r["id"])])
-
-
-def paired(new: np.ndarray, ref: np.ndarray, diff_key: str = "minus_reference") -> dict[str, float]:
-    """Mean per-image F1 of ``new``, its paired difference to ``ref`` (stored under
-    ``diff_key``) with the standard error, and the images higher / lower."""
-    d = new - ref
-    return {
-        "f1": round(float(new.mean()), 4),
-        diff_key: round(float(d.mean()), 4),
-        "standard_error": round(float(d.std(ddof=1) / np.sqrt(d.size)), 4),
-        "higher": int((d > 1e-9).sum()),
-        "lower": int((d < -1e-9).sum()),
-    }
 
 
 def _mean(recs: Sequence[dict[str, Any]]) -> float:

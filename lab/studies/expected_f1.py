@@ -42,21 +42,19 @@ import numpy as np
 from glaredet.decision import P_MIN_GRID, upsample
 from lab import selection
 from lab.recipes import recipe
-from lab.studies.area import (
+from lab.studies.common import (
     cut_mask,
-    floor_and_cuts_table,
-    nested_rules,
-    print_rules,
-)
-from lab.studies.decision import paired
-from lab.studies.floor import (
     ensemble_items,
     ensemble_parser,
+    floor_and_cuts_table,
+    floor_mask,
     means_by_floor,
+    nested_rules,
+    paired,
+    print_rules,
     study_header,
     write_study,
 )
-from lab.studies.guided import floor_mask
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -23,8 +23,6 @@ Writes ``results/study_floor_<members>.json``.
 
 from __future__ import annotations
 
-import argparse
-import sys
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -32,13 +30,15 @@ from typing import Any
 
 import numpy as np
 
-from glaredet.dataset import find_samples, load_folds
-from glaredet.decision import P_MIN_GRID, otsu_threshold
+from glaredet.decision import otsu_threshold
 from glaredet.io import write_json
 from lab import selection
-from lab.experiments import combo_name, fold_dir, has_model
-from lab.recipes import recipe
-from lab.studies.decision import paired
+from lab.experiments import combo_name
+from lab.studies.common import (
+    ensemble_items,
+    ensemble_parser,
+    paired,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"
@@ -85,66 +85,6 @@ def nearest_floor(
             near = np.argsort(d)[:k] if k is not None else slice(None)
             chosen[i] = int(np.argmax(table[train][near].mean(axis=0)))
     return chosen
-
-
-def ensemble_parser(doc: str) -> argparse.ArgumentParser:
-    """The options of a study on an ensemble's out-of-fold maps (``doc``: the study's
-    docstring, whose first paragraph describes it): --data, --work, --members,
-    --representations, --out."""
-    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
-    ap.add_argument("--data", default=str(DEFAULT_DATA))
-    ap.add_argument("--work", default="runs/cv_default", help="the CV's --work folder")
-    ap.add_argument("--members", nargs="+", default=["default-r256", "default-r256-s2"])
-    ap.add_argument("--representations", default="rgb,photometric")
-    ap.add_argument("--out", default=None)
-    return ap
-
-
-def ensemble_items(args: argparse.Namespace) -> list[selection.OutOfFold]:
-    """Every image predicted by the ``--members``' fold models of the fold that did not
-    train on it, their probabilities averaged (as ``python -m lab cv-ensemble``); exits with one
-    line naming the first fold model that is not under ``--work``."""
-    folds = load_folds(ROOT / "results" / "folds.json")
-    members = []
-    for name in args.members:
-        model, _ = recipe(name, args.representations.split(","))
-        combo = combo_name(model.representations)
-        dirs = [fold_dir(args.work, name, combo, k) for k in range(len(folds))]
-        absent = [str(d) for d in dirs if not has_model(d)]
-        if absent:
-            sys.exit(f"no fold model at {absent[0]}: run `python -m lab cv --recipe {name}` first")
-        members.append(dirs)
-    samples = {s.id: s for s in find_samples(args.data) if s.complete}
-    return selection.average(selection.collect_members(samples, folds, members))
-
-
-def study_header(args: argparse.Namespace, items: Sequence[selection.OutOfFold]) -> dict:
-    """The first keys of an ensemble study's results: members, combo, images."""
-    return {
-        "members": args.members,
-        "combo": combo_name(args.representations.split(",")),
-        "images": len(items),
-    }
-
-
-def means_by_floor(tables: np.ndarray, names: Sequence[str]) -> dict[str, float]:
-    """``tables`` ``(images, floors, columns)`` of per-image F1 at each ``P_MIN_GRID``
-    floor (rows) and column (``names``): the mean over the images, keyed
-    ``"<name> floor=<q>"``, floors outer."""
-    means = tables.mean(axis=0)
-    return {
-        f"{n} floor={q}": round(float(means[a, b]), 4)
-        for a, q in enumerate(P_MIN_GRID)
-        for b, n in enumerate(names)
-    }
-
-
-def write_study(args: argparse.Namespace, study: str, res: dict[str, Any]) -> Path:
-    """Write ``res`` to ``--out``, or to ``results/<study>_<members joined by +>.json``."""
-    name = "+".join(args.members)
-    out = Path(args.out) if args.out else ROOT / "results" / f"{study}_{name}.json"
-    write_json(out, res)
-    return out
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:

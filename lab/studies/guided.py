@@ -35,18 +35,19 @@ import cv2
 import numpy as np
 
 from glaredet.dataset import find_samples, load_sample
-from glaredet.decision import P_MIN_GRID, DecisionConfig, cut, threshold_for, upsample
+from glaredet.decision import P_MIN_GRID, upsample
 from glaredet.metrics import counts, scores
 from lab import selection
-from lab.studies.decision import paired
-from lab.studies.floor import (
+from lab.studies.common import (
     ensemble_items,
     ensemble_parser,
+    floor_mask,
     means_by_floor,
+    nested_choice,
+    paired,
     study_header,
     write_study,
 )
-from lab.studies.rays import nested_choice
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -71,17 +72,6 @@ def guided_filter(guide: np.ndarray, src: np.ndarray, radius: int, eps: float) -
     a = cov / (var_g + np.float32(eps))
     b = mean_p - a * mean_g
     return np.asarray(box(a) * g + box(b), np.float32)
-
-
-def floor_mask(prob_small: np.ndarray, prob_native: np.ndarray, d: DecisionConfig) -> np.ndarray:
-    """Otsu + floor of ``glaredet.decision.decide`` (no checks): the threshold from the
-    map at network scale ``prob_small``, applied to ``prob_native`` ``(H, W)``; the mask is
-    emptied when it covers less than ``d.min_area`` of the frame. ``-> (H, W) bool``."""
-    t, t_otsu = threshold_for(np.asarray(prob_small, np.float32), d)
-    mask = cut(prob_native, t, t_otsu, d.method)
-    if np.count_nonzero(mask) < max(d.min_area, 1e-12) * mask.size:
-        mask[:] = False
-    return np.asarray(mask, bool)
 
 
 def image_table(it: selection.OutOfFold, image: np.ndarray) -> np.ndarray:

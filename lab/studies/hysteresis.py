@@ -35,15 +35,16 @@ import numpy as np
 from glaredet.decision import P_MIN_GRID, threshold_for, upsample
 from glaredet.metrics import counts, scores
 from lab import selection
-from lab.studies.area import nested_rules, print_rules
-from lab.studies.floor import (
+from lab.studies.common import (
     ensemble_items,
     ensemble_parser,
+    floor_mask,
     means_by_floor,
+    nested_rules,
+    print_rules,
     study_header,
     write_study,
 )
-from lab.studies.guided import floor_mask
 
 ROOT = Path(__file__).resolve().parents[2]
 

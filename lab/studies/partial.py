@@ -29,7 +29,7 @@ from glaredet.dataset import find_samples, load_folds
 from glaredet.decision import P_MIN_GRID
 from lab import selection
 from lab.experiments import fold_dir
-from lab.studies.decision import paired
+from lab.studies.common import paired
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "glare-dataset"

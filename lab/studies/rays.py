@@ -44,9 +44,7 @@ from glaredet.losses import THIN_RADIUS
 from glaredet.metrics import counts, scores
 from lab import selection
 from lab.experiments import combo_name
-from lab.studies.decision import paired
-from lab.studies.floor import ensemble_items, ensemble_parser
-from lab.studies.region import nested
+from lab.studies.common import ensemble_items, ensemble_parser, nested_choice, paired
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -123,14 +121,6 @@ def image_table(it: selection.OutOfFold) -> tuple[np.ndarray, dict[str, float]]:
                 table[a, b] = f1(core | up.astype(bool), truth)
                 b += 1
     return table, kinds
-
-
-def nested_choice(tables: np.ndarray, folds: np.ndarray, columns: Sequence[int]) -> np.ndarray:
-    """Per image, its F1 at the (floor, column) among ``columns`` with the best mean F1
-    over the other folds' images (``study_region.nested`` over the pairs). ``tables``:
-    ``(images, floors, columns)``."""
-    sub = tables[:, :, list(columns)].reshape(len(tables), -1)
-    return nested(sub, folds, np.ones(sub.shape[1], bool))[0]
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:

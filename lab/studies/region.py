@@ -35,8 +35,7 @@ from glaredet.io import write_json
 from glaredet.metrics import counts, scores
 from lab import selection
 from lab.experiments import combo_name
-from lab.studies.decision import paired
-from lab.studies.floor import ensemble_items, ensemble_parser
+from lab.studies.common import ensemble_items, ensemble_parser, nested, paired
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -93,18 +92,6 @@ def f1_row(item: selection.OutOfFold, vs: Sequence[Variant]) -> np.ndarray:
             mask[:] = False
         row.append(scores(counts(mask, item.truth))["f1"])
     return np.array(row)
-
-
-def nested(table: np.ndarray, folds: np.ndarray, allowed: np.ndarray) -> tuple[np.ndarray, dict]:
-    """Each fold's images scored with the ``allowed`` variant best on the other folds."""
-    out = np.zeros(len(table))
-    chosen = {}
-    for k in np.unique(folds):
-        means = table[folds != k].mean(axis=0)
-        j = int(np.flatnonzero(allowed)[np.argmax(means[allowed])])
-        out[folds == k] = table[folds == k, j]
-        chosen[int(k)] = j
-    return out, chosen
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:

@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from lab.studies import area as sa
+from lab.studies import common
 
 
 @settings(max_examples=80, deadline=None)
@@ -57,6 +58,6 @@ def test_fitted_shares_never_use_their_own_fold():
 def test_cut_mask_empties_what_is_under_the_minimum_area():
     up = np.zeros((10, 10), np.float32)
     up[0, 0] = 0.9
-    assert not sa.cut_mask(up, 0.5, 0.02).any()  # 1% < 2%
+    assert not common.cut_mask(up, 0.5, 0.02).any()  # 1% < 2%
     up[0, 1] = 0.9
-    assert sa.cut_mask(up, 0.5, 0.02).sum() == 2
+    assert common.cut_mask(up, 0.5, 0.02).sum() == 2

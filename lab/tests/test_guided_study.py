@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from glaredet.decision import DecisionConfig, decide
 from lab import selection
+from lab.studies import common
 from lab.studies import guided as sg
 
 
@@ -97,4 +98,4 @@ def test_floor_mask_on_the_bilinear_map_is_the_decision(seed, p_min):
     size = (80, 60)
     up = np.clip(cv2.resize(prob, size, interpolation=cv2.INTER_LINEAR), 0, 1)
     want = decide(prob, d, out_size=size, with_regions=False).mask
-    np.testing.assert_array_equal(sg.floor_mask(prob, up, d), want)
+    np.testing.assert_array_equal(common.floor_mask(prob, up, d), want)

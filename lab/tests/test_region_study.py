@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lab.studies import common
 from lab.studies import region as sr
 
 
@@ -41,6 +42,6 @@ def test_nested_never_chooses_on_the_test_fold():
     # variant 1 is best on fold 0 only, variant 0 on the others: fold 0 must get variant 0
     table = np.array([[0.5, 0.9], [0.5, 0.9], [0.6, 0.1], [0.6, 0.1], [0.6, 0.1]])
     folds = np.array([0, 0, 1, 1, 2])
-    got, chosen = sr.nested(table, folds, np.array([True, True]))
+    got, chosen = common.nested(table, folds, np.array([True, True]))
     assert chosen[0] == 0 and got[0] == 0.5
     assert chosen[1] == 1  # fold 1 judged on folds 0 and 2: means 0.533 / 0.633
