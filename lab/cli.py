@@ -18,6 +18,10 @@ from glaredet.errors import GlareDetError
 
 __all__ = ["build_parser", "main"]
 
+# set-decision's --rule: what each choice of the checks is, -> its name in lab.selection and
+# in the stored CV files (whose "default" prefix predates the shipped models' names)
+RULE_NAMES = {"f1-minus-alarms": "default", "alarm-budget": "budget"}
+
 
 def _cmd_data_folds(args: argparse.Namespace) -> int:
     from glaredet.dataset import check_dataset, make_folds, save_folds
@@ -46,7 +50,13 @@ def _cmd_set_decision(args: argparse.Namespace) -> int:
     files = read_model_files(args.model)
     try:
         d = decision_from_cv(
-            doc, files.decision, args.rule, args.floor, args.checks, args.from_cv, args.grow
+            doc,
+            files.decision,
+            RULE_NAMES[args.rule],
+            args.floor,
+            args.checks,
+            args.from_cv,
+            args.grow,
         )
     except ResultsError as exc:
         raise Usage(str(exc)) from exc
@@ -223,10 +233,11 @@ def add_set_decision(sub: Subparsers) -> None:
     sd.add_argument("--from-cv", required=True, help="an assembled results/<dir>/<combo>.json")
     sd.add_argument(
         "--rule",
-        choices=("default", "budget"),
-        default="default",
-        help="the checks the CV chose for the best F1 minus false alarms (default) or for the "
-        "best F1 within 5%% false alarms (budget)",
+        choices=tuple(RULE_NAMES),
+        default="f1-minus-alarms",
+        help="the checks the CV chose for the best F1 minus the false-alarm rate "
+        "(f1-minus-alarms, the default; stored in CV files under the prefix 'default') or "
+        "for the best F1 within 5%% false alarms (alarm-budget; stored as 'budget_5pct')",
     )
     sd.add_argument(
         "--floor",

@@ -35,7 +35,7 @@ def test_set_decision_from_cv(tmp_path):
             {"gate": {"chosen_on_all_folds": gate, "budget_5pct_chosen_on_all_folds": budget}}
         )
     )
-    assert main(["set-decision", str(d), "--from-cv", str(cv), "--rule", "budget"]) == 0
+    assert main(["set-decision", str(d), "--from-cv", str(cv), "--rule", "alarm-budget"]) == 0
     got = read_model_files(d).decision
     assert (got.min_area, got.saturation_channel, got.max_surround) == (0.01, "max", 250)
     # --floor cv: the floor and the checks chosen at it on the CV's out-of-fold images
@@ -59,7 +59,7 @@ def test_set_decision_from_cv(tmp_path):
     doc = _json.loads(cv.read_text())
     doc["gate"]["cv_floor_budget_5pct_chosen_on_all_folds"] = budget_at
     cv.write_text(_json.dumps(doc))
-    args = ["set-decision", str(d), "--from-cv", str(cv), "--floor", "cv", "--rule", "budget"]
+    args = ["set-decision", str(d), "--from-cv", str(cv), "--floor", "cv", "--rule", "alarm-budget"]
     assert main(args) == 0
     got = read_model_files(d).decision
     assert (got.p_min, got.min_area, got.saturation_channel) == (0.7, 0.01, "max")
@@ -80,7 +80,7 @@ def test_set_decision_from_cv(tmp_path):
         250,
         256,
     )
-    assert main([*args, "--rule", "budget"]) == 0
+    assert main([*args, "--rule", "alarm-budget"]) == 0
     got = read_model_files(d).decision
     assert (got.min_saturated, got.saturation_level, got.max_surround) == (0.02, 245, 240)
     before = (d / "config.json").read_bytes()
@@ -111,3 +111,29 @@ def test_set_decision_from_cv(tmp_path):
     got = read_model_files(d).decision
     assert (got.p_min, got.grow_to, got.min_area) == (0.7, 0.3, 0.02)
     assert main(args) == 0 and read_model_files(d).decision.grow_to == 1.0
+
+
+def test_set_decision_rules_are_named_by_what_they_choose(tmp_path, capsys):
+    import json as _json
+
+    import pytest
+
+    from glaredet.decision import DecisionConfig
+    from glaredet.modelio import read_model_files, save_model
+    from lab.cli import main
+
+    d = save_model(
+        tmp_path / "m",
+        build_model(ModelConfig(("rgb",), width=2, depth=2, input_size=32)),
+        DecisionConfig(p_min=0.6),
+    )
+    gate = [0.02, 0.05, "min", 235, 240]
+    budget = [0.01, 0.005, "max", 250, 250]
+    cv = tmp_path / "cv.json"
+    doc = {"gate": {"chosen_on_all_folds": gate, "budget_5pct_chosen_on_all_folds": budget}}
+    cv.write_text(_json.dumps(doc))
+    assert main(["set-decision", str(d), "--from-cv", str(cv), "--rule", "f1-minus-alarms"]) == 0
+    assert read_model_files(d).decision.min_area == 0.02
+    with pytest.raises(SystemExit):  # the old names are gone: "default" is the shipped model
+        main(["set-decision", str(d), "--from-cv", str(cv), "--rule", "default"])
+    assert "invalid choice" in capsys.readouterr().err
