@@ -13,7 +13,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from glaredet.cli.common import Subparsers, Usage, err, logger, run
+from glaredet.cli.common import Subparsers, Usage, command_parser, err, logger, run
 from glaredet.errors import GlareDetError
 
 __all__ = ["build_parser", "main"]
@@ -396,13 +396,9 @@ SUBCOMMANDS = (
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every lab subcommand."""
-    p = argparse.ArgumentParser(
-        prog="python -m lab", description="glaredet's research: CV, ablation, reports."
+    return command_parser(
+        "python -m lab", "glaredet's research: CV, ablation, reports.", SUBCOMMANDS
     )
-    sub = p.add_subparsers(dest="command", required=True)
-    for add in SUBCOMMANDS:
-        add(sub)
-    return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:

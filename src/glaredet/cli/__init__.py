@@ -12,7 +12,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from glaredet.cli.common import run
+from glaredet.cli.common import command_parser, run
 from glaredet.cli.images import add_data, add_demo, add_detect, add_represent
 from glaredet.cli.models import add_ensemble, add_export, add_train
 from glaredet.cli.video import add_video
@@ -35,12 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
     """The parser of every product subcommand."""
     from glaredet import __version__
 
-    p = argparse.ArgumentParser(prog="glaredet", description="Find glare in camera images.")
-    p.add_argument("--version", action="version", version=f"glaredet {__version__}")
-    sub = p.add_subparsers(dest="command", required=True)
-    for add in SUBCOMMANDS:
-        add(sub)
-    return p
+    return command_parser(
+        "glaredet", "Find glare in camera images.", SUBCOMMANDS, f"glaredet {__version__}"
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -19,6 +19,7 @@ __all__ = [
     "Subparsers",
     "Usage",
     "add_model_args",
+    "command_parser",
     "detector_from_args",
     "err",
     "logger",
@@ -98,6 +99,22 @@ def logger(path: str | None, echo: bool = False) -> Callable[[str], None]:
             print(msg, file=sys.stderr)
 
     return log
+
+
+def command_parser(
+    prog: str,
+    description: str,
+    subcommands: Sequence[Callable[[Subparsers], None]],
+    version: str | None = None,
+) -> argparse.ArgumentParser:
+    """A command's parser: each of ``subcommands`` registers one subcommand."""
+    p = argparse.ArgumentParser(prog=prog, description=description)
+    if version is not None:
+        p.add_argument("--version", action="version", version=version)
+    sub = p.add_subparsers(dest="command", required=True)
+    for add in subcommands:
+        add(sub)
+    return p
 
 
 def run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
