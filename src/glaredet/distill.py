@@ -26,7 +26,7 @@ from glaredet.model import ModelConfig
 from glaredet.modelio import load_network, read_model_files
 
 if TYPE_CHECKING:
-    from glaredet.training import Prepared
+    from glaredet.training.data import Prepared
 
 __all__ = ["check_teacher", "teacher_maps"]
 
@@ -60,7 +60,7 @@ def teacher_maps(
     """
     from tqdm import tqdm
 
-    from glaredet.training import predict_probabilities
+    from glaredet.training.validate import predict_probabilities
 
     if not teacher_dirs:
         raise GlareDetError("distillation needs at least one teacher model (--teacher DIR)")
