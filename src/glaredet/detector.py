@@ -130,7 +130,7 @@ class GlareDetector:
     ) -> GlareDetector:
         """Load a model shipped with the package: ``"default"`` (RGB + G, 256-px input, an
         ImageNet-pretrained RGB encoder; the best out of fold), ``"fast"`` (a from-scratch
-        network on a 160-px input, about 2.5x the default's frames per second)."""
+        network on a 160-px input: more frames per second, lower F1; docs/RESULTS.md)."""
         return cls.load(pretrained_dir(name), backend=backend, threads=threads)
 
     @property
