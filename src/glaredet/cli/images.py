@@ -23,6 +23,8 @@ __all__ = ["add_data", "add_demo", "add_detect", "add_represent"]
 def _cmd_data_check(args: argparse.Namespace) -> int:
     from glaredet.dataset import check_dataset
 
+    if str(args.dir).endswith(".toml"):
+        return _check_manifest(args)
     report = check_dataset(args.dir, progress=not args.json and sys.stderr.isatty())
     if args.json:
         print(json.dumps(report.to_json(), indent=1))
@@ -30,6 +32,21 @@ def _cmd_data_check(args: argparse.Namespace) -> int:
         print(report.to_text())
     if not report.usable:
         err(f"{args.dir}: no usable image/mask pair; see the problems above")
+        return 1
+    return 0
+
+
+def _check_manifest(args: argparse.Namespace) -> int:
+    from glaredet.sources import check_manifest
+
+    reports = check_manifest(args.dir)
+    if args.json:
+        print(json.dumps([r.to_json() for r in reports], indent=1))
+    else:
+        print("\n".join(r.to_text() for r in reports))
+    unusable = [r.name for r in reports if not r.usable]
+    if unusable:
+        err(f"{args.dir}: source(s) with no usable frame: {', '.join(unusable)}")
         return 1
     return 0
 
@@ -112,11 +129,15 @@ def _cmd_detect(args: argparse.Namespace) -> int:
 
 
 def add_data(sub: Subparsers) -> None:
-    """``glaredet data check DIR``: what a dataset folder holds, and its problems."""
-    data = sub.add_parser("data", help="inspect the released dataset")
+    """``glaredet data check DIR|MANIFEST.toml``: what a dataset holds, and its problems."""
+    data = sub.add_parser("data", help="inspect a dataset or a manifest of sources")
     dsub = data.add_subparsers(dest="data_command", required=True)
     chk = dsub.add_parser("check", help="report pairs, problems, sizes, glare fractions")
-    chk.add_argument("dir", help="dataset folder (the clone of maesfahani/glaredetection)")
+    chk.add_argument(
+        "dir",
+        help="the release's folder (maesfahani/glaredetection), or a manifest (.toml) "
+        "listing sources of every kind (glaredet.sources.manifest)",
+    )
     chk.add_argument("--json", action="store_true", help="print the report as JSON")
     chk.set_defaults(func=_cmd_data_check)
 

@@ -1,0 +1,125 @@
+"""A dataset manifest: the sources a detector learns from and is judged on, in TOML.
+
+::
+
+    [[source]]
+    name = "headlights-sun"
+    kind = "boxes"                     # release | masks | boxes | frames
+    path = "../../shared/data/headlights-sun"   # relative to the manifest's folder
+    role = "eval"                      # train | eval | both
+    classes = { sun = true, headlights = true }  # boxes: which classes are glare
+
+:func:`read_manifest` checks it (known kinds and roles, unique names, existing folders)
+and :func:`read_source` reads one source with its reader.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import tomllib
+
+from glaredet.errors import DatasetError
+from glaredet.sources.folders import read_frames, read_mask_pairs, read_release
+from glaredet.sources.groups import group_frames
+from glaredet.sources.items import Problem, SourceReport
+from glaredet.sources.yolo import read_yolo
+
+__all__ = ["KINDS", "ROLES", "SourceSpec", "check_manifest", "read_manifest", "read_source"]
+
+KINDS = ("release", "masks", "boxes", "frames")
+ROLES = ("train", "eval", "both")
+
+
+@dataclass(frozen=True)
+class SourceSpec:
+    """One source of a manifest: its name, kind, folder, role and class map."""
+
+    name: str
+    kind: str
+    path: Path
+    role: str = "both"
+    classes: dict[str, bool] = field(default_factory=dict)
+
+
+def _spec(entry: object, base: Path, where: str) -> SourceSpec:
+    if not isinstance(entry, dict):
+        raise DatasetError(f"{where}: a [[source]] must be a table")
+    missing = [k for k in ("name", "kind", "path") if k not in entry]
+    if missing:
+        raise DatasetError(f"{where}: a source needs {', '.join(missing)}")
+    name, kind, role = str(entry["name"]), str(entry["kind"]), str(entry.get("role", "both"))
+    if kind not in KINDS:
+        raise DatasetError(f"{where}: source {name!r}: unknown kind {kind!r}; known: {KINDS}")
+    if role not in ROLES:
+        raise DatasetError(f"{where}: source {name!r}: unknown role {role!r}; known: {ROLES}")
+    path = (base / str(entry["path"])).resolve()
+    if not path.is_dir():
+        raise DatasetError(f"{where}: source {name!r}: no such folder {path}")
+    classes = entry.get("classes", {})
+    if not isinstance(classes, dict) or not all(isinstance(v, bool) for v in classes.values()):
+        raise DatasetError(f"{where}: source {name!r}: classes maps class names to true/false")
+    return SourceSpec(name, kind, path, role, dict(classes))
+
+
+def read_manifest(path: str | os.PathLike[str]) -> list[SourceSpec]:
+    """The sources of a manifest file, checked.
+
+    Raises:
+        DatasetError: the file is missing or not TOML, a source lacks a field, names an
+            unknown kind or role, a folder that does not exist, or a name used twice.
+    """
+    p = Path(path)
+    try:
+        doc = tomllib.loads(p.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise DatasetError(f"{p}: cannot read the manifest ({exc.strerror or exc})") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise DatasetError(f"{p}: not TOML ({exc})") from exc
+    entries = doc.get("source")
+    if not isinstance(entries, list) or not entries:
+        raise DatasetError(f"{p}: no [[source]] tables")
+    specs = [_spec(e, p.parent, str(p)) for e in entries]
+    names = [s.name for s in specs]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise DatasetError(f"{p}: source names used twice: {twice}")
+    return specs
+
+
+def read_source(spec: SourceSpec) -> SourceReport:
+    """Read one source with its kind's reader, its frames grouped (and identical files
+    among them reported)."""
+    if spec.kind == "boxes":
+        report = read_yolo(spec.path, spec.classes, spec.name)
+    elif spec.kind == "frames":
+        report = read_frames(spec.path, spec.name)
+    elif spec.kind == "masks":
+        report = read_mask_pairs(spec.path, spec.name)
+    else:
+        report = read_release(spec.path, spec.name)
+    paths = {f.id: f.path for f in report.frames}
+    report.groups = group_frames(paths, by_folder=spec.kind == "frames")
+    _report_duplicates(report)
+    return report
+
+
+def _report_duplicates(report: SourceReport) -> None:
+    from glaredet.sources.groups import _digest
+
+    seen: dict[str, str] = {}
+    for f in report.frames:
+        d = _digest(f.path)
+        if d in seen:
+            why = f"the same file content as {seen[d]} (kept in its group)"
+            report.problems.append(Problem(f.id, "duplicate image", why, True))
+        else:
+            seen[d] = f.id
+    report.counts["duplicates"] = len(report.frames) - len(seen)
+
+
+def check_manifest(path: str | os.PathLike[str]) -> list[SourceReport]:
+    """Every source of a manifest, read and reported."""
+    return [read_source(s) for s in read_manifest(path)]
