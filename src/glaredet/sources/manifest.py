@@ -16,10 +16,9 @@ and :func:`read_source` reads one source with its reader.
 from __future__ import annotations
 
 import os
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import tomllib
 
 from glaredet.errors import DatasetError
 from glaredet.sources.folders import read_frames, read_mask_pairs, read_release
