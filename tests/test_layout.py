@@ -13,7 +13,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "src" / "glaredet"
-PRODUCT_COMMANDS = {"data", "represent", "demo", "detect", "video", "export", "ensemble", "train"}
+PRODUCT_COMMANDS = {
+    "data", "represent", "demo", "detect", "video", "eval", "export", "ensemble", "train"
+}  # fmt: skip
 
 
 def _imported_modules(path: Path) -> set[str]:

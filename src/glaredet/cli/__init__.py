@@ -13,6 +13,7 @@ import sys
 from collections.abc import Sequence
 
 from glaredet.cli.common import command_parser, run
+from glaredet.cli.evaluation import add_eval
 from glaredet.cli.images import add_data, add_demo, add_detect, add_represent
 from glaredet.cli.models import add_ensemble, add_export, add_train
 from glaredet.cli.video import add_video
@@ -25,6 +26,7 @@ SUBCOMMANDS = (
     add_demo,
     add_detect,
     add_video,
+    add_eval,
     add_export,
     add_ensemble,
     add_train,

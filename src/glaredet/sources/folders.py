@@ -5,7 +5,9 @@
 - ``masks``: ``ROOT/images/NAME.ext`` with ``ROOT/masks/NAME.ext`` (the same stem, any
   image extension); a mask pixel is glare where the maximum over its channels is > 127, as
   in the release (docs/DESIGN.md, Data).
-- ``release``: the paper's release layout (:mod:`glaredet.dataset`).
+- ``release``: the paper's release layout (:mod:`glaredet.dataset`);
+- ``video``: a video file, labelled as a whole (``glare = false``: no frame holds glare) or
+  not at all.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from glaredet.errors import DatasetError
 from glaredet.io import IMAGE_EXTENSIONS
 from glaredet.sources.items import Frame, Problem, SourceReport
 
-__all__ = ["read_frames", "read_mask_pairs", "read_release"]
+__all__ = ["read_frames", "read_mask_pairs", "read_release", "read_video"]
 
 
 def _images(folder: Path, recursive: bool = False) -> list[Path]:
@@ -105,4 +107,29 @@ def read_release(root: str | os.PathLike[str], name: str = "release") -> SourceR
         report.frames.append(Frame(i, s.image, name, glare=None, mask=s.mask))
     report.problems = [Problem(p.id, p.kind, p.message, p.usable) for p in checked.problems]
     report.counts = {"folders": checked.folders, "pairs": len(checked.usable)}
+    return report
+
+
+def read_video(
+    path: str | os.PathLike[str], glare: bool | None = None, name: str = "video"
+) -> SourceReport:
+    """A video file as a source: its frame count and rate (read from the container, then
+    checked by decoding its first frame); ``glare`` labels every frame."""
+    import cv2
+
+    from glaredet.video import open_source
+
+    p = Path(path)
+    cap = open_source(str(p))
+    try:
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+        fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+        ok, _ = cap.read()
+    finally:
+        cap.release()
+    report = SourceReport(name, "video", str(p), video=p, video_glare=glare)
+    if not ok:
+        report.problems.append(Problem(p.name, "undecodable video", "no frame decodes", False))
+        n = 0
+    report.counts = {"frames": n, "fps": round(fps)}
     return report

@@ -74,23 +74,28 @@ class SourceReport:
     problems: list[Problem] = field(default_factory=list)
     counts: dict[str, int] = field(default_factory=dict)
     groups: dict[str, str] = field(default_factory=dict)
+    video: Path | None = None
+    video_glare: bool | None = None
 
     @property
     def usable(self) -> bool:
-        """Whether the source has at least one frame to use."""
+        """Whether the source has at least one frame to use (a video: a decodable frame)."""
+        if self.video is not None:
+            return self.counts.get("frames", 0) > 0
         return bool(self.frames)
 
     def to_text(self) -> str:
         """A few lines for a person: counts, then every problem."""
         counts = ", ".join(f"{k} {v}" for k, v in self.counts.items())
-        lines = [f"{self.name} ({self.kind}, {self.path}): {len(self.frames)} frames; {counts}"]
+        n = self.counts.get("frames", 0) if self.video is not None else len(self.frames)
+        lines = [f"{self.name} ({self.kind}, {self.path}): {n} frames; {counts}"]
         n_groups = len(set(self.groups.values()))
         if self.groups:
             lines.append(f"  groups (never split across folds): {n_groups}")
         for p in self.problems:
             tag = "used" if p.usable else "left out"
             lines.append(f"  {p.id}: {p.kind}: {p.message} [{tag}]")
-        if not self.frames:
+        if not self.usable:
             lines.append("  UNUSABLE: no frame to use")
         return "\n".join(lines)
 
@@ -100,7 +105,7 @@ class SourceReport:
             "name": self.name,
             "kind": self.kind,
             "path": self.path,
-            "frames": len(self.frames),
+            "frames": self.counts.get("frames", 0) if self.video else len(self.frames),
             "counts": dict(self.counts),
             "groups": len(set(self.groups.values())),
             "problems": [vars(p) for p in self.problems],

@@ -4,10 +4,11 @@
 
     [[source]]
     name = "headlights-sun"
-    kind = "boxes"                     # release | masks | boxes | frames
+    kind = "boxes"                     # release | masks | boxes | frames | video
     path = "../../shared/data/headlights-sun"   # relative to the manifest's folder
     role = "eval"                      # train | eval | both
     classes = { sun = true, headlights = true }  # boxes: which classes are glare
+    # a video: path is the file, and glare = false labels every frame glare-free
 
 :func:`read_manifest` checks it (known kinds and roles, unique names, existing folders)
 and :func:`read_source` reads one source with its reader.
@@ -21,14 +22,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from glaredet.errors import DatasetError
-from glaredet.sources.folders import read_frames, read_mask_pairs, read_release
+from glaredet.sources.folders import read_frames, read_mask_pairs, read_release, read_video
 from glaredet.sources.groups import group_frames
 from glaredet.sources.items import Problem, SourceReport
 from glaredet.sources.yolo import read_yolo
 
 __all__ = ["KINDS", "ROLES", "SourceSpec", "check_manifest", "read_manifest", "read_source"]
 
-KINDS = ("release", "masks", "boxes", "frames")
+KINDS = ("release", "masks", "boxes", "frames", "video")
 ROLES = ("train", "eval", "both")
 
 
@@ -41,6 +42,7 @@ class SourceSpec:
     path: Path
     role: str = "both"
     classes: dict[str, bool] = field(default_factory=dict)
+    glare: bool | None = None
 
 
 def _spec(entry: object, base: Path, where: str) -> SourceSpec:
@@ -55,12 +57,17 @@ def _spec(entry: object, base: Path, where: str) -> SourceSpec:
     if role not in ROLES:
         raise DatasetError(f"{where}: source {name!r}: unknown role {role!r}; known: {ROLES}")
     path = (base / str(entry["path"])).resolve()
-    if not path.is_dir():
+    if kind == "video" and not path.is_file():
+        raise DatasetError(f"{where}: source {name!r}: no such video file {path}")
+    if kind != "video" and not path.is_dir():
         raise DatasetError(f"{where}: source {name!r}: no such folder {path}")
+    glare = entry.get("glare")
+    if glare is not None and not isinstance(glare, bool):
+        raise DatasetError(f"{where}: source {name!r}: glare is true or false")
     classes = entry.get("classes", {})
     if not isinstance(classes, dict) or not all(isinstance(v, bool) for v in classes.values()):
         raise DatasetError(f"{where}: source {name!r}: classes maps class names to true/false")
-    return SourceSpec(name, kind, path, role, dict(classes))
+    return SourceSpec(name, kind, path, role, dict(classes), glare)
 
 
 def read_manifest(path: str | os.PathLike[str]) -> list[SourceSpec]:
@@ -97,6 +104,8 @@ def read_source(spec: SourceSpec) -> SourceReport:
         report = read_frames(spec.path, spec.name)
     elif spec.kind == "masks":
         report = read_mask_pairs(spec.path, spec.name)
+    elif spec.kind == "video":
+        return read_video(spec.path, spec.glare, spec.name)
     else:
         report = read_release(spec.path, spec.name)
     paths = {f.id: f.path for f in report.frames}

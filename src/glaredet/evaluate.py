@@ -1,0 +1,286 @@
+"""``glaredet eval``: one model judged on every source of a manifest, in one table.
+
+Per source (:func:`evaluate_source`):
+
+- frames: how many frames with glare are flagged (``recall``), how many without glare are
+  (``false_alarms``), and the share of frames decided right (``accuracy``);
+- mask sources: the per-image pixel F1 (the paper's protocol, docs/DESIGN.md, Evaluation);
+- box sources, per glare class: the share of boxes the mask touches and the share at least
+  half covered;
+- videos: frames flagged on their own and by the smoothed status, and the status's flips
+  per minute (on glare-free footage every flip is a false alarm).
+
+The learning-free baseline :class:`BrightnessBaseline` (glare where max(R, G, B) >= 240,
+the frame flagged from 1% of it) is scored the same way. The worst frames of each source
+(misses and false alarms, the largest first) go to a contact sheet for a person to look
+at (:func:`contact_sheet`).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any, Protocol
+
+import numpy as np
+
+from glaredet.dataset import load_mask
+from glaredet.io import read_image
+from glaredet.metrics import counts, scores
+from glaredet.sources.items import Frame, SourceReport
+
+__all__ = ["BrightnessBaseline", "SourceScore", "contact_sheet", "evaluate_source", "markdown"]
+
+WORST = 6  # frames per source on the contact sheet
+
+
+class Detects(Protocol):
+    """What :func:`evaluate_source` needs of a detector."""
+
+    def detect(self, image: np.ndarray) -> Any: ...
+
+
+@dataclass
+class _Found:
+    mask: np.ndarray
+    has_glare: bool
+    glare_fraction: float
+
+
+@dataclass
+class BrightnessBaseline:
+    """Glare where V = max(R, G, B) >= ``level``; a frame has glare from ``min_area`` of it."""
+
+    level: int = 240
+    min_area: float = 0.01
+    name: str = "baseline-v240"
+
+    def detect(self, image: np.ndarray) -> _Found:
+        """``image (H, W, 3) uint8`` RGB -> its mask, frame decision and glare fraction."""
+        mask = np.asarray(image, np.uint8).max(axis=2) >= self.level
+        fraction = float(mask.mean()) if mask.size else 0.0
+        return _Found(mask, fraction > 0 and fraction >= self.min_area, fraction)
+
+
+@dataclass
+class SourceScore:
+    """One source's numbers (None where the source cannot say)."""
+
+    name: str
+    kind: str
+    frames: int = 0
+    glare_frames: int = 0
+    flagged_glare: int = 0
+    clear_frames: int = 0
+    flagged_clear: int = 0
+    pixel_f1: float | None = None
+    boxes: dict[str, dict[str, float]] = field(default_factory=dict)
+    smoothed_flagged: int | None = None
+    flips_per_minute: float | None = None
+    worst: list[tuple[str, str, float, str]] = field(default_factory=list)
+
+    @property
+    def recall(self) -> float | None:
+        return self.flagged_glare / self.glare_frames if self.glare_frames else None
+
+    @property
+    def false_alarms(self) -> float | None:
+        return self.flagged_clear / self.clear_frames if self.clear_frames else None
+
+    @property
+    def accuracy(self) -> float | None:
+        right = self.flagged_glare + self.clear_frames - self.flagged_clear
+        return right / self.frames if self.frames else None
+
+    def to_json(self) -> dict[str, Any]:
+        """The numbers, JSON-ready (the worst frames as ``[kind, id, fraction, path]``)."""
+        out = {k: v for k, v in vars(self).items()}
+        out.update(recall=self.recall, false_alarms=self.false_alarms, accuracy=self.accuracy)
+        return out
+
+
+def _box_cover(mask: np.ndarray, frame: Frame) -> list[tuple[str, float]]:
+    """``(class, covered share)`` of each glare box of ``frame`` on ``mask (H, W) bool``."""
+    h, w = mask.shape
+    out = []
+    for b in frame.boxes:
+        if b.glare:
+            x0, y0, x1, y1 = b.pixels(w, h)
+            out.append((b.cls, float(mask[y0:y1, x0:x1].mean())))
+    return out
+
+
+def _truth(frame: Frame, truth_mask: np.ndarray | None) -> bool:
+    if frame.glare is not None:
+        return frame.glare
+    return bool(truth_mask is not None and truth_mask.any())
+
+
+def _score_frames(detector: Detects, report: SourceReport, progress: bool) -> SourceScore:
+    from tqdm import tqdm
+
+    s = SourceScore(report.name, report.kind)
+    f1s: list[float] = []
+    cover: dict[str, list[float]] = {}
+    worst: list[tuple[float, str, str, str]] = []
+    for f in tqdm(report.frames, desc=report.name, unit="frame", disable=not progress):
+        image = read_image(f.path)
+        r = detector.detect(image)
+        truth_mask = None
+        if f.mask is not None:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # a mis-sized mask is resized, as reported
+                truth_mask = load_mask(f.mask, (image.shape[1], image.shape[0]))
+            f1s.append(scores(counts(r.mask, truth_mask))["f1"])
+        for cls, share in _box_cover(r.mask, f):
+            cover.setdefault(cls, []).append(share)
+        glare, flagged = _truth(f, truth_mask), bool(r.has_glare)
+        s.frames += 1
+        s.glare_frames += glare
+        s.clear_frames += not glare
+        s.flagged_glare += glare and flagged
+        s.flagged_clear += flagged and not glare
+        if glare != flagged:
+            kind = "miss" if glare else "false alarm"
+            worst.append((float(r.glare_fraction), kind, f.id, str(f.path)))
+    s.pixel_f1 = float(np.mean(f1s)) if f1s else None
+    s.boxes = {
+        c: {"boxes": len(v), "touched": float(np.mean(np.asarray(v) > 0)),
+            "half_covered": float(np.mean(np.asarray(v) >= 0.5))}
+        for c, v in sorted(cover.items())
+    }  # fmt: skip
+    worst.sort(key=lambda w: (w[1] != "miss", -w[0]))
+    s.worst = [(k, i, round(fr, 4), p) for fr, k, i, p in worst[:WORST]]
+    return s
+
+
+def _statuses(detector: Detects, frames: Iterable[np.ndarray]) -> Iterator[tuple[bool, bool]]:
+    """``(smoothed status, this frame alone)`` per frame, through the detector's stream
+    (or, for a detector without one, the same hysteresis on its glare fraction)."""
+    from glaredet.detector import GlareDetector
+    from glaredet.smoothing import Hysteresis
+
+    if isinstance(detector, GlareDetector):
+        for r in detector.stream(frames):
+            yield r.has_glare, r.raw_has_glare
+        return
+    hyst = Hysteresis(None, min_area=getattr(detector, "min_area", 0.01))
+    for frame in frames:
+        r = detector.detect(frame)
+        yield hyst.update(r.glare_fraction), bool(r.has_glare)
+
+
+def _score_video(
+    detector: Detects, report: SourceReport, progress: bool, max_frames: int | None
+) -> SourceScore:
+    from itertools import islice
+
+    from tqdm import tqdm
+
+    from glaredet.video import FrameReader, open_source
+
+    s = SourceScore(report.name, report.kind, smoothed_flagged=0)
+    cap = open_source(str(report.video))
+    reader = FrameReader(cap)
+    try:
+        frames = islice(iter(reader), max_frames)
+        bar = tqdm(frames, desc=report.name, unit="frame", disable=not progress)
+        previous, flips = False, 0
+        for status, raw in _statuses(detector, bar):
+            glare = bool(report.video_glare)
+            s.frames += 1
+            s.glare_frames += glare
+            s.clear_frames += not glare
+            s.flagged_glare += glare and raw
+            s.flagged_clear += raw and not glare
+            s.smoothed_flagged = (s.smoothed_flagged or 0) + status
+            flips += status != previous
+            previous = status
+    finally:
+        cap.release()
+    minutes = s.frames / reader.fps / 60 if s.frames else 0.0
+    s.flips_per_minute = flips / minutes if minutes else None
+    if report.video_glare is None:  # unlabelled: no frame counts as right or wrong
+        s.glare_frames = s.clear_frames = s.flagged_glare = s.flagged_clear = 0
+    return s
+
+
+def evaluate_source(
+    detector: Detects,
+    report: SourceReport,
+    progress: bool = False,
+    max_frames: int | None = None,
+) -> SourceScore:
+    """Score ``detector`` on one source (see the module); ``max_frames`` caps a video, and
+    the frames of any other source (the first ones, in order)."""
+    if report.video is not None:
+        return _score_video(detector, report, progress, max_frames)
+    if max_frames is not None:
+        report = replace(report, frames=report.frames[:max_frames])
+    return _score_frames(detector, report, progress)
+
+
+def _num(v: float | None, pct: bool = False) -> str:
+    if v is None:
+        return "—"
+    return f"{v:.1%}" if pct else f"{v:.3f}"
+
+
+def markdown(model: str, rows: Sequence[SourceScore]) -> str:
+    """The table of one model over the sources."""
+    lines = [
+        f"Model `{model}`: per source, frames with glare flagged (recall), frames without "
+        "glare flagged (false alarms), frames decided right (accuracy), the per-image pixel "
+        "F1 of mask sources, the glare boxes the mask touches / covers at least half, and a "
+        "video's smoothed-status flips per minute.",
+        "",
+        "| source | kind | frames | recall | false alarms | accuracy | pixel F1 | boxes touched "
+        "| boxes half covered | flips / min |",
+        "|---|---|---:|---:|---:|---:|---:|---|---|---:|",
+    ]
+    for r in rows:
+        touched = ", ".join(f"{c} {_num(b['touched'], True)}" for c, b in r.boxes.items())
+        half = ", ".join(f"{c} {_num(b['half_covered'], True)}" for c, b in r.boxes.items())
+        flips = "—" if r.flips_per_minute is None else f"{r.flips_per_minute:.1f}"
+        lines.append(
+            f"| {r.name} | {r.kind} | {r.frames} | {_num(r.recall, True)} | "
+            f"{_num(r.false_alarms, True)} | {_num(r.accuracy, True)} | {_num(r.pixel_f1)} | "
+            f"{touched or '—'} | {half or '—'} | {flips} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def contact_sheet(detector: Detects, rows: Sequence[SourceScore], tile: int = 240) -> np.ndarray:
+    """``(H, W, 3) uint8``: for each source a row of its worst frames (misses first, then
+    false alarms, the largest found fraction first), each with the detector's mask
+    overlaid and a label; an empty row where nothing failed."""
+    from glaredet.preprocess import resize_long_side
+    from glaredet.visualize import overlay
+
+    label_h = 22
+    band = []
+    for r in rows:
+        cells = []
+        for kind, fid, _, path in r.worst:
+            image = read_image(path)
+            shown = overlay(image, detector.detect(image).mask)
+            small = resize_long_side(shown, tile)
+            cell = np.full((tile, tile, 3), 255, np.uint8)
+            cell[: small.shape[0], : small.shape[1]] = small
+            cells.append(_labelled(cell, f"{kind}: {fid}"[:48], label_h))
+        while len(cells) < WORST:
+            cells.append(_labelled(np.full((tile, tile, 3), 255, np.uint8), "", label_h))
+        head = _labelled(np.full((tile, 160, 3), 255, np.uint8), r.name[:16], label_h)
+        band.append(np.concatenate([head, *cells], axis=1))
+    return np.concatenate(band, axis=0) if band else np.full((1, 1, 3), 255, np.uint8)
+
+
+def _labelled(cell: np.ndarray, text: str, height: int) -> np.ndarray:
+    import cv2
+
+    bar = np.full((height, cell.shape[1], 3), 255, np.uint8)
+    cv2.putText(
+        bar, text, (4, height - 7), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 0), 1, cv2.LINE_AA
+    )
+    return np.concatenate([bar, cell], axis=0)

@@ -1,0 +1,116 @@
+"""glaredet eval on hand-made sources whose numbers can be counted by hand (the V >= 240
+baseline as the detector: its mask is exactly the bright pixels)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from PIL import Image
+
+from glaredet.cli import main
+from glaredet.evaluate import BrightnessBaseline, evaluate_source, markdown
+from glaredet.sources import read_manifest, read_source
+
+
+def _image(path: Path, bright: tuple[slice, slice] | None = None) -> Path:
+    a = np.full((64, 64, 3), 40, np.uint8)
+    if bright is not None:
+        a[bright] = 255
+    path.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(a).save(path)
+    return path
+
+
+def _sources(root: Path) -> Path:
+    """A box source (a 16x16 sun boxed exactly, a headlight boxed on dark road; a dark
+    frame with no box), a glare-free frame that is bright, and a mask pair."""
+    b = root / "boxes"
+    (b / "data.yaml").parent.mkdir(parents=True)
+    (b / "data.yaml").write_text("names: [headlights, sun]\n")
+    _image(b / "images" / "sun.png", (slice(8, 24), slice(8, 24)))
+    (b / "labels").mkdir()
+    # sun: x, y 8..24 -> cx = cy = 16/64, w = h = 16/64; headlight on the dark bottom left
+    (b / "labels" / "sun.txt").write_text("1 0.25 0.25 0.25 0.25\n0 0.125 0.875 0.125 0.125\n")
+    _image(b / "images" / "dark.png")
+    (b / "labels" / "dark.txt").write_text("")
+    _image(root / "free" / "white_wall.png", (slice(0, 64), slice(0, 32)))
+    m = root / "masks"
+    _image(m / "images" / "a.png", (slice(8, 24), slice(8, 24)))  # predicted: 16 x 16
+    mask = np.zeros((64, 64), np.uint8)
+    mask[8:16, 8:24] = 255  # the true glare: the upper half of it
+    (m / "masks").mkdir()
+    Image.fromarray(mask).save(m / "masks" / "a.png")
+    manifest = root / "m.toml"
+    manifest.write_text(
+        '[[source]]\nname = "boxes"\nkind = "boxes"\npath = "boxes"\n'
+        "classes = { sun = true, headlights = true }\n"
+        '[[source]]\nname = "free"\nkind = "frames"\npath = "free"\n'
+        '[[source]]\nname = "masks"\nkind = "masks"\npath = "masks"\n'
+        '[[source]]\nname = "train-only"\nkind = "frames"\npath = "free"\nrole = "train"\n'
+    )
+    return manifest
+
+
+def test_hand_counted_numbers(tmp_path):
+    specs = {s.name: s for s in read_manifest(_sources(tmp_path))}
+    base = BrightnessBaseline()
+    boxes = evaluate_source(base, read_source(specs["boxes"]))
+    assert (boxes.frames, boxes.glare_frames, boxes.clear_frames) == (2, 1, 1)
+    assert (boxes.recall, boxes.false_alarms, boxes.accuracy) == (1.0, 0.0, 1.0)
+    assert boxes.boxes["sun"] == {"boxes": 1, "touched": 1.0, "half_covered": 1.0}
+    assert boxes.boxes["headlights"] == {"boxes": 1, "touched": 0.0, "half_covered": 0.0}
+    free = evaluate_source(base, read_source(specs["free"]))
+    assert (free.false_alarms, free.accuracy, free.recall) == (1.0, 0.0, None)
+    assert free.worst[0][:2] == ("false alarm", "white_wall")
+    masks = evaluate_source(base, read_source(specs["masks"]))
+    # predicted 256 px, true 128 px inside them: precision 1/2, recall 1, F1 2/3
+    assert masks.pixel_f1 == pytest.approx(2 / 3) and masks.recall == 1.0
+    table = markdown("baseline-v240", [boxes, free, masks])
+    assert "| boxes | boxes | 2 | 100.0% | 0.0% | 100.0% | — | headlights 0.0%, sun 100.0%" in table
+
+
+def _video(path: Path, frames: int, value: int) -> Path:
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48))
+    for _ in range(frames):
+        w.write(np.full((48, 64, 3), value, np.uint8))
+    w.release()
+    return path
+
+
+@pytest.mark.parametrize(("value", "flagged", "flips"), [(30, 0.0, 0.0), (255, 1.0, 60.0)])
+def test_a_glare_free_video_counts_false_alarms_and_flips(tmp_path, value, flagged, flips):
+    _video(tmp_path / "v.avi", 10, value)
+    (tmp_path / "m.toml").write_text(
+        '[[source]]\nname = "v"\nkind = "video"\npath = "v.avi"\nglare = false\n'
+    )
+    (spec,) = read_manifest(tmp_path / "m.toml")
+    s = evaluate_source(BrightnessBaseline(), read_source(spec))
+    # 10 frames at 10 frames/s: a status that turns on once flips once in a sixth of a minute
+    assert (s.frames, s.false_alarms, s.flips_per_minute) == (10, flagged, flips)
+
+
+def test_eval_command_writes_its_table_once_and_says_what_is_wrong(tmp_path, capsys):
+    manifest = _sources(tmp_path)
+    out = tmp_path / "eval"
+    assert main(["eval", str(manifest), "--out", str(out), "--baseline"]) == 0
+    doc = json.loads((out / "baseline-v240.json").read_text())
+    assert [s["name"] for s in doc["sources"]] == ["boxes", "free", "masks"]  # eval roles
+    assert (out / "baseline-v240.md").read_text().startswith("Model `baseline-v240`")
+    assert Image.open(out / "baseline-v240_worst.png").size[0] > 0
+    before = (out / "baseline-v240.json").read_bytes()
+    capsys.readouterr()
+    assert main(["eval", str(manifest), "--out", str(out), "--baseline"]) == 2  # no --force
+    assert "--force" in capsys.readouterr().err
+    assert main(["eval", str(manifest), "--out", str(out), "--baseline", "--sources", "x"]) == 2
+    assert "no evaluated source named ['x']" in capsys.readouterr().err
+    assert (out / "baseline-v240.json").read_bytes() == before
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[[source]]\nname = "a"\nkind = "boxes"\npath = "absent"\n')
+    assert main(["eval", str(bad), "--out", str(tmp_path / "e2"), "--baseline"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no such folder" in err[0]
+    assert not (tmp_path / "e2").exists()
