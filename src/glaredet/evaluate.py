@@ -80,6 +80,14 @@ class SourceScore:
     flips_per_minute: float | None = None
     worst: list[tuple[str, str, float, str]] = field(default_factory=list)
 
+    def tally(self, glare: bool, flagged: bool) -> None:
+        """Count one frame: whether it holds glare, and whether it was flagged."""
+        self.frames += 1
+        self.glare_frames += glare
+        self.clear_frames += not glare
+        self.flagged_glare += glare and flagged
+        self.flagged_clear += flagged and not glare
+
     @property
     def recall(self) -> float | None:
         return self.flagged_glare / self.glare_frames if self.glare_frames else None
@@ -136,11 +144,7 @@ def _score_frames(detector: Detects, report: SourceReport, progress: bool) -> So
         for cls, share in _box_cover(r.mask, f):
             cover.setdefault(cls, []).append(share)
         glare, flagged = _truth(f, truth_mask), bool(r.has_glare)
-        s.frames += 1
-        s.glare_frames += glare
-        s.clear_frames += not glare
-        s.flagged_glare += glare and flagged
-        s.flagged_clear += flagged and not glare
+        s.tally(glare, flagged)
         if glare != flagged:
             kind = "miss" if glare else "false alarm"
             worst.append((float(r.glare_fraction), kind, f.id, str(f.path)))
@@ -188,12 +192,7 @@ def _score_video(
         bar = tqdm(frames, desc=report.name, unit="frame", disable=not progress)
         previous, flips = False, 0
         for status, raw in _statuses(detector, bar):
-            glare = bool(report.video_glare)
-            s.frames += 1
-            s.glare_frames += glare
-            s.clear_frames += not glare
-            s.flagged_glare += glare and raw
-            s.flagged_clear += raw and not glare
+            s.tally(bool(report.video_glare), raw)
             s.smoothed_flagged = (s.smoothed_flagged or 0) + status
             flips += status != previous
             previous = status
