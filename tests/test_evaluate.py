@@ -93,6 +93,26 @@ def test_a_glare_free_video_counts_false_alarms_and_flips(tmp_path, value, flagg
     assert (s.frames, s.false_alarms, s.flips_per_minute) == (10, flagged, flips)
 
 
+def test_a_video_labelled_by_ranges(tmp_path):
+    """Frames 0-4 dark, 5-9 bright; the CSV calls 5-9 glare and 0-2 clear, 3-4 unlabelled."""
+    path = tmp_path / "v.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48))
+    for value in [30] * 5 + [255] * 5:
+        w.write(np.full((48, 64, 3), value, np.uint8))
+    w.release()
+    (tmp_path / "r.csv").write_text("start,end,glare\n5,10,true\n0,3,false\n2,4,false\n")
+    (tmp_path / "m.toml").write_text(
+        '[[source]]\nname = "v"\nkind = "video"\npath = "v.avi"\nlabels = "r.csv"\n'
+    )
+    (spec,) = read_manifest(tmp_path / "m.toml")
+    report = read_source(spec)
+    assert report.video_ranges == [(5, 10, True), (0, 3, False)]
+    assert [p.kind for p in report.problems] == ["bad video label"]  # 2-4 overlaps 0-3
+    s = evaluate_source(BrightnessBaseline(), report)
+    assert (s.frames, s.glare_frames, s.clear_frames) == (10, 5, 3)
+    assert (s.recall, s.false_alarms, s.accuracy) == (1.0, 0.0, 1.0)
+
+
 def test_eval_command_writes_its_table_once_and_says_what_is_wrong(tmp_path, capsys):
     manifest = _sources(tmp_path)
     out = tmp_path / "eval"
@@ -108,6 +128,17 @@ def test_eval_command_writes_its_table_once_and_says_what_is_wrong(tmp_path, cap
     assert main(["eval", str(manifest), "--out", str(out), "--baseline", "--sources", "x"]) == 2
     assert "no evaluated source named ['x']" in capsys.readouterr().err
     assert (out / "baseline-v240.json").read_bytes() == before
+    label = tmp_path / "boxes" / "labels" / "dark.txt"
+    for line, why in [
+        ("1 0.5 0.5 0.2\n", "4 fields"),
+        ("1 0.5 0.5 -0.2 0.2\n", "above 0"),
+        ("7 0.5 0.5 0.2 0.2\n", "class id 7"),
+    ]:
+        label.write_text(line)
+        assert main(["eval", str(manifest), "--out", str(tmp_path / "e3"), "--baseline"]) == 1
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and why in err[0] and "dark" in err[0], err
+        assert not (tmp_path / "e3").exists()
     bad = tmp_path / "bad.toml"
     bad.write_text('[[source]]\nname = "a"\nkind = "boxes"\npath = "absent"\n')
     assert main(["eval", str(bad), "--out", str(tmp_path / "e2"), "--baseline"]) == 1

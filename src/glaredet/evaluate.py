@@ -7,8 +7,9 @@ Per source (:func:`evaluate_source`):
 - mask sources: the per-image pixel F1 (the paper's protocol, docs/DESIGN.md, Evaluation);
 - box sources, per glare class: the share of boxes the mask touches and the share at least
   half covered;
-- videos: frames flagged on their own and by the smoothed status, and the status's flips
-  per minute (on glare-free footage every flip is a false alarm).
+- videos: the labelled frames (the whole video's label, or a CSV of frame ranges) flagged
+  on their own, and the smoothed status's flips per minute (on glare-free footage every
+  flip is a false alarm).
 
 The learning-free baseline :class:`BrightnessBaseline` (glare where max(R, G, B) >= 240,
 the frame flagged from 1% of it) is scored the same way. The worst frames of each source
@@ -98,8 +99,9 @@ class SourceScore:
 
     @property
     def accuracy(self) -> float | None:
+        labelled = self.glare_frames + self.clear_frames
         right = self.flagged_glare + self.clear_frames - self.flagged_clear
-        return right / self.frames if self.frames else None
+        return right / labelled if labelled else None
 
     def to_json(self) -> dict[str, Any]:
         """The numbers, JSON-ready (the worst frames as ``[kind, id, fraction, path]``)."""
@@ -191,8 +193,12 @@ def _score_video(
         frames = islice(iter(reader), max_frames)
         bar = tqdm(frames, desc=report.name, unit="frame", disable=not progress)
         previous, flips = False, 0
-        for status, raw in _statuses(detector, bar):
-            s.tally(bool(report.video_glare), raw)
+        for index, (status, raw) in enumerate(_statuses(detector, bar)):
+            glare = report.frame_glare(index)
+            if glare is not None:
+                s.tally(glare, raw)
+            else:
+                s.frames += 1
             s.smoothed_flagged = (s.smoothed_flagged or 0) + status
             flips += status != previous
             previous = status
@@ -200,8 +206,6 @@ def _score_video(
         cap.release()
     minutes = s.frames / reader.fps / 60 if s.frames else 0.0
     s.flips_per_minute = flips / minutes if minutes else None
-    if report.video_glare is None:  # unlabelled: no frame counts as right or wrong
-        s.glare_frames = s.clear_frames = s.flagged_glare = s.flagged_clear = 0
     return s
 
 

@@ -15,8 +15,12 @@ from glaredet.cli.common import (
     detector_from_args,
     refuse_existing,
 )
+from glaredet.errors import GlareDetError
 
 __all__ = ["add_eval"]
+
+# the problems of a source that eval refuses to score past (a label it cannot read)
+FATAL = ("bad label", "bad video label")
 
 
 def _model_name(args: argparse.Namespace) -> str:
@@ -50,6 +54,12 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         report = read_source(spec)
         if not report.usable:
             raise Usage(f"{spec.name}: no usable frame; run glaredet data check {args.manifest}")
+        bad = [p for p in report.problems if p.kind in FATAL]
+        if bad:  # a wrong label would bend the numbers: fix it first
+            raise GlareDetError(
+                f"{spec.name}: {bad[0].id}: {bad[0].kind}: {bad[0].message} "
+                f"({len(bad)} such; see glaredet data check {args.manifest})"
+            )
         rows.append(evaluate_source(detector, report, progress, args.max_frames))
     table = markdown(name, rows)
     sheet = contact_sheet(detector, rows)  # everything computed before anything is written

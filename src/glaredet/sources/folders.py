@@ -110,11 +110,41 @@ def read_release(root: str | os.PathLike[str], name: str = "release") -> SourceR
     return report
 
 
+def read_ranges(path: Path) -> tuple[list[tuple[int, int, bool]], list[Problem]]:
+    """The labelled frame ranges of a CSV file ``start,end,glare`` (a header line, then one
+    range a line: frame indices from 0, ``end`` exclusive, ``glare`` true/false or 1/0) and
+    the problems of its lines (a bad line is left out and reported)."""
+    import csv
+
+    ranges: list[tuple[int, int, bool]] = []
+    problems = []
+    truth = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    for n, row in enumerate(rows[1:], 2):
+        try:
+            start, end, glare = int(row[0]), int(row[1]), truth[row[2].strip().lower()]
+            if not 0 <= start < end:
+                raise ValueError(f"need 0 <= start < end, got {start}, {end}")
+            if any(s < end and start < e for s, e, _ in ranges):
+                raise ValueError(f"frames {start}-{end} overlap another range")
+        except (ValueError, IndexError, KeyError) as exc:
+            why = f"{path.name}:{n}: {exc} (expected start,end,glare)"
+            problems.append(Problem(path.name, "bad video label", why, False))
+            continue
+        ranges.append((start, end, glare))
+    return ranges, problems
+
+
 def read_video(
-    path: str | os.PathLike[str], glare: bool | None = None, name: str = "video"
+    path: str | os.PathLike[str],
+    glare: bool | None = None,
+    name: str = "video",
+    labels: str | os.PathLike[str] | None = None,
 ) -> SourceReport:
     """A video file as a source: its frame count and rate (read from the container, then
-    checked by decoding its first frame); ``glare`` labels every frame."""
+    checked by decoding its first frame); ``glare`` labels every frame, ``labels`` (a CSV
+    of frame ranges, :func:`read_ranges`) the frames it covers."""
     import cv2
 
     from glaredet.video import open_source
@@ -131,5 +161,8 @@ def read_video(
     if not ok:
         report.problems.append(Problem(p.name, "undecodable video", "no frame decodes", False))
         n = 0
-    report.counts = {"frames": n, "fps": round(fps)}
+    if labels is not None:
+        report.video_ranges, bad = read_ranges(Path(labels))
+        report.problems += bad
+    report.counts = {"frames": n, "fps": round(fps), "labelled ranges": len(report.video_ranges)}
     return report

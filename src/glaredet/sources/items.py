@@ -76,6 +76,15 @@ class SourceReport:
     groups: dict[str, str] = field(default_factory=dict)
     video: Path | None = None
     video_glare: bool | None = None
+    video_ranges: list[tuple[int, int, bool]] = field(default_factory=list)
+
+    def frame_glare(self, index: int) -> bool | None:
+        """A video frame's label: the range holding ``index`` (``[start, end)``), else the
+        whole video's (None: unlabelled)."""
+        for start, end, glare in self.video_ranges:
+            if start <= index < end:
+                return glare
+        return self.video_glare
 
     @property
     def usable(self) -> bool:

@@ -8,7 +8,8 @@
     path = "../../shared/data/headlights-sun"   # relative to the manifest's folder
     role = "eval"                      # train | eval | both
     classes = { sun = true, headlights = true }  # boxes: which classes are glare
-    # a video: path is the file, and glare = false labels every frame glare-free
+    # a video: path is the file; glare = false labels every frame glare-free, and
+    # labels = "ranges.csv" (start,end,glare per line) labels frame ranges
 
 :func:`read_manifest` checks it (known kinds and roles, unique names, existing folders)
 and :func:`read_source` reads one source with its reader.
@@ -43,6 +44,7 @@ class SourceSpec:
     role: str = "both"
     classes: dict[str, bool] = field(default_factory=dict)
     glare: bool | None = None
+    labels: Path | None = None
 
 
 def _spec(entry: object, base: Path, where: str) -> SourceSpec:
@@ -67,7 +69,14 @@ def _spec(entry: object, base: Path, where: str) -> SourceSpec:
     classes = entry.get("classes", {})
     if not isinstance(classes, dict) or not all(isinstance(v, bool) for v in classes.values()):
         raise DatasetError(f"{where}: source {name!r}: classes maps class names to true/false")
-    return SourceSpec(name, kind, path, role, dict(classes), glare)
+    labels = entry.get("labels")
+    label_path = (base / str(labels)).resolve() if labels is not None else None
+    if label_path is not None and (kind != "video" or not label_path.is_file()):
+        raise DatasetError(
+            f"{where}: source {name!r}: labels names a CSV of frame ranges of a video; "
+            f"{label_path} is not one"
+        )
+    return SourceSpec(name, kind, path, role, dict(classes), glare, label_path)
 
 
 def read_manifest(path: str | os.PathLike[str]) -> list[SourceSpec]:
@@ -105,7 +114,7 @@ def read_source(spec: SourceSpec) -> SourceReport:
     elif spec.kind == "masks":
         report = read_mask_pairs(spec.path, spec.name)
     elif spec.kind == "video":
-        return read_video(spec.path, spec.glare, spec.name)
+        return read_video(spec.path, spec.glare, spec.name, spec.labels)
     else:
         report = read_release(spec.path, spec.name)
     paths = {f.id: f.path for f in report.frames}
