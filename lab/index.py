@@ -26,7 +26,7 @@ from glaredet.errors import GlareDetError
 from glaredet.metrics import summarize
 from lab.recipes import current_name, recipe_names
 
-__all__ = ["headline_rows", "markdown"]
+__all__ = ["headline_rows", "markdown", "matching_recipe", "stamp_recipe_files"]
 
 RULE_COLUMNS = ("otsu", "cv_floor", "default")
 
@@ -126,10 +126,35 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def stamp_recipe_files(results: str | os.PathLike[str]) -> list[Path]:
+    """Record in each assembled CV file of ``results`` that lacks it the recipe file its
+    configs match (``recipe_file``, as :func:`lab.experiments.run_cv` records it since
+    recipes are files); the files changed. Nothing else in a file changes."""
+    from glaredet.io import write_json
+    from lab.recipes import recipe_path
+
+    changed = []
+    for f in sorted(Path(results).glob("cv*/*.json")):
+        doc = json.loads(f.read_text(encoding="utf-8"))
+        name = matching_recipe(doc) if "images" in doc and "recipe_file" not in doc else ""
+        if name:
+            doc = {"recipe_name": doc.get("recipe_name"), "recipe_file": recipe_path(name), **doc}
+            write_json(f, doc)
+            changed.append(f)
+    return changed
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m lab.index", description=__doc__.split("\n")[0])
     ap.add_argument("results", nargs="?", default="results", help="a results folder")
+    ap.add_argument(
+        "--stamp", action="store_true", help="record each CV file's recipe file in it instead"
+    )
     args = ap.parse_args(argv)
+    if args.stamp:
+        for f in stamp_recipe_files(args.results):
+            print(f"{f}: recipe_file recorded")
+        return 0
     print(markdown(headline_rows(args.results)))
     return 0
 

@@ -393,6 +393,10 @@ def test_committed_cv_files_match_their_recipes_as_committed(doc):
     model, tcfg = recipe(doc["recipe_name"], doc["model"]["representations"])
     assert doc["model"] == model.to_dict()
     assert recipe_identity(doc["train"]) == tcfg.identity()
+    from lab.recipes import current_name, recipe_path
+
+    # and it records the file of that recipe (python -m lab.index --stamp for older files)
+    assert doc["recipe_file"] == recipe_path(current_name(doc["recipe_name"]))
 
 
 def test_the_committed_cv_files_are_found():

@@ -3,7 +3,7 @@
 import json
 
 from glaredet.training import RECIPES
-from lab.index import headline_rows, markdown
+from lab.index import headline_rows, markdown, stamp_recipe_files
 
 
 def _image(i, f1, fold=0):
@@ -39,3 +39,11 @@ def test_rows_of_assembled_files_and_stopped_probes(tmp_path):
     assert rows["cv_default_r256"]["combo"] == "rgb+photometric (folds 0 only)"
     table = markdown(list(rows.values()))
     assert table.count("\n") == 4 and "| 0.6000 |" in table
+    # --stamp records the matching recipe file in the matching file alone, once
+    before = (tmp_path / "cv_old" / "rgb+photometric.json").read_bytes()
+    assert stamp_recipe_files(tmp_path) == [tmp_path / "cv_fast" / "rgb+photometric.json"]
+    stamped = json.loads((tmp_path / "cv_fast" / "rgb+photometric.json").read_text())
+    assert stamped["recipe_file"] == "src/glaredet/recipes/fast.json"
+    assert {k: v for k, v in stamped.items() if k != "recipe_file"} == doc
+    assert (tmp_path / "cv_old" / "rgb+photometric.json").read_bytes() == before
+    assert stamp_recipe_files(tmp_path) == []
