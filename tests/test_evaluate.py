@@ -145,3 +145,18 @@ def test_eval_command_writes_its_table_once_and_says_what_is_wrong(tmp_path, cap
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no such folder" in err[0]
     assert not (tmp_path / "e2").exists()
+
+
+def test_the_contact_sheet_shows_a_miss_with_its_truth_in_green(tmp_path):
+    from glaredet.evaluate import contact_sheet
+
+    specs = {s.name: s for s in read_manifest(_sources(tmp_path))}
+    report = read_source(specs["boxes"])
+    blind = BrightnessBaseline(level=256)  # finds nothing: the boxed sun is a miss
+    score = evaluate_source(blind, report)
+    assert [w[:2] for w in score.worst] == [("miss", "sun")]
+    sheet = contact_sheet(blind, [score], [report], tile=64)
+    green = np.all(sheet == (0, 255, 0), axis=2)
+    assert green.any()  # the sun's box drawn on the missed frame
+    plain = contact_sheet(blind, [score], tile=64)  # without the reports: no truth drawn
+    assert not np.all(plain == (0, 255, 0), axis=2).any()

@@ -254,20 +254,51 @@ def markdown(model: str, rows: Sequence[SourceScore]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def contact_sheet(detector: Detects, rows: Sequence[SourceScore], tile: int = 240) -> np.ndarray:
+def _with_truth(image: np.ndarray, frame: Frame | None) -> np.ndarray:
+    """``image`` with the frame's glare boxes, or its mask's outline, drawn in green."""
+    import cv2
+
+    if frame is None:
+        return image
+    out = image.copy()
+    h, w = out.shape[:2]
+    thick = max(1, round(max(h, w) / 300))
+    for b in frame.boxes:
+        if b.glare:
+            x0, y0, x1, y1 = b.pixels(w, h)
+            cv2.rectangle(out, (x0, y0), (x1 - 1, y1 - 1), (0, 255, 0), thick)
+    if frame.mask is not None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            truth = load_mask(frame.mask, (w, h)).astype(np.uint8)
+        contours, _ = cv2.findContours(truth, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        cv2.drawContours(out, contours, -1, (0, 255, 0), thick)
+    return out
+
+
+def contact_sheet(
+    detector: Detects,
+    rows: Sequence[SourceScore],
+    reports: Sequence[SourceReport] = (),
+    tile: int = 240,
+) -> np.ndarray:
     """``(H, W, 3) uint8``: for each source a row of its worst frames (misses first, then
     false alarms, the largest found fraction first), each with the detector's mask
-    overlaid and a label; an empty row where nothing failed."""
+    overlaid in magenta, the truth (the frame's glare boxes or mask, from ``reports``) in
+    green, and a label; an empty row where nothing failed."""
     from glaredet.preprocess import resize_long_side
     from glaredet.visualize import overlay
 
     label_h = 22
+    frames = {(rep.name, f.id): f for rep in reports for f in rep.frames}
     band = []
     for r in rows:
         cells = []
         for kind, fid, _, path in r.worst:
             image = read_image(path)
-            shown = overlay(image, detector.detect(image).mask)
+            shown = _with_truth(
+                overlay(image, detector.detect(image).mask), frames.get((r.name, fid))
+            )
             small = resize_long_side(shown, tile)
             cell = np.full((tile, tile, 3), 255, np.uint8)
             cell[: small.shape[0], : small.shape[1]] = small

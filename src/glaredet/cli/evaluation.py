@@ -49,9 +49,10 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     refuse_existing(targets, args.force)
     detector: Any = BrightnessBaseline() if args.baseline else detector_from_args(args)
     progress = sys.stderr.isatty()
-    rows = []
+    rows, reports = [], []
     for spec in specs:
         report = read_source(spec)
+        reports.append(report)
         if not report.usable:
             raise Usage(f"{spec.name}: no usable frame; run glaredet data check {args.manifest}")
         bad = [p for p in report.problems if p.kind in FATAL]
@@ -62,7 +63,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             )
         rows.append(evaluate_source(detector, report, progress, args.max_frames))
     table = markdown(name, rows)
-    sheet = contact_sheet(detector, rows)  # everything computed before anything is written
+    sheet = contact_sheet(detector, rows, reports)  # everything computed before anything is written
     doc = {"model": name, "manifest": str(args.manifest), "sources": [r.to_json() for r in rows]}
     write_json(targets[0], doc)
     write_image(targets[2], sheet)
