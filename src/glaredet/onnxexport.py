@@ -95,11 +95,14 @@ def _fold_small_constants(model: Any) -> None:
 def _with_weights_by_name(proto: Any) -> None:
     """Name each initializer after its state-dict key (the exporter prefixes the wrapper's
     attribute, ``net.``)."""
+    renamed = {}
     for init in proto.graph.initializer:
         if init.name.startswith("net."):
-            old, init.name = init.name, init.name[4:]
-            for node in proto.graph.node:
-                node.input[:] = [init.name if i == old else i for i in node.input]
+            new = init.name[4:]
+            renamed[init.name] = new
+            init.name = new
+    for node in proto.graph.node:
+        node.input[:] = [renamed.get(i, i) for i in node.input]
 
 
 def _safetensors_layout(path: Path) -> tuple[int, dict[str, Any]]:

@@ -27,7 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CLIP_CUT", "SCREENSHOT_GAP", "group_frames", "grouped_folds", "original_name"]
+__all__ = [
+    "CLIP_CUT",
+    "SCREENSHOT_GAP",
+    "file_digest",
+    "group_frames",
+    "grouped_folds",
+    "original_name",
+]
 
 SCREENSHOT_GAP = 2
 CLIP_CUT = 25.0
@@ -64,7 +71,8 @@ class _Union:
             self.parent[max(ra, rb)] = min(ra, rb)
 
 
-def _digest(path: Path) -> str:
+def file_digest(path: Path) -> str:
+    """The hex SHA-256 of a file's bytes (identical files have identical digests)."""
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
@@ -98,11 +106,15 @@ def _join_clips(u: _Union, shots: list[tuple[int, str]], paths: Mapping[str, Pat
 
 
 def group_frames(
-    paths: Mapping[str, Path], by_content: bool = True, by_folder: bool = False
+    paths: Mapping[str, Path],
+    by_content: bool = True,
+    by_folder: bool = False,
+    digests: Mapping[str, str] | None = None,
 ) -> dict[str, str]:
     """Frame id -> group id (the smallest frame id of its group), for frames given as id ->
     file. Joins the versions of one original, the screen captures of one clip, (with
-    ``by_content``) identical files and (with ``by_folder``) the frames of one folder."""
+    ``by_content``) identical files and (with ``by_folder``) the frames of one folder.
+    ``digests``: the files' :func:`file_digest` by id, where the caller has them already."""
     ids = sorted(paths)
     u = _Union(ids)
     first: dict[str, str] = {}
@@ -115,7 +127,8 @@ def group_frames(
         m = _SHOT.match(key)
         if m:
             shots.append((int(m.group("n")), i))
-        keys = ["sha:" + _digest(paths[i])] if by_content else []
+        digest = digests[i] if digests is not None else file_digest(paths[i])
+        keys = ["sha:" + digest] if by_content else []
         keys += ["dir:" + str(paths[i].parent)] if by_folder else []
         for k in keys:
             first.setdefault(k, i)

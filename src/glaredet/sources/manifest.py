@@ -24,7 +24,7 @@ from pathlib import Path
 
 from glaredet.errors import DatasetError
 from glaredet.sources.folders import read_frames, read_mask_pairs, read_release, read_video
-from glaredet.sources.groups import group_frames
+from glaredet.sources.groups import file_digest, group_frames
 from glaredet.sources.items import Problem, SourceReport
 from glaredet.sources.yolo import read_yolo
 
@@ -118,17 +118,16 @@ def read_source(spec: SourceSpec) -> SourceReport:
     else:
         report = read_release(spec.path, spec.name)
     paths = {f.id: f.path for f in report.frames}
-    report.groups = group_frames(paths, by_folder=spec.kind == "frames")
-    _report_duplicates(report)
+    digests = {i: file_digest(p) for i, p in paths.items()}  # each file read once
+    report.groups = group_frames(paths, by_folder=spec.kind == "frames", digests=digests)
+    _report_duplicates(report, digests)
     return report
 
 
-def _report_duplicates(report: SourceReport) -> None:
-    from glaredet.sources.groups import _digest
-
+def _report_duplicates(report: SourceReport, digests: dict[str, str]) -> None:
     seen: dict[str, str] = {}
     for f in report.frames:
-        d = _digest(f.path)
+        d = digests[f.id]
         if d in seen:
             why = f"the same file content as {seen[d]} (kept in its group)"
             report.problems.append(Problem(f.id, "duplicate image", why, True))
