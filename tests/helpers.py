@@ -1,4 +1,5 @@
-"""Test helpers: a small synthetic dataset in the released layout."""
+"""Test helpers: a small synthetic dataset in the released layout, and tiny sources of
+every kind with a manifest."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from PIL import Image
 
 from glaredet.io import write_image
 from glaredet.synthetic import example_scene
@@ -32,3 +34,43 @@ def train_stopped_after_first_epoch(data: Path, model: Any, train_config: Any, o
 
     with pytest.raises(KeyboardInterrupt):
         train(data, model, train_config, out, progress=False, log=stop_after_first_epoch)
+
+
+def flat_image(path: Path, bright: tuple[slice, slice] | None = None) -> Path:
+    """A 64x64 RGB PNG of grey 40, white (255) in ``bright``."""
+    a = np.full((64, 64, 3), 40, np.uint8)
+    if bright is not None:
+        a[bright] = 255
+    path.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(a).save(path)
+    return path
+
+
+def mixed_sources(root: Path) -> Path:
+    """A box source (a 16x16 sun boxed exactly, a headlight boxed on dark road; a dark
+    frame with no box), a glare-free frame that is bright, and a mask pair."""
+    b = root / "boxes"
+    (b / "data.yaml").parent.mkdir(parents=True)
+    (b / "data.yaml").write_text("names: [headlights, sun]\n")
+    flat_image(b / "images" / "sun.png", (slice(8, 24), slice(8, 24)))
+    (b / "labels").mkdir()
+    # sun: x, y 8..24 -> cx = cy = 16/64, w = h = 16/64; headlight on the dark bottom left
+    (b / "labels" / "sun.txt").write_text("1 0.25 0.25 0.25 0.25\n0 0.125 0.875 0.125 0.125\n")
+    flat_image(b / "images" / "dark.png")
+    (b / "labels" / "dark.txt").write_text("")
+    flat_image(root / "free" / "white_wall.png", (slice(0, 64), slice(0, 32)))
+    m = root / "masks"
+    flat_image(m / "images" / "a.png", (slice(8, 24), slice(8, 24)))  # predicted: 16 x 16
+    mask = np.zeros((64, 64), np.uint8)
+    mask[8:16, 8:24] = 255  # the true glare: the upper half of it
+    (m / "masks").mkdir()
+    Image.fromarray(mask).save(m / "masks" / "a.png")
+    manifest = root / "m.toml"
+    manifest.write_text(
+        '[[source]]\nname = "boxes"\nkind = "boxes"\npath = "boxes"\n'
+        "classes = { sun = true, headlights = true }\n"
+        '[[source]]\nname = "free"\nkind = "frames"\npath = "free"\n'
+        '[[source]]\nname = "masks"\nkind = "masks"\npath = "masks"\n'
+        '[[source]]\nname = "train-only"\nkind = "frames"\npath = "free"\nrole = "train"\n'
+    )
+    return manifest

@@ -14,45 +14,7 @@ from PIL import Image
 from glaredet.cli import main
 from glaredet.evaluate import BrightnessBaseline, evaluate_source, markdown
 from glaredet.sources import read_manifest, read_source
-
-
-def _image(path: Path, bright: tuple[slice, slice] | None = None) -> Path:
-    a = np.full((64, 64, 3), 40, np.uint8)
-    if bright is not None:
-        a[bright] = 255
-    path.parent.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(a).save(path)
-    return path
-
-
-def _sources(root: Path) -> Path:
-    """A box source (a 16x16 sun boxed exactly, a headlight boxed on dark road; a dark
-    frame with no box), a glare-free frame that is bright, and a mask pair."""
-    b = root / "boxes"
-    (b / "data.yaml").parent.mkdir(parents=True)
-    (b / "data.yaml").write_text("names: [headlights, sun]\n")
-    _image(b / "images" / "sun.png", (slice(8, 24), slice(8, 24)))
-    (b / "labels").mkdir()
-    # sun: x, y 8..24 -> cx = cy = 16/64, w = h = 16/64; headlight on the dark bottom left
-    (b / "labels" / "sun.txt").write_text("1 0.25 0.25 0.25 0.25\n0 0.125 0.875 0.125 0.125\n")
-    _image(b / "images" / "dark.png")
-    (b / "labels" / "dark.txt").write_text("")
-    _image(root / "free" / "white_wall.png", (slice(0, 64), slice(0, 32)))
-    m = root / "masks"
-    _image(m / "images" / "a.png", (slice(8, 24), slice(8, 24)))  # predicted: 16 x 16
-    mask = np.zeros((64, 64), np.uint8)
-    mask[8:16, 8:24] = 255  # the true glare: the upper half of it
-    (m / "masks").mkdir()
-    Image.fromarray(mask).save(m / "masks" / "a.png")
-    manifest = root / "m.toml"
-    manifest.write_text(
-        '[[source]]\nname = "boxes"\nkind = "boxes"\npath = "boxes"\n'
-        "classes = { sun = true, headlights = true }\n"
-        '[[source]]\nname = "free"\nkind = "frames"\npath = "free"\n'
-        '[[source]]\nname = "masks"\nkind = "masks"\npath = "masks"\n'
-        '[[source]]\nname = "train-only"\nkind = "frames"\npath = "free"\nrole = "train"\n'
-    )
-    return manifest
+from tests.helpers import mixed_sources as _sources
 
 
 def test_hand_counted_numbers(tmp_path):

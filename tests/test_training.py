@@ -626,26 +626,26 @@ def test_soft_targets_move_with_the_mask_and_fall_back_to_it(tiny_data):
     as_mask = {d.id: d.mask.astype(np.float32) for d in data}
     aug = _augmenter(tc)
     for cfg in (replace(tc, negative_crops=0.0), replace(tc, negative_crops=1.0)):
-        _, y, q = _batch(data, model, cfg, aug, np.random.default_rng(0), as_mask)
+        y, q = _batch(data, model, cfg, aug, np.random.default_rng(0), as_mask)[1:3]
         assert q is not None and q.shape == y.shape and np.array_equal(q, y)
     # a map unlike the mask: taken on the image's own crops, never on glare-free ones
     half = {d.id: np.full(d.mask.shape, 0.5, np.float32) for d in data}
     rng = np.random.default_rng
-    _, y, q = _batch(data, model, replace(tc, negative_crops=0.0), aug, rng(0), half)
+    y, q = _batch(data, model, replace(tc, negative_crops=0.0), aug, rng(0), half)[1:3]
     assert q is not None and np.all(q == 0.5)
-    _, y, q = _batch(data, model, replace(tc, negative_crops=1.0), aug, rng(0), half)
+    y, q = _batch(data, model, replace(tc, negative_crops=1.0), aug, rng(0), half)[1:3]
     assert q is not None
     negative = [i for i in range(len(q)) if np.array_equal(q[i], y[i])]
     assert negative and all(not y[i].any() for i in negative)  # glare-free windows
     assert all(np.all(q[i] == 0.5) for i in range(len(q)) if i not in negative)
     brightened = replace(tc, negative_crops=0.0, overexpose=1.0)
-    _, y, q = _batch(data, model, brightened, aug, rng(0), half)
+    y, q = _batch(data, model, brightened, aug, rng(0), half)[1:3]
     assert q is not None and np.array_equal(q, y)
     # soft targets do not change the crops: recipes without teachers train as before
     aug.set_random_seed(7)
-    x0, y0, q0 = _batch(data, model, tc, aug, rng(5))
+    x0, y0, q0 = _batch(data, model, tc, aug, rng(5))[:3]
     aug.set_random_seed(7)
-    x1, y1, _ = _batch(data, model, tc, aug, rng(5), half)
+    x1, y1 = _batch(data, model, tc, aug, rng(5), half)[:2]
     assert q0 is None and np.array_equal(x0, x1) and np.array_equal(y0, y1)
 
 

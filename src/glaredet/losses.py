@@ -15,6 +15,11 @@
 - distillation (:func:`soft_bce`): the mean per-pixel cross-entropy against a teacher's
   probabilities ``q`` in [0, 1] instead of a mask, ``-(q log p + (1 - q) log(1 - p))``;
   it is smallest where ``p = q``.
+- boxes (:func:`box_peak_loss`): where a frame is labelled with boxes, not a mask, each
+  glare box must hold glare: the mean of the top ``share`` of its logits is pushed up,
+  ``softplus(-mean)`` = ``-log sigmoid(mean)``, while its surround (the box grown by a
+  margin) is left out of the per-pixel terms (``known`` = 0 there) and the rest of the
+  frame is taught as no glare.
 """
 
 from __future__ import annotations
@@ -22,12 +27,15 @@ from __future__ import annotations
 from typing import Any
 
 __all__ = [
+    "BOX_MIN_PIXELS",
     "EDGE_RADIUS",
     "LOSSES",
     "THIN_RADIUS",
+    "box_peak_loss",
     "dice_loss",
     "edge_parts",
     "lovasz_hinge",
+    "overlap_loss",
     "soft_bce",
     "thin_parts",
     "training_loss",
@@ -39,6 +47,9 @@ THIN_RADIUS = 2
 
 # how far (px, chessboard distance) from the mask's edge a pixel counts as an edge pixel
 EDGE_RADIUS = 1
+
+# a box of a crop with fewer visible pixels than this gives no box term (the crop cut it)
+BOX_MIN_PIXELS = 4
 
 # the loss names a recipe may give, and the terms each adds up
 LOSSES: dict[str, tuple[str, ...]] = {
@@ -82,11 +93,13 @@ def weighted_bce(
     pos_weight: float,
     thin_weight: float = 0.0,
     edge_weight: float = 0.0,
+    known: Any = None,
 ) -> Any:
     """Mean per-pixel binary cross-entropy, glare pixels weighted by ``pos_weight``, the
     glare pixels of thin structures (:func:`thin_parts`) ``1 + thin_weight`` times more, and
     the pixels at the mask's edge (:func:`edge_parts`) ``1 + edge_weight`` times more (the
-    two factors multiply where both apply)."""
+    two factors multiply where both apply). ``known`` ``(B, 1, H, W)`` in {0, 1}, when
+    given, leaves out the pixels where it is 0 (they count as 0 in the mean)."""
     import torch
     import torch.nn.functional as F
 
@@ -97,6 +110,8 @@ def weighted_bce(
     if edge_weight != 0:
         edge = 1 + edge_weight * edge_parts(target)
         weight = edge if weight is None else weight * edge
+    if known is not None:
+        weight = known if weight is None else weight * known
     return F.binary_cross_entropy_with_logits(logits, target, weight=weight, pos_weight=pw)
 
 
@@ -144,6 +159,48 @@ def soft_bce(logits: Any, soft: Any) -> Any:
     import torch.nn.functional as F
 
     return F.binary_cross_entropy_with_logits(logits, soft)
+
+
+def box_peak_loss(logits: Any, box_ids: Any, share: float) -> Any:
+    """The box term: mean over the boxes of a batch of ``softplus(-m)``, ``m`` the mean of
+    the top ``ceil(share * n)`` logits among a box's ``n`` visible pixels.
+
+    ``logits`` ``(B, 1, H, W)``; ``box_ids`` ``(B, H, W)`` int64, 0 outside every box and
+    ``k`` inside the ``k``-th box of that crop; ``share`` in (0, 1]. Boxes with fewer than
+    :data:`BOX_MIN_PIXELS` visible pixels are skipped. ``-> ()`` >= 0, smaller the more of
+    each box is glare; 0 (keeping the graph) without boxes.
+    """
+    import math
+
+    import torch
+    import torch.nn.functional as F
+
+    terms = []
+    for b in range(logits.shape[0]):
+        ids = box_ids[b]
+        for k in torch.unique(ids).tolist():
+            if k == 0:
+                continue
+            inside = logits[b, 0][ids == k]
+            n = int(inside.numel())
+            if n < BOX_MIN_PIXELS:
+                continue
+            top = torch.topk(inside, max(1, math.ceil(share * n))).values
+            terms.append(F.softplus(-top.mean()))
+    if not terms:
+        return logits.sum() * 0.0
+    return torch.stack(terms).mean()
+
+
+def overlap_loss(logits: Any, target: Any, loss: str) -> Any:
+    """The overlap term of ``loss`` (a key of :data:`LOSSES`): soft Dice, the Lovasz hinge,
+    or 0 for the plain cross-entropy."""
+    terms = LOSSES[loss]
+    if "dice" in terms:
+        return dice_loss(logits, target)
+    if "lovasz" in terms:
+        return lovasz_hinge(logits, target)
+    return logits.sum() * 0.0
 
 
 def training_loss(

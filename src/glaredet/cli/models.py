@@ -45,6 +45,7 @@ def _cmd_ensemble(args: argparse.Namespace) -> int:
 def _cmd_train(args: argparse.Namespace) -> int:
     from glaredet.dataset import dataset_version
     from glaredet.training import SHIPPED_DEFAULT_RECIPE, held_out_ids, recipe, train
+    from glaredet.training.frames import is_manifest
 
     name = args.recipe or SHIPPED_DEFAULT_RECIPE
     model, tcfg = recipe(name, args.representations)
@@ -61,6 +62,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
         tcfg = replace(tcfg, train_share=args.train_share)
     log = logger(args.log)
     log(f"train recipe={name} model={model.to_dict()} train={tcfg.to_dict()}")
+    leave_out = [n for n in (args.leave_out or "").split(",") if n]
+    extra = {"recipe_name": name}
+    if not is_manifest(args.data):
+        extra["dataset_version"] = dataset_version(args.data)
     res = train(
         args.data,
         model,
@@ -69,9 +74,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
         resume=args.resume,
         progress=True,
         log=log,
-        extra={"recipe_name": name, "dataset_version": dataset_version(args.data)},
+        extra=extra,
         val_ids=val_ids,
         teacher_dirs=args.teacher,
+        leave_out=leave_out,
     )
     judged = (
         f"best epoch {res.best_epoch}, validation F1 {res.best_val_f1:.4f}"
@@ -111,7 +117,18 @@ def add_ensemble(sub: Subparsers) -> None:
 def add_train(sub: Subparsers) -> None:
     """``glaredet train --data DIR --out DIR``: train or fine-tune one model."""
     tr = sub.add_parser("train", help="train a model on the dataset")
-    tr.add_argument("--data", required=True, help="dataset folder")
+    tr.add_argument(
+        "--data",
+        required=True,
+        help="a dataset folder (the release's layout) or a manifest (.toml) of sources: "
+        "masks, YOLO boxes and glare-free frames train together (glaredet.training.frames)",
+    )
+    tr.add_argument(
+        "--leave-out",
+        default=None,
+        metavar="NAMES",
+        help="with a manifest: leave these sources out of training (comma-separated)",
+    )
     tr.add_argument(
         "--representations",
         default=None,

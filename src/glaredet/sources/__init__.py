@@ -12,7 +12,13 @@ judged on, one reader each, listed by a dataset manifest.
 
 from glaredet.sources.groups import group_frames, grouped_folds, original_name
 from glaredet.sources.items import Box, Frame, Problem, SourceReport
-from glaredet.sources.manifest import SourceSpec, check_manifest, read_manifest, read_source
+from glaredet.sources.manifest import (
+    SourceSpec,
+    check_manifest,
+    read_manifest,
+    read_source,
+    usable_source,
+)
 
 __all__ = [
     "Box",
@@ -26,4 +32,5 @@ __all__ = [
     "original_name",
     "read_manifest",
     "read_source",
+    "usable_source",
 ]

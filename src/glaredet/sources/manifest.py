@@ -28,10 +28,23 @@ from glaredet.sources.groups import file_digest, group_frames
 from glaredet.sources.items import Problem, SourceReport
 from glaredet.sources.yolo import read_yolo
 
-__all__ = ["KINDS", "ROLES", "SourceSpec", "check_manifest", "read_manifest", "read_source"]
+__all__ = [
+    "FATAL_PROBLEMS",
+    "KINDS",
+    "ROLES",
+    "SourceSpec",
+    "check_manifest",
+    "read_manifest",
+    "read_source",
+    "usable_source",
+]
 
 KINDS = ("release", "masks", "boxes", "frames", "video")
 ROLES = ("train", "eval", "both")
+
+# the problems that make a source unfit to learn from or to score on (a label it cannot
+# read would bend the numbers): fix them first
+FATAL_PROBLEMS = ("bad label", "bad video label")
 
 
 @dataclass(frozen=True)
@@ -121,6 +134,25 @@ def read_source(spec: SourceSpec) -> SourceReport:
     digests = {i: file_digest(p) for i, p in paths.items()}  # each file read once
     report.groups = group_frames(paths, by_folder=spec.kind == "frames", digests=digests)
     _report_duplicates(report, digests)
+    return report
+
+
+def usable_source(spec: SourceSpec, manifest: str | os.PathLike[str]) -> SourceReport:
+    """:func:`read_source`, refusing a source without a usable frame or with a label it
+    cannot read (:data:`FATAL_PROBLEMS`).
+
+    Raises:
+        DatasetError: one line naming the source, the first such problem and how many.
+    """
+    report = read_source(spec)
+    if not report.usable:
+        raise DatasetError(f"{spec.name}: no usable frame; run glaredet data check {manifest}")
+    bad = [p for p in report.problems if p.kind in FATAL_PROBLEMS]
+    if bad:
+        raise DatasetError(
+            f"{spec.name}: {bad[0].id}: {bad[0].kind}: {bad[0].message} "
+            f"({len(bad)} such; see glaredet data check {manifest})"
+        )
     return report
 
 

@@ -4,7 +4,7 @@ crops, pasted glare, painted look-alikes and over-exposure (what each recipe fie
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
@@ -17,7 +17,7 @@ from glaredet.synthetic import overexposed
 from glaredet.training.config import HARD_NEGATIVE_LEVEL, OVEREXPOSE_GAIN, TrainConfig
 from glaredet.training.data import Prepared
 
-__all__ = ["augmenter", "make_batch", "negative_crop", "with_lookalike"]
+__all__ = ["Batch", "augmenter", "make_batch", "negative_crop", "with_lookalike"]
 
 
 def augmenter(train: TrainConfig) -> Any:
@@ -75,7 +75,7 @@ def negative_crop(
     side = int(min(h, w, crop) * rng.uniform(0.35, 1.0))
     if side < 16:
         return None
-    grown = _near_glare(s.mask)
+    grown = _near_glare(s.labelled_glare)
     best, best_white = None, -1
     for _ in range(10):
         y = int(rng.integers(0, h - side + 1))
@@ -131,6 +131,48 @@ def with_lookalike(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator
     return np.asarray(np.clip(out, 0, 255).round(), np.uint8)
 
 
+class Batch(NamedTuple):
+    """One training batch: inputs ``x (B, C, crop, crop) float32``, masks ``y (B, 1, crop,
+    crop) float32`` in {0, 1}; ``soft`` (same shape, in [0, 1]) the distillation targets or
+    None; and, when a crop of the batch comes from a box frame, ``known (B, 1, crop, crop)
+    float32`` in {0, 1} (0 where a box's surround is left out of the per-pixel loss),
+    ``box_ids (B, crop, crop) int64`` (0 outside every box, ``k`` in the crop's ``k``-th)
+    and ``dense (B,) bool`` (the crops with a full mask), else None."""
+
+    x: np.ndarray
+    y: np.ndarray
+    soft: np.ndarray | None = None
+    known: np.ndarray | None = None
+    box_ids: np.ndarray | None = None
+    dense: np.ndarray | None = None
+
+
+def _crop_of(
+    s: Prepared,
+    train: TrainConfig,
+    aug: Any,
+    rng: np.random.Generator,
+    soft: Mapping[str, np.ndarray] | None,
+) -> tuple[dict[str, Any], bool, bool]:
+    """``(augmented crop, own, boxed)``: the crop of ``s`` (a glare-free window of it
+    ``negative_crops`` of the time), whether it is the image as the teachers saw it, and
+    whether it carries ``s``'s boxes (``out["masks"]``: ids then ignore)."""
+    image, mask = s.image, s.mask
+    own = True
+    if rng.random() < train.negative_crops:
+        hard = train.hard_negatives > 0 and rng.random() < train.hard_negatives
+        neg = negative_crop(s, train.crop, rng, hard)
+        if neg is not None:
+            image, mask = neg
+            own = False
+    if own and s.boxes is not None and s.ignore is not None:
+        extra = [s.boxes, s.ignore.astype(np.uint8)]
+        return aug(image=image, mask=mask.astype(np.uint8), masks=extra), False, True
+    if soft is not None and own:
+        return aug(image=image, mask=mask.astype(np.uint8), masks=[soft[s.id]]), own, False
+    return aug(image=image, mask=mask.astype(np.uint8)), own, False
+
+
 def make_batch(
     items: Sequence[Prepared],
     model: ModelConfig,
@@ -138,34 +180,25 @@ def make_batch(
     aug: Any,
     rng: np.random.Generator,
     soft: Mapping[str, np.ndarray] | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Network inputs ``(B, C, crop, crop) float32``, masks ``(B, 1, crop, crop) float32``
-    in {0, 1} and, with ``soft`` (the teachers' maps by image id, :mod:`glaredet.distill`),
-    soft targets of the same shape in [0, 1]: the teachers' map warped and cropped with the
-    mask, or the mask itself on glare-free, pasted, painted and brightened crops (the teachers saw
-    none of those)."""
-    xs, ys, qs = [], [], []
+) -> Batch:
+    """The crops of ``items`` as one :class:`Batch`. With ``soft`` (the teachers' maps by
+    image id, :mod:`glaredet.distill`) its soft targets are the teachers' map warped and
+    cropped with the mask, or the mask itself on glare-free, pasted, painted and brightened
+    crops (the teachers saw none of those). Box frames' crops carry their boxes; glare is
+    pasted only from mask frames."""
+    xs, ys, qs, known, ids, dense = [], [], [], [], [], []
     for i, s in enumerate(items):
-        image, mask = s.image, s.mask
-        own = True  # the crop is the image itself, as the teachers saw it
-        if rng.random() < train.negative_crops:
-            hard = train.hard_negatives > 0 and rng.random() < train.hard_negatives
-            neg = negative_crop(s, train.crop, rng, hard)
-            if neg is not None:
-                image, mask = neg
-                own = False
-        if soft is not None and own:
-            out = aug(image=image, mask=mask.astype(np.uint8), masks=[soft[s.id]])
-        else:
-            out = aug(image=image, mask=mask.astype(np.uint8))
+        out, own, boxed = _crop_of(s, train, aug, rng, soft)
+        box_ids = out["masks"][0].astype(np.int64) if boxed else None
+        near = out["mask"] > 0 if box_ids is None else (out["masks"][1] > 0)
         if own and train.paste_glare > 0 and rng.random() < train.paste_glare:
-            others = [d for j, d in enumerate(items) if j != i] or [s]
+            others = [d for j, d in enumerate(items) if j != i and d.kind == "mask"] or [s]
             donor = others[int(rng.integers(len(others)))]
             pasted, pmask = paste_glare(out["image"], out["mask"] > 0, donor.image, donor.mask, rng)
             out["image"], out["mask"] = pasted, pmask.astype(np.uint8)
             own = False
         if train.lookalikes > 0 and rng.random() < train.lookalikes:
-            out["image"] = with_lookalike(out["image"], out["mask"] > 0, rng)
+            out["image"] = with_lookalike(out["image"], near | (out["mask"] > 0), rng)
             own = False
         if train.overexpose > 0 and rng.random() < train.overexpose:
             out["image"] = overexposed(out["image"], float(rng.uniform(*OVEREXPOSE_GAIN)))
@@ -175,4 +208,18 @@ def make_batch(
         if soft is not None:
             q = out["masks"][0] if own else out["mask"]
             qs.append(np.asarray(q, np.float32)[None])
-    return np.stack(xs), np.stack(ys), (np.stack(qs) if soft is not None else None)
+        crop = out["mask"].shape
+        ids.append(box_ids if box_ids is not None else np.zeros(crop, np.int64))
+        known.append((~(out["masks"][1] > 0) if boxed else np.ones(crop, bool))[None])
+        dense.append(not boxed)
+    q_all = np.stack(qs) if soft is not None else None
+    if all(dense):
+        return Batch(np.stack(xs), np.stack(ys), q_all)
+    return Batch(
+        np.stack(xs),
+        np.stack(ys),
+        q_all,
+        np.stack(known).astype(np.float32),
+        np.stack(ids),
+        np.asarray(dense, bool),
+    )

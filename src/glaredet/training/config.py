@@ -109,6 +109,18 @@ class TrainConfig:
             (``ModelConfig.encoder`` ``"lite0"``) as a share of ``lr``; the rest of the
             network (the other branches, the decoder) learns at ``lr``. Unused by a network
             without one.
+        box_weight: weight of the box term (:func:`glaredet.losses.box_peak_loss`) on the
+            frames of box sources (YOLO labels): each glare box's top ``box_share`` of
+            logits must be high; the box grown by ``box_margin`` of its size on every side
+            is left out of the per-pixel terms (its bloom is glare or not, the box cannot
+            say), and the rest of the frame is no glare. Unused without box sources.
+        box_share: the share of a glare box's pixels that must be glare (0.5: at least half
+            of it covered, what ``glaredet eval`` counts).
+        box_margin: how far the left-out surround of a box reaches, as a share of its width
+            and height on each side.
+        box_classes: the box classes that are glare, joined by ``+`` (``"sun"``,
+            ``"sun+headlights"``), in place of each manifest's class map; empty: the
+            manifests' maps. A class left out is no glare (taught as such).
         seed: seeds the split, the shuffling, the augmentation and the initial weights.
         threads: torch CPU threads (None: torch's default).
     """
@@ -139,6 +151,10 @@ class TrainConfig:
     distill_weight: float = 0.0
     teachers: str = ""
     encoder_lr: float = 1.0
+    box_weight: float = 1.0
+    box_share: float = 0.5
+    box_margin: float = 0.25
+    box_classes: str = ""
     seed: int = 0
     threads: int | None = None
 
@@ -181,11 +197,21 @@ class TrainConfig:
             raise ValueError(f"distill_weight must be >= 0, got {self.distill_weight}")
         if not 0.0 < self.encoder_lr <= 1.0:
             raise ValueError(f"encoder_lr must be in (0, 1], got {self.encoder_lr}")
+        if self.box_weight < 0 or not 0.0 < self.box_share <= 1.0 or self.box_margin < 0:
+            raise ValueError(
+                "need box_weight >= 0, box_share in (0, 1] and box_margin >= 0, got "
+                f"{self.box_weight}, {self.box_share} and {self.box_margin}"
+            )
         if (self.distill_weight > 0) != bool(self.teachers):
             raise ValueError(
                 "distill_weight > 0 needs teachers (recipe names joined by '+'), and "
                 "teachers need distill_weight > 0"
             )
+
+    @property
+    def glare_classes(self) -> set[str] | None:
+        """The classes of :attr:`box_classes` (None: the manifests' class maps decide)."""
+        return {c for c in self.box_classes.split("+") if c} or None
 
     @property
     def teacher_recipes(self) -> list[str]:
@@ -223,6 +249,10 @@ _NEUTRAL = {
     "scale_max": 1.4,
     "color_jitter": 1.0,
     "encoder_lr": 1.0,
+    "box_weight": 1.0,
+    "box_share": 0.5,
+    "box_margin": 0.25,
+    "box_classes": "",
 }
 
 

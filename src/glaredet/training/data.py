@@ -21,12 +21,28 @@ __all__ = ["Prepared", "held_out_ids", "network_mask", "prepare", "share_of_ids"
 class Prepared:
     """A sample at network scale: ``image (h, w, 3) uint8`` and ``mask (h, w) bool``;
     ``white_share`` in [0, 1] is its mask file's :func:`glaredet.dataset.mask_white_share`
-    (which :attr:`TrainConfig.drop_red_masks` reads)."""
+    (which :attr:`TrainConfig.drop_red_masks` reads).
+
+    ``kind`` says what the labels are: ``"mask"`` (a drawn mask), ``"clear"`` (a frame
+    without glare: the mask is all False) or ``"boxes"`` (glare boxes, no mask): then
+    ``boxes (h, w) uint8`` numbers the boxes' pixels 1, 2, ... (0 outside every box; a
+    smaller box drawn over a larger one), ``ignore (h, w) bool`` is where the boxes grown by
+    their margin reach (left out of the per-pixel loss), and ``mask`` is all False.
+    """
 
     id: str
     image: np.ndarray
     mask: np.ndarray
     white_share: float = 1.0
+    kind: str = "mask"
+    boxes: np.ndarray | None = None
+    ignore: np.ndarray | None = None
+
+    @property
+    def labelled_glare(self) -> np.ndarray:
+        """``(h, w) bool``: where the labels say or may say glare (the mask, the grown
+        boxes): what a glare-free crop or a painted look-alike must keep away from."""
+        return self.mask if self.ignore is None else self.mask | self.ignore
 
 
 def network_mask(mask: np.ndarray, size: tuple[int, int]) -> np.ndarray:

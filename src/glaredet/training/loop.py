@@ -26,10 +26,10 @@ from glaredet.dataset import find_samples, mask_style
 from glaredet.decision import DecisionConfig
 from glaredet.distill import teacher_maps
 from glaredet.errors import DatasetError, GlareDetError
-from glaredet.losses import soft_bce, training_loss
+from glaredet.losses import box_peak_loss, overlap_loss, soft_bce, training_loss, weighted_bce
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import save_model
-from glaredet.training.augment import augmenter, make_batch
+from glaredet.training.augment import Batch, augmenter, make_batch
 from glaredet.training.checkpoints import (
     CHECKPOINT_NAME,
     WeightAverage,
@@ -38,23 +38,44 @@ from glaredet.training.checkpoints import (
 )
 from glaredet.training.config import TrainConfig, recipe_identity
 from glaredet.training.data import Prepared, prepare, share_of_ids, split_ids
+from glaredet.training.frames import is_manifest, prepare_sources, training_reports
 from glaredet.training.validate import TRAIN_DECISION, predict_probabilities, tune_decision
 
 __all__ = ["TrainResult", "lr_at", "train", "train_prepared"]
 
 
-def loss_of(logits: Any, target: Any, train: TrainConfig, soft: Any = None) -> Any:
-    value = training_loss(
-        logits,
-        target,
-        train.loss,
-        train.pos_weight,
-        train.dice_weight,
-        train.thin_weight,
-        train.edge_weight,
-    )
-    if soft is not None and train.distill_weight > 0:
-        value = value + train.distill_weight * soft_bce(logits, soft)
+def loss_of(logits: Any, batch: Batch, train: TrainConfig) -> Any:
+    """The recipe's loss of one batch (tensors as :class:`Batch` holds them): the mask loss
+    with its overlap term, plus the distillation term where the recipe distils; a batch
+    with box crops leaves their boxes' surround out of the cross-entropy, takes the overlap
+    term over the crops with a full mask only, and adds the box term."""
+    import torch
+
+    target = torch.from_numpy(batch.y)
+    if batch.box_ids is None or batch.known is None or batch.dense is None:
+        value = training_loss(
+            logits,
+            target,
+            train.loss,
+            train.pos_weight,
+            train.dice_weight,
+            train.thin_weight,
+            train.edge_weight,
+        )
+    else:
+        known = torch.from_numpy(batch.known)
+        value = weighted_bce(
+            logits, target, train.pos_weight, train.thin_weight, train.edge_weight, known
+        )
+        dense = torch.from_numpy(batch.dense)
+        if bool(dense.any()):
+            value = value + train.dice_weight * overlap_loss(
+                logits[dense], target[dense], train.loss
+            )
+        box_ids = torch.from_numpy(batch.box_ids)
+        value = value + train.box_weight * box_peak_loss(logits, box_ids, train.box_share)
+    if batch.soft is not None and train.distill_weight > 0:
+        value = value + train.distill_weight * soft_bce(logits, torch.from_numpy(batch.soft))
     return value
 
 
@@ -137,15 +158,14 @@ def _one_epoch(
         idx = order[b * train.batch_size : (b + 1) * train.batch_size]
         if len(idx) < 2 and len(order) >= 2:  # batch norm needs 2+ samples
             idx = np.concatenate([idx, order[:1]])
-        x, y, q = make_batch([data[i] for i in idx], model, train, aug, rng, soft)
+        batch = make_batch([data[i] for i in idx], model, train, aug, rng, soft)
         for g in optimizer.param_groups:
             g["lr"] = lr_at(epoch * steps + b, total, train) * g.get("lr_scale", 1.0)
         optimizer.zero_grad(set_to_none=True)
-        xt = torch.from_numpy(x)
+        xt = torch.from_numpy(batch.x)
         if train.channels_last:
             xt = xt.contiguous(memory_format=torch.channels_last)
-        qt = torch.from_numpy(q) if q is not None else None
-        loss = loss_of(network(xt), torch.from_numpy(y), train, qt)
+        loss = loss_of(network(xt), batch, train)
         loss.backward()
         optimizer.step()
         if average is not None:
@@ -185,10 +205,12 @@ def _split_validation(
     data: Sequence[Prepared], train: TrainConfig, val_ids: Sequence[str] | None
 ) -> tuple[list[Prepared], list[Prepared], list[str]]:
     """``(training samples, validation samples, validation ids)``: a seeded share of
-    ``data``, or exactly ``val_ids``."""
+    ``data``'s mask frames, or exactly ``val_ids``."""
     by_id = {d.id: d for d in data}
-    if val_ids is None:
-        train_ids, held = split_ids(list(by_id), train.val_fraction, train.seed)
+    if val_ids is None:  # validation scores masks: only mask frames are held out
+        masked = [d.id for d in data if d.kind == "mask"]
+        _, held = split_ids(masked, train.val_fraction, train.seed)
+        train_ids = [i for i in sorted(by_id) if i not in set(held)]
     else:
         held = sorted(set(val_ids))
         absent = [i for i in held if i not in by_id]
@@ -443,6 +465,44 @@ def train_prepared(
     )
 
 
+def _load_data(
+    data: str | os.PathLike[str],
+    model: ModelConfig,
+    train_config: TrainConfig,
+    leave_out: Sequence[str],
+    ids: Sequence[str] | None,
+    progress: bool,
+) -> tuple[list[Prepared], dict[str, Any]]:
+    """The samples of a dataset folder's complete pairs, or of a manifest's training sources
+    (less ``leave_out``), only those in ``ids`` when given, with what the model's config
+    records of them."""
+    wanted = set(ids) if ids is not None else None
+    if is_manifest(data):
+        reports = training_reports(data, leave_out)
+        prepared = prepare_sources(
+            reports,
+            model.input_size,
+            train_config.box_margin,
+            train_config.glare_classes,
+            progress=progress,
+        )
+        prepared = [p for p in prepared if wanted is None or p.id in wanted]
+        kinds = {k: sum(p.kind == k for p in prepared) for k in ("mask", "boxes", "clear")}
+        info = {
+            "manifest": str(data),
+            "sources": {r.name: len(r.frames) for r in reports},
+            "left_out": sorted(leave_out),
+            "frames_by_kind": kinds,
+        }
+        return prepared, info
+    if leave_out:
+        raise DatasetError("leaving out a source needs a manifest (--data NAME.toml)")
+    samples = [s for s in find_samples(data) if s.complete and (wanted is None or s.id in wanted)]
+    if not samples:
+        raise DatasetError(f"{data}: no usable image/mask pair to train on")
+    return prepare(samples, model.input_size, progress=progress), {}
+
+
 def train(
     data_dir: str | os.PathLike[str],
     model: ModelConfig,
@@ -455,17 +515,15 @@ def train(
     extra: dict[str, Any] | None = None,
     val_ids: Sequence[str] | None = None,
     teacher_dirs: Sequence[str | os.PathLike[str]] | None = None,
+    leave_out: Sequence[str] = (),
 ) -> TrainResult:
-    """Train on the complete pairs of a dataset folder (or only those in ``ids``),
-    validating on ``val_ids`` when given, distilling from ``teacher_dirs`` when the recipe
-    does (see :func:`train_prepared`)."""
-    samples = [s for s in find_samples(data_dir) if s.complete]
-    if ids is not None:
-        wanted = set(ids)
-        samples = [s for s in samples if s.id in wanted]
-    if not samples:
-        raise DatasetError(f"{data_dir}: no usable image/mask pair to train on")
-    data = prepare(samples, model.input_size, progress=progress)
+    """Train on the complete pairs of a dataset folder, or on the training sources of a
+    manifest (``data_dir`` a ``.toml`` file: masks, boxes and glare-free frames,
+    :mod:`glaredet.training.frames`) less those named in ``leave_out``; only the samples in
+    ``ids`` when given (a manifest's ids are ``source/frame id``), validating on
+    ``val_ids`` when given, distilling from ``teacher_dirs`` when the recipe does (see
+    :func:`train_prepared`)."""
+    data, info = _load_data(data_dir, model, train_config, leave_out, ids, progress)
     return train_prepared(
         data,
         model,
@@ -474,7 +532,7 @@ def train(
         resume=resume,
         progress=progress,
         log=log,
-        extra_info={"images": len(data), **(extra or {})},
+        extra_info={"images": len(data), **info, **(extra or {})},
         val_ids=val_ids,
         teacher_dirs=teacher_dirs,
     )

@@ -1,0 +1,164 @@
+"""Training from a manifest: masks, boxes and glare-free frames together (the box term,
+the left-out surround of a box, clear frames), on hand-made tensors and tiny sources."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+from safetensors.numpy import load_file
+
+from glaredet.cli import main
+from glaredet.errors import DatasetError
+from glaredet.losses import box_peak_loss, weighted_bce
+from glaredet.sources import Box, read_manifest, read_source
+from glaredet.training import RECIPES, train
+from glaredet.training.augment import augmenter, make_batch
+from glaredet.training.frames import box_maps, prepare_sources, training_reports
+from tests.helpers import mixed_sources, train_stopped_after_first_epoch
+
+
+def _tiny(epochs: int):
+    model, tc = RECIPES["tiny"]
+    return model, replace(tc, epochs=epochs, threads=1)
+
+
+# ------------------------------------------------------------------ the losses
+def test_a_box_whose_inside_peaks_costs_less():
+    """Half the box at logit 4 meets share 0.5 (loss softplus(-4)); a box at 0 costs log 2;
+    only the top share counts, so the other half of the box may stay low."""
+    ids = torch.zeros(1, 8, 8, dtype=torch.int64)
+    ids[0, 2:6, 2:6] = 1  # 16 pixels
+    low = torch.zeros(1, 1, 8, 8)
+    peak = low.clone()
+    peak[0, 0, 2:4, 2:6] = 4.0  # the upper half of the box
+    got_low = float(box_peak_loss(low, ids, 0.5))
+    got_peak = float(box_peak_loss(peak, ids, 0.5))
+    assert got_low == pytest.approx(np.log(2.0), abs=1e-6)
+    assert got_peak == pytest.approx(np.log1p(np.exp(-4.0)), abs=1e-6)
+    # the whole box at share 1: the mean of 8 pixels at 4 and 8 at 0
+    assert float(box_peak_loss(peak, ids, 1.0)) == pytest.approx(np.log1p(np.exp(-2.0)), 1e-6)
+
+
+def test_the_box_term_is_the_mean_over_boxes_and_skips_cut_boxes():
+    ids = torch.zeros(2, 8, 8, dtype=torch.int64)
+    ids[0, :4, :4] = 1
+    ids[0, 4:, 4:] = 2
+    ids[1, 0, 0] = 1  # one pixel left of a box the crop cut: no term
+    logits = torch.zeros(2, 1, 8, 8)
+    logits[0, 0, :4, :4] = 10.0
+    want = (np.log1p(np.exp(-10.0)) + np.log(2.0)) / 2
+    assert float(box_peak_loss(logits, ids, 0.5)) == pytest.approx(want, abs=1e-6)
+    none = torch.zeros(1, 8, 8, dtype=torch.int64)
+    x = torch.zeros(1, 1, 8, 8, requires_grad=True)
+    value = box_peak_loss(x, none, 0.5)
+    value.backward()
+    assert float(value.detach()) == 0.0
+    assert x.grad is not None and float(x.grad.abs().sum()) == 0.0
+
+
+def test_the_surround_of_a_box_gets_no_gradient_and_clear_frames_none_once_low():
+    target = torch.zeros(1, 1, 6, 6)
+    known = torch.ones(1, 1, 6, 6)
+    known[0, 0, :3] = 0.0
+    x = torch.zeros(1, 1, 6, 6, requires_grad=True)
+    weighted_bce(x, target, 3.0, known=known).backward()
+    assert x.grad is not None
+    assert float(x.grad[0, 0, :3].abs().max()) == 0.0 and float(x.grad[0, 0, 3:].min()) > 0
+    low = torch.full((1, 1, 6, 6), -30.0, requires_grad=True)  # a clear frame, all low
+    weighted_bce(low, target, 3.0).backward()
+    assert low.grad is not None and float(low.grad.abs().max()) < 1e-12
+
+
+# ------------------------------------------------------------------ the frames
+def test_box_maps_number_the_boxes_and_grow_their_surround():
+    big = Box("sun", 0.5, 0.5, 0.5, 0.5)  # x, y 25..75 of 100
+    small = Box("headlights", 0.5, 0.5, 0.1, 0.1)  # 45..55, inside the big one
+    ids, ignore = box_maps([small, big], 100, 100, 0.2)
+    assert ids.dtype == np.uint8 and ids.shape == (100, 100)
+    assert ids[50, 50] == 2 and ids[30, 30] == 1 and ids[10, 10] == 0  # the small one on top
+    assert np.count_nonzero(ids == 2) == 100
+    assert ignore[15, 15] and not ignore[14, 14]  # 25 - 0.2 * 50 = 15
+    assert ignore[ids > 0].all()
+
+
+def test_every_kind_of_source_becomes_samples(tmp_path):
+    manifest = mixed_sources(tmp_path)
+    reports = training_reports(manifest)
+    assert [r.name for r in reports] == ["boxes", "free", "masks", "train-only"]
+    by_id = {p.id: p for p in prepare_sources(reports, 32, progress=False)}
+    sun, dark = by_id["boxes/sun"], by_id["boxes/dark"]
+    assert sun.kind == "boxes" and sun.boxes is not None and sun.ignore is not None
+    assert set(np.unique(sun.boxes)) == {0, 1, 2} and not sun.mask.any()
+    assert dark.kind == "clear" and dark.boxes is None and not dark.mask.any()
+    assert by_id["free/white_wall"].kind == "clear"
+    assert by_id["masks/a"].kind == "mask" and by_id["masks/a"].mask.any()
+    # a recipe that counts only the sun: the headlight is no glare
+    only_sun = {p.id: p for p in prepare_sources(reports, 32, classes={"sun"}, progress=False)}
+    assert only_sun["boxes/sun"].boxes is not None
+    assert set(np.unique(only_sun["boxes/sun"].boxes)) == {0, 1}
+    left = training_reports(manifest, leave_out=["boxes", "train-only"])
+    assert [r.name for r in left] == ["free", "masks"]
+    with pytest.raises(DatasetError, match="no source named"):
+        training_reports(manifest, leave_out=["nope"])
+
+
+def test_a_batch_carries_the_boxes_and_leaves_their_surround_out(tmp_path):
+    model, tc = _tiny(1)
+    reports = training_reports(mixed_sources(tmp_path))
+    items = {p.id: p for p in prepare_sources(reports, 64, progress=False)}
+    pick = [items["boxes/sun"], items["masks/a"]]
+    cfg = replace(tc, crop=64, negative_crops=0.0, scale_min=1.0, scale_max=1.0)
+    batch = make_batch(pick, model, cfg, augmenter(cfg), np.random.default_rng(0))
+    assert batch.box_ids is not None and batch.known is not None and batch.dense is not None
+    assert batch.dense.tolist() == [False, True]
+    assert batch.box_ids.shape == (2, 64, 64) and batch.box_ids[1].max() == 0
+    assert batch.box_ids[0].max() >= 1
+    inside = batch.box_ids[0] > 0
+    assert not batch.known[0, 0][inside].any() and batch.known[1].all()
+    assert not batch.y[0].any()  # outside the boxes: no glare
+    # a batch of mask frames only is what it always was
+    plain = make_batch([items["masks/a"]] * 2, model, cfg, augmenter(cfg), np.random.default_rng(0))
+    assert plain.box_ids is None and plain.known is None
+
+
+# ------------------------------------------------------------------ training
+def test_a_mixed_training_runs_records_its_sources_and_resumes_bit_identically(tmp_path):
+    manifest = mixed_sources(tmp_path / "src")
+    model, tc = _tiny(2)
+    res = train(manifest, model, tc, tmp_path / "a", progress=False)
+    assert len(res.history) == 2
+    info = json.loads((tmp_path / "a" / "config.json").read_text())["training"]
+    assert info["sources"] == {"boxes": 2, "free": 1, "masks": 1, "train-only": 1}
+    assert info["frames_by_kind"] == {"mask": 1, "boxes": 1, "clear": 3}
+    assert info["val_ids"] == [] or info["val_ids"] == ["masks/a"]
+    train_stopped_after_first_epoch(manifest, model, tc, tmp_path / "b")
+    train(manifest, model, tc, tmp_path / "b", resume=True, progress=False)
+    a = load_file(str(tmp_path / "a" / "checkpoint.safetensors"))
+    b = load_file(str(tmp_path / "b" / "checkpoint.safetensors"))
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+
+
+def test_train_command_leaves_out_a_source(tmp_path, capsys):
+    manifest = mixed_sources(tmp_path / "src")
+    out = tmp_path / "m"
+    args = ["train", "--data", str(manifest), "--recipe", "tiny", "--out", str(out)]
+    assert main([*args, "--leave-out", "masks,train-only", "--threads", "1"]) == 0
+    info = json.loads((out / "config.json").read_text())["training"]
+    assert info["left_out"] == ["masks", "train-only"] and "masks" not in info["sources"]
+    assert main([*args[:-1], str(tmp_path / "n"), "--leave-out", "nope"]) != 0
+    assert "no source named ['nope']" in capsys.readouterr().err
+    assert not (tmp_path / "n").exists()
+
+
+def test_a_manifest_source_with_a_bad_label_is_refused_before_training(tmp_path, capsys):
+    manifest = mixed_sources(tmp_path / "src")
+    (tmp_path / "src" / "boxes" / "labels" / "dark.txt").write_text("1 0.5 0.5 0.1\n")
+    specs = {s.name: s for s in read_manifest(manifest)}
+    assert any(p.kind == "bad label" for p in read_source(specs["boxes"]).problems)
+    out = tmp_path / "m"
+    code = main(["train", "--data", str(manifest), "--recipe", "tiny", "--out", str(out)])
+    assert code != 0 and "bad label" in capsys.readouterr().err and not out.exists()
