@@ -162,3 +162,42 @@ def test_a_manifest_source_with_a_bad_label_is_refused_before_training(tmp_path,
     out = tmp_path / "m"
     code = main(["train", "--data", str(manifest), "--recipe", "tiny", "--out", str(out)])
     assert code != 0 and "bad label" in capsys.readouterr().err and not out.exists()
+
+
+# ------------------------------------------------------------------ leave-source-out
+def test_the_plan_scores_each_source_by_a_model_that_never_saw_it(tmp_path):
+    from glaredet.training.leaveout import plan
+
+    manifest = mixed_sources(tmp_path)
+    with manifest.open("a") as fh:
+        fh.write('[[source]]\nname = "judged-only"\nkind = "frames"\npath = "free"\nrole = "eval"\n')
+    got = {h.source: (h.model_dir.name, h.left_out) for h in plan(manifest, tmp_path / "w")}
+    assert got == {
+        "boxes": ("without-boxes", ("boxes",)),
+        "free": ("without-free", ("free",)),
+        "masks": ("without-masks", ("masks",)),
+        "judged-only": ("all", ()),  # no model saw it: the one trained on every source
+    }
+
+
+def test_eval_leave_source_out_trains_once_and_reuses_its_models(tmp_path, capsys):
+    manifest = mixed_sources(tmp_path / "src")
+    work, out = tmp_path / "work", tmp_path / "out"
+    args = ["eval", str(manifest), "--leave-source-out", "--recipe", "tiny"]
+    args += ["--work", str(work), "--out", str(out), "--threads", "1"]
+    assert main(args) == 0
+    doc = json.loads((out / "tiny-leave-source-out.json").read_text())
+    by = {r["name"]: r["scored_by"] for r in doc["sources"]}
+    assert by == {"boxes": "without-boxes", "free": "without-free", "masks": "without-masks"}
+    for name in by:
+        info = json.loads((work / f"without-{name}" / "config.json").read_text())["training"]
+        assert info["left_out"] == [name] and name not in info["sources"]
+    assert "never saw it" in (out / "tiny-leave-source-out.md").read_text()
+    stamp = (work / "without-boxes" / "model.safetensors").stat().st_mtime_ns
+    assert main([*args, "--force"]) == 0  # finished models are reused, not retrained
+    assert (work / "without-boxes" / "model.safetensors").stat().st_mtime_ns == stamp
+    capsys.readouterr()
+    other = [*args[:4], "default", *args[5:], "--force"]  # another recipe, same --work
+    assert main(other) != 0
+    assert "another recipe or other sources" in capsys.readouterr().err
+    assert main([*args, "--force", "--model", "fast"]) != 0

@@ -20,7 +20,7 @@ at (:func:`contact_sheet`).
 from __future__ import annotations
 
 import warnings
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
@@ -80,6 +80,7 @@ class SourceScore:
     smoothed_flagged: int | None = None
     flips_per_minute: float | None = None
     worst: list[tuple[str, str, float, str]] = field(default_factory=list)
+    scored_by: str | None = None
 
     def tally(self, glare: bool, flagged: bool) -> None:
         """Count one frame: whether it holds glare, and whether it was flagged."""
@@ -251,6 +252,9 @@ def markdown(model: str, rows: Sequence[SourceScore]) -> str:
             f"{_num(r.false_alarms, True)} | {_num(r.accuracy, True)} | {_num(r.pixel_f1)} | "
             f"{touched or '—'} | {half or '—'} | {flips} |"
         )
+    scored = [f"`{r.name}` by `{r.scored_by}`" for r in rows if r.scored_by]
+    if scored:
+        lines += ["", "Each source scored by a model that never saw it: " + ", ".join(scored) + "."]
     return "\n".join(lines) + "\n"
 
 
@@ -277,7 +281,7 @@ def _with_truth(image: np.ndarray, frame: Frame | None) -> np.ndarray:
 
 
 def contact_sheet(
-    detector: Detects,
+    detector: Detects | Mapping[str, Detects],
     rows: Sequence[SourceScore],
     reports: Sequence[SourceReport] = (),
     tile: int = 240,
@@ -285,7 +289,8 @@ def contact_sheet(
     """``(H, W, 3) uint8``: for each source a row of its worst frames (misses first, then
     false alarms, the largest found fraction first), each with the detector's mask
     overlaid in magenta, the truth (the frame's glare boxes or mask, from ``reports``) in
-    green, and a label; an empty row where nothing failed."""
+    green, and a label; an empty row where nothing failed. ``detector``: one for every
+    source, or one per source name (leave-source-out)."""
     from glaredet.preprocess import resize_long_side
     from glaredet.visualize import overlay
 
@@ -294,11 +299,10 @@ def contact_sheet(
     band = []
     for r in rows:
         cells = []
+        det = detector[r.name] if isinstance(detector, Mapping) else detector
         for kind, fid, _, path in r.worst:
             image = read_image(path)
-            shown = _with_truth(
-                overlay(image, detector.detect(image).mask), frames.get((r.name, fid))
-            )
+            shown = _with_truth(overlay(image, det.detect(image).mask), frames.get((r.name, fid)))
             small = resize_long_side(shown, tile)
             cell = np.full((tile, tile, 3), 255, np.uint8)
             cell[: small.shape[0], : small.shape[1]] = small

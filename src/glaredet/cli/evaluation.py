@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -13,29 +14,25 @@ from glaredet.cli.common import (
     Usage,
     add_model_args,
     detector_from_args,
+    logger,
     refuse_existing,
 )
-from glaredet.errors import GlareDetError
 
 __all__ = ["add_eval"]
-
-# the problems of a source that eval refuses to score past (a label it cannot read)
-FATAL = ("bad label", "bad video label")
 
 
 def _model_name(args: argparse.Namespace) -> str:
     if args.baseline:
         return "baseline-v240"
+    if args.leave_source_out:
+        return f"{Path(args.recipe).stem if args.recipe else 'default'}-leave-source-out"
     return Path(args.model).name if args.model else "default"
 
 
-def _cmd_eval(args: argparse.Namespace) -> int:
-    from glaredet.evaluate import BrightnessBaseline, contact_sheet, evaluate_source, markdown
-    from glaredet.io import atomic_open, write_image, write_json
-    from glaredet.sources import read_manifest, read_source
+def _chosen_specs(args: argparse.Namespace) -> list[Any]:
+    """The judged sources of the manifest (role eval or both), only ``--sources`` if given."""
+    from glaredet.sources import read_manifest
 
-    if args.max_frames is not None and args.max_frames < 1:
-        raise Usage(f"--max-frames must be >= 1, got {args.max_frames}")
     specs = [s for s in read_manifest(args.manifest) if s.role in ("eval", "both")]
     if args.sources:
         wanted = args.sources.split(",")
@@ -43,27 +40,69 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         if unknown:
             raise Usage(f"--sources: no evaluated source named {unknown} in {args.manifest}")
         specs = [s for s in specs if s.name in wanted]
+    return specs
+
+
+def _held_out_detectors(
+    args: argparse.Namespace, names: list[str]
+) -> tuple[dict[str, Any], dict[str, str]]:
+    """Per source name, the detector of a model that never saw it (trained as needed), and
+    that model's folder name."""
+    from glaredet.detector import GlareDetector
+    from glaredet.training import SHIPPED_DEFAULT_RECIPE, recipe
+    from glaredet.training.leaveout import ensure_trained, plan
+
+    if not args.work:
+        raise Usage("--leave-source-out needs --work DIR (where its models are trained)")
+    model, tcfg = recipe(args.recipe or SHIPPED_DEFAULT_RECIPE)
+    if args.epochs is not None:
+        tcfg = replace(tcfg, epochs=args.epochs)
+    if args.threads is not None:
+        tcfg = replace(tcfg, threads=args.threads)
+    log = logger(args.log)
+    out: dict[str, Any] = {}
+    by: dict[str, str] = {}
+    loaded: dict[Path, Any] = {}
+    for held in plan(args.manifest, args.work):
+        if held.source not in names:
+            continue
+        d = ensure_trained(args.manifest, held, model, tcfg, args.recipe or "default", log=log)
+        if d not in loaded:
+            loaded[d] = GlareDetector.load(d, backend="torch", threads=args.threads)
+        out[held.source], by[held.source] = loaded[d], d.name
+    return out, by
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from glaredet.evaluate import BrightnessBaseline, contact_sheet, evaluate_source, markdown
+    from glaredet.io import atomic_open, write_image, write_json
+    from glaredet.sources import usable_source
+
+    if args.max_frames is not None and args.max_frames < 1:
+        raise Usage(f"--max-frames must be >= 1, got {args.max_frames}")
+    if args.leave_source_out and (args.baseline or args.model):
+        raise Usage("--leave-source-out trains its own models: leave out --model and --baseline")
+    specs = _chosen_specs(args)
     name = _model_name(args)
     out = Path(args.out)
     targets = [out / f"{name}.json", out / f"{name}.md", out / f"{name}_worst.png"]
     refuse_existing(targets, args.force)
-    detector: Any = BrightnessBaseline() if args.baseline else detector_from_args(args)
+    reports = [usable_source(spec, args.manifest) for spec in specs]  # all checked first
+    detectors: dict[str, Any]
+    scored_by: dict[str, str] = {}
+    if args.leave_source_out:
+        detectors, scored_by = _held_out_detectors(args, [s.name for s in specs])
+    else:
+        one = BrightnessBaseline() if args.baseline else detector_from_args(args)
+        detectors = {s.name: one for s in specs}
     progress = sys.stderr.isatty()
-    rows, reports = [], []
-    for spec in specs:
-        report = read_source(spec)
-        reports.append(report)
-        if not report.usable:
-            raise Usage(f"{spec.name}: no usable frame; run glaredet data check {args.manifest}")
-        bad = [p for p in report.problems if p.kind in FATAL]
-        if bad:  # a wrong label would bend the numbers: fix it first
-            raise GlareDetError(
-                f"{spec.name}: {bad[0].id}: {bad[0].kind}: {bad[0].message} "
-                f"({len(bad)} such; see glaredet data check {args.manifest})"
-            )
-        rows.append(evaluate_source(detector, report, progress, args.max_frames))
+    rows = []
+    for report in reports:
+        row = evaluate_source(detectors[report.name], report, progress, args.max_frames)
+        row.scored_by = scored_by.get(report.name)
+        rows.append(row)
     table = markdown(name, rows)
-    sheet = contact_sheet(detector, rows, reports)  # everything computed before anything is written
+    sheet = contact_sheet(detectors, rows, reports)  # all computed before anything is written
     doc = {"model": name, "manifest": str(args.manifest), "sources": [r.to_json() for r in rows]}
     write_json(targets[0], doc)
     write_image(targets[2], sheet)
@@ -88,4 +127,15 @@ def add_eval(sub: Subparsers) -> None:
         "--max-frames", type=int, default=None, help="at most this many frames per source"
     )
     ev.add_argument("--force", action="store_true", help="replace existing outputs")
+    lso = ev.add_argument_group("leave-source-out (what a new camera looks like)")
+    lso.add_argument(
+        "--leave-source-out",
+        action="store_true",
+        help="score each source with a model trained on the manifest's other sources "
+        "(trained under --work as needed, reused when finished; glaredet.training.leaveout)",
+    )
+    lso.add_argument("--recipe", default=None, help="the recipe those models are trained with")
+    lso.add_argument("--work", default=None, help="folder for the held-out models")
+    lso.add_argument("--epochs", type=int, default=None, help="override the recipe's epochs")
+    lso.add_argument("--log", default=None, help="append training progress to this file")
     ev.set_defaults(func=_cmd_eval)
