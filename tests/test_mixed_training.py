@@ -126,6 +126,23 @@ def test_a_batch_carries_the_boxes_and_leaves_their_surround_out(tmp_path):
 
 
 # ------------------------------------------------------------------ training
+def test_validation_holds_out_whole_groups_of_every_kind():
+    from glaredet.training import Prepared
+    from glaredet.training.data import split_grouped
+
+    img, no = np.zeros((4, 4, 3), np.uint8), np.zeros((4, 4), bool)
+    data = [
+        Prepared(f"b/{i}", img, no, kind="boxes", group=f"b/g{i // 3}") for i in range(30)
+    ] + [Prepared(f"c/{i}", img, no, kind="clear", group=f"c/{i}") for i in range(20)]
+    tr, va = split_grouped(data, 0.2, seed=3)
+    assert sorted(tr + va) == sorted(d.id for d in data) and not set(tr) & set(va)
+    groups = {d.id: d.group for d in data}
+    assert not {groups[i] for i in tr} & {groups[i] for i in va}  # no group on both sides
+    assert sum(i.startswith("b/") for i in va) == 6  # 2 of 10 groups of 3
+    assert sum(i.startswith("c/") for i in va) == 4
+    assert split_grouped(data, 0.2, seed=3) == (tr, va)
+
+
 def test_a_mixed_training_runs_records_its_sources_and_resumes_bit_identically(tmp_path):
     manifest = mixed_sources(tmp_path / "src")
     model, tc = _tiny(2)
@@ -134,7 +151,11 @@ def test_a_mixed_training_runs_records_its_sources_and_resumes_bit_identically(t
     info = json.loads((tmp_path / "a" / "config.json").read_text())["training"]
     assert info["sources"] == {"boxes": 2, "free": 1, "masks": 1, "train-only": 1}
     assert info["frames_by_kind"] == {"mask": 1, "boxes": 1, "clear": 3}
-    assert info["val_ids"] == [] or info["val_ids"] == ["masks/a"]
+    # a share of every kind's groups is held out: of 3 clear frames one, of the single
+    # mask and box frames none (a kind keeps at least one frame to train on)
+    clear = {"boxes/dark", "free/white_wall", "train-only/white_wall"}
+    assert len(info["val_ids"]) == 1 and set(info["val_ids"]) <= clear
+    assert info["train_ids"] == 4
     train_stopped_after_first_epoch(manifest, model, tc, tmp_path / "b")
     train(manifest, model, tc, tmp_path / "b", resume=True, progress=False)
     a = load_file(str(tmp_path / "a" / "checkpoint.safetensors"))
@@ -170,7 +191,8 @@ def test_the_plan_scores_each_source_by_a_model_that_never_saw_it(tmp_path):
 
     manifest = mixed_sources(tmp_path)
     with manifest.open("a") as fh:
-        fh.write('[[source]]\nname = "judged-only"\nkind = "frames"\npath = "free"\nrole = "eval"\n')
+        fh.write('[[source]]\nname = "judged-only"\nkind = "frames"\npath = "free"\n')
+        fh.write('role = "eval"\n')
     got = {h.source: (h.model_dir.name, h.left_out) for h in plan(manifest, tmp_path / "w")}
     assert got == {
         "boxes": ("without-boxes", ("boxes",)),

@@ -14,7 +14,15 @@ from glaredet.errors import ModelFileError
 from glaredet.modelio import read_model_files
 from glaredet.preprocess import resize_long_side
 
-__all__ = ["Prepared", "held_out_ids", "network_mask", "prepare", "share_of_ids", "split_ids"]
+__all__ = [
+    "Prepared",
+    "held_out_ids",
+    "network_mask",
+    "prepare",
+    "share_of_ids",
+    "split_grouped",
+    "split_ids",
+]
 
 
 @dataclass
@@ -28,6 +36,8 @@ class Prepared:
     ``boxes (h, w) uint8`` numbers the boxes' pixels 1, 2, ... (0 outside every box; a
     smaller box drawn over a larger one), ``ignore (h, w) bool`` is where the boxes grown by
     their margin reach (left out of the per-pixel loss), and ``mask`` is all False.
+    ``group``: the frames that must stay on one side of a split (versions of one original,
+    frames of one clip; :mod:`glaredet.sources.groups`); empty: the sample alone.
     """
 
     id: str
@@ -37,6 +47,7 @@ class Prepared:
     kind: str = "mask"
     boxes: np.ndarray | None = None
     ignore: np.ndarray | None = None
+    group: str = ""
 
     @property
     def labelled_glare(self) -> np.ndarray:
@@ -89,6 +100,23 @@ def split_ids(ids: Sequence[str], fraction: float, seed: int) -> tuple[list[str]
     perm = np.random.default_rng([seed, 7]).permutation(len(order))
     val = sorted(order[i] for i in perm[:n_val])
     return [i for i in order if i not in set(val)], val
+
+
+def split_grouped(
+    data: Sequence[Prepared], fraction: float, seed: int
+) -> tuple[list[str], list[str]]:
+    """``(training ids, validation ids)`` of samples from several sources: for each kind of
+    label (mask, boxes, clear) a seeded ``fraction`` of its groups held out whole
+    (:func:`split_ids` over the group names), so no group is on both sides. Sorted."""
+    held: set[str] = set()
+    for kind in sorted({d.kind for d in data}):
+        members = [d for d in data if d.kind == kind]
+        groups = sorted({d.group or d.id for d in members})
+        _, val_groups = split_ids(groups, fraction, seed)
+        chosen = set(val_groups)
+        held |= {d.id for d in members if (d.group or d.id) in chosen}
+    ids = sorted(d.id for d in data)
+    return [i for i in ids if i not in held], sorted(held)
 
 
 def held_out_ids(model_dir: str | os.PathLike[str]) -> list[str]:

@@ -121,14 +121,16 @@ def prepare_sources(
     classes: set[str] | None = None,
     progress: bool = True,
 ) -> list[Prepared]:
-    """Every labelled frame of ``reports`` at network scale (:func:`prepare_frame`)."""
+    """Every labelled frame of ``reports`` at network scale (:func:`prepare_frame`), each
+    with its group (``source/group``, from the report's groups)."""
     from tqdm import tqdm
 
-    frames = [f for r in reports for f in r.frames]
+    frames = [(r, f) for r in reports for f in r.frames]
     out = []
-    for f in tqdm(frames, desc="loading", unit="frame", disable=not progress, leave=False):
+    for r, f in tqdm(frames, desc="loading", unit="frame", disable=not progress, leave=False):
         p = prepare_frame(f, long_side, margin, classes)
         if p is not None:
+            p.group = f"{r.name}/{r.groups.get(f.id, f.id)}"
             out.append(p)
     if len(out) < 2:
         names = ", ".join(r.name for r in reports)

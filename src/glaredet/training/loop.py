@@ -37,7 +37,7 @@ from glaredet.training.checkpoints import (
     save_checkpoint,
 )
 from glaredet.training.config import TrainConfig, recipe_identity
-from glaredet.training.data import Prepared, prepare, share_of_ids, split_ids
+from glaredet.training.data import Prepared, prepare, share_of_ids, split_grouped, split_ids
 from glaredet.training.frames import is_manifest, prepare_sources, training_reports
 from glaredet.training.validate import TRAIN_DECISION, predict_probabilities, tune_decision
 
@@ -205,12 +205,13 @@ def _split_validation(
     data: Sequence[Prepared], train: TrainConfig, val_ids: Sequence[str] | None
 ) -> tuple[list[Prepared], list[Prepared], list[str]]:
     """``(training samples, validation samples, validation ids)``: a seeded share of
-    ``data``'s mask frames, or exactly ``val_ids``."""
+    ``data`` (whole groups of each kind of label where the samples have groups), or exactly
+    ``val_ids``."""
     by_id = {d.id: d for d in data}
-    if val_ids is None:  # validation scores masks: only mask frames are held out
-        masked = [d.id for d in data if d.kind == "mask"]
-        _, held = split_ids(masked, train.val_fraction, train.seed)
-        train_ids = [i for i in sorted(by_id) if i not in set(held)]
+    if val_ids is None and not any(d.group for d in data):  # a dataset folder, as always
+        train_ids, held = split_ids(list(by_id), train.val_fraction, train.seed)
+    elif val_ids is None:  # a manifest's sources: whole groups of every kind of label
+        train_ids, held = split_grouped(data, train.val_fraction, train.seed)
     else:
         held = sorted(set(val_ids))
         absent = [i for i in held if i not in by_id]
@@ -315,8 +316,9 @@ def _network(
 def _validate(
     judged: Any, va: Sequence[Prepared], model: ModelConfig
 ) -> tuple[float, DecisionConfig, dict[str, float]]:
-    """Validation F1 at the tuned floor, that decision and the F1 by floor (NaN, the
-    training decision and an empty table without validation images)."""
+    """Validation F1 of the mask frames of ``va`` at the tuned floor, that decision and the
+    F1 by floor (NaN, the training decision and an empty table without validation masks)."""
+    va = [s for s in va if s.kind == "mask"]
     if not va:
         return float("nan"), TRAIN_DECISION, {}
     probs = predict_probabilities(judged, [s.image for s in va], model)
@@ -356,15 +358,16 @@ def _run_epoch(
     )
     judged = average.network if average is not None else network
     val_f1, decision, table = _validate(judged, run.va, run.model)
+    judged_by_f1 = math.isfinite(val_f1)  # else every epoch replaces the model: the last
     rec = {
         "epoch": epoch + 1,
         "loss": loss,
-        "val_f1": val_f1 if run.va else None,  # strict JSON: no NaN without a validation set
+        "val_f1": val_f1 if judged_by_f1 else None,  # strict JSON: no NaN
         "p_min": decision.p_min,
         "seconds": time.perf_counter() - t0,
     }
     state["history"].append(rec)
-    if not run.va or val_f1 > state["best_val_f1"]:
+    if not judged_by_f1 or val_f1 > state["best_val_f1"]:
         state.update(best_val_f1=val_f1, best_epoch=epoch + 1, decision=decision.to_dict())
         teachers = [str(t) for t in run.teacher_dirs or []]
         info = {
