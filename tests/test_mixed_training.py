@@ -218,6 +218,8 @@ def test_eval_leave_source_out_trains_once_and_reuses_its_models(tmp_path, capsy
     stamp = (work / "without-boxes" / "model.safetensors").stat().st_mtime_ns
     assert main([*args, "--force"]) == 0  # finished models are reused, not retrained
     assert (work / "without-boxes" / "model.safetensors").stat().st_mtime_ns == stamp
+    assert main([*args, "--no-frame-score"]) == 0  # the hand-set checks decide
+    assert (out / "tiny-leave-source-out-no-score.json").is_file()
     capsys.readouterr()
     other = [*args[:4], "default", *args[5:], "--force"]  # another recipe, same --work
     assert main(other) != 0

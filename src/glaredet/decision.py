@@ -37,6 +37,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from glaredet.framescore import FrameScore, frame_features
+
 __all__ = [
     "P_MIN_GRID",
     "DecisionConfig",
@@ -99,6 +101,7 @@ class DecisionConfig:
     max_surround: int = 256
     white_level: int = 255
     grow_to: float = 1.0
+    frame_score: FrameScore | None = None
 
     def __post_init__(self) -> None:
         if self.method not in ("otsu+floor", "otsu", "fixed"):
@@ -126,7 +129,12 @@ class DecisionConfig:
             )
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """JSON-ready; ``frame_score`` appears only when set (older readers never see it)."""
+        d = asdict(self)
+        d.pop("frame_score")
+        if self.frame_score is not None:
+            d["frame_score"] = self.frame_score.to_dict()
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> DecisionConfig:
@@ -134,6 +142,8 @@ class DecisionConfig:
         kw = dict(d)
         if "saturation_channel" not in kw:
             kw.update(saturation_channel="max", saturation_level=kw.get("saturation_level", 250))
+        if kw.get("frame_score") is not None:
+            kw["frame_score"] = FrameScore.from_dict(kw["frame_score"])
         return cls(**kw)
 
 
@@ -246,6 +256,8 @@ class GlareResult:
         found_fraction: fraction of pixels found before the regions were grown
             (``DecisionConfig.grow_to``); ``has_glare`` and a stream's status read it.
             None: the same as ``glare_fraction`` (nothing grown).
+        score: the learned frame score in [0, 1] (``DecisionConfig.frame_score``), which
+            then decides ``has_glare`` and a stream's status; None for a model without one.
     """
 
     mask: np.ndarray
@@ -256,6 +268,7 @@ class GlareResult:
     otsu_threshold: float
     regions: list[Region] = field(default_factory=list)
     found_fraction: float | None = None
+    score: float | None = None
 
     def feature_mask(self, margin: int = 8) -> np.ndarray:
         """255 where features may be extracted, 0 on glare and ``margin`` px around it."""
@@ -270,6 +283,7 @@ class GlareResult:
             "has_glare": bool(self.has_glare),
             "glare_fraction": round(float(self.glare_fraction), 6),
             "threshold": round(float(self.threshold), 6),
+            **({} if self.score is None else {"score": round(float(self.score), 6)}),
             "regions": [r.to_dict() for r in self.regions],
         }
 
@@ -404,6 +418,8 @@ def decide(
     """
     config = config or DecisionConfig()
     p = np.asarray(prob, np.float32)
+    if config.frame_score is not None:
+        return _decide_by_score(p, config, config.frame_score, out_size, with_regions, image)
     t, t_otsu = threshold_for(p, config)
     keep = None
     checks = config.min_saturated > 0 or config.max_surround < 256
@@ -445,4 +461,40 @@ def decide(
         otsu_threshold=float(t_otsu),
         regions=regions(mask) if with_regions else [],
         found_fraction=found,
+    )
+
+
+def _decide_by_score(
+    p: np.ndarray,
+    config: DecisionConfig,
+    score_of: FrameScore,
+    out_size: tuple[int, int] | None,
+    with_regions: bool,
+    image: np.ndarray | None,
+) -> GlareResult:
+    """:func:`decide` for a decision with a frame score: the score says whether the frame
+    has glare; the mask of one that has is the cut at the threshold (then grown)."""
+    t, t_otsu = threshold_for(p, config)
+    seen = rescale_white(image, config.white_level) if image is not None else None
+    score = score_of.score(frame_features(p, seen))
+    has = score >= score_of.threshold
+    if out_size is not None and (p.shape[1], p.shape[0]) != tuple(out_size):
+        p = upsample(p, out_size)
+    mask = cut(p, t, t_otsu, config.method) if has else np.zeros(p.shape, bool)
+    fraction = np.count_nonzero(mask) / mask.size if mask.size else 0.0
+    found = None
+    if has and config.grow_to < t:
+        found = fraction
+        mask = grow_regions(mask, p, config.grow_to)
+        fraction = np.count_nonzero(mask) / mask.size
+    return GlareResult(
+        mask=mask,
+        probability=p,
+        has_glare=bool(has),
+        glare_fraction=fraction,
+        threshold=float(t),
+        otsu_threshold=float(t_otsu),
+        regions=regions(mask) if with_regions else [],
+        found_fraction=found,
+        score=float(score),
     )

@@ -11,6 +11,9 @@ status:
   ``min_off_frames`` consecutive frames.
 
 ``off_fraction < on_fraction`` gives a dead band in which the status stays what it was.
+A model with a learned frame score (:mod:`glaredet.framescore`) is smoothed on its score
+instead, with the levels ``on_score`` (default: the score's threshold) and ``off_score``
+(default: half of it).
 The defaults (``on_fraction`` = the model's ``min_area``, ``off_fraction`` = half of it, 3
 frames on, 5 frames off) react within 0.1 s at 30 frames/s and ignore single-frame blips.
 
@@ -40,15 +43,20 @@ class HysteresisConfig:
             ``on_fraction``.
         min_on_frames: consecutive "on" votes needed to turn the status on.
         min_off_frames: consecutive "off" votes needed to turn it off.
+        on_score: for a model with a frame score, the score at or above which a frame
+            votes "on"; None: the score's threshold.
+        off_score: the score below which a frame votes "off"; None: half of ``on_score``.
     """
 
     on_fraction: float | None = None
     off_fraction: float | None = None
     min_on_frames: int = 3
     min_off_frames: int = 5
+    on_score: float | None = None
+    off_score: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("on_fraction", "off_fraction"):
+        for name in ("on_fraction", "off_fraction", "on_score", "off_score"):
             v = getattr(self, name)
             if v is not None and not 0.0 <= v <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {v}")
@@ -64,33 +72,56 @@ class HysteresisConfig:
                 f"({self.on_fraction})"
             )
 
-    def resolved(self, min_area: float) -> HysteresisConfig:
-        """The config with ``None`` fractions filled in from a decision's ``min_area``."""
+        if (
+            self.on_score is not None
+            and self.off_score is not None
+            and self.off_score > self.on_score
+        ):
+            raise ValueError(
+                f"off_score ({self.off_score}) must not exceed on_score ({self.on_score})"
+            )
+
+    def resolved(self, min_area: float, threshold: float | None = None) -> HysteresisConfig:
+        """The config with ``None`` levels filled in: the fractions from a decision's
+        ``min_area``, the scores from a frame score's ``threshold`` (when there is one)."""
         on = min_area if self.on_fraction is None else self.on_fraction
         off = on / 2 if self.off_fraction is None else min(self.off_fraction, on)
-        return HysteresisConfig(on, off, self.min_on_frames, self.min_off_frames)
+        on_s, off_s = self.on_score, self.off_score
+        if threshold is not None:
+            on_s = threshold if on_s is None else on_s
+            off_s = on_s / 2 if off_s is None else min(off_s, on_s)
+        return HysteresisConfig(on, off, self.min_on_frames, self.min_off_frames, on_s, off_s)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
 class Hysteresis:
-    """The status state machine; feed it one glare fraction per frame."""
+    """The status state machine; feed it one glare fraction per frame, or one frame score
+    when built with the score's ``threshold``."""
 
-    def __init__(self, config: HysteresisConfig | None = None, min_area: float = 0.01) -> None:
-        self.config = (config or HysteresisConfig()).resolved(min_area)
+    def __init__(
+        self,
+        config: HysteresisConfig | None = None,
+        min_area: float = 0.01,
+        threshold: float | None = None,
+    ) -> None:
+        self.config = (config or HysteresisConfig()).resolved(min_area, threshold)
+        self.by_score = threshold is not None
         self.state = False
         self._run = 0  # consecutive frames voting for a change
 
-    def update(self, fraction: float) -> bool:
-        """Add one frame's glare fraction; returns the status after it."""
+    def update(self, value: float) -> bool:
+        """Add one frame's glare fraction (its score, for a status smoothed on scores);
+        returns the status after it."""
         c = self.config
-        assert c.on_fraction is not None and c.off_fraction is not None
+        on, off = (c.on_score, c.off_score) if self.by_score else (c.on_fraction, c.off_fraction)
+        assert on is not None and off is not None
         if self.state:
-            votes_change = fraction < c.off_fraction
+            votes_change = value < off
             needed = c.min_off_frames
         else:
-            votes_change = fraction >= c.on_fraction
+            votes_change = value >= on
             needed = c.min_on_frames
         self._run = self._run + 1 if votes_change else 0
         if self._run >= needed:

@@ -5,6 +5,8 @@ detected with the model's decision except the minimum area (every kept glare reg
 reported, however small, so that a feature mask covers it and the hysteresis sees the
 fraction rise and fall); ``raw_has_glare`` is that frame's own verdict (fraction >= the
 model's ``min_area``) and ``has_glare`` the smoothed status of :mod:`glaredet.smoothing`.
+A model with a learned frame score (``DecisionConfig.frame_score``) decides each frame by
+its score, and the status is smoothed on the score.
 """
 
 from __future__ import annotations
@@ -33,7 +35,8 @@ class FrameResult:
         frame: index of the frame in the stream, from 0.
         time_s: ``frame / fps`` when the rate is known, else seconds since the first frame.
         has_glare: the smoothed status (hysteresis).
-        raw_has_glare: this frame alone: glare fraction >= the model's ``min_area``.
+        raw_has_glare: this frame alone: glare fraction >= the model's ``min_area`` (with
+            a frame score: score >= its threshold).
         result: the frame's :class:`~glaredet.decision.GlareResult` (no minimum area).
         latency_ms: time spent detecting this frame.
         image: the frame itself, ``(H, W, 3) uint8`` RGB (not copied).
@@ -93,7 +96,10 @@ def stream(
     """
     decision = detector.decision
     per_frame = replace(decision, min_area=0.0)
-    hyst = Hysteresis(smoothing, min_area=decision.min_area)
+    scored = decision.frame_score
+    hyst = Hysteresis(
+        smoothing, decision.min_area, scored.threshold if scored is not None else None
+    )
     start = time.perf_counter()
     for i, frame in enumerate(frames):
         t0 = time.perf_counter()
@@ -102,11 +108,14 @@ def stream(
         # the status reads the fraction found before any growth (DecisionConfig.grow_to):
         # growing the found regions flags no frame that was not flagged
         found = r.glare_fraction if r.found_fraction is None else r.found_fraction
-        raw = found > 0 and found >= decision.min_area
+        if r.score is not None:  # a learned frame score decides, and is smoothed
+            raw, level = r.has_glare, r.score
+        else:
+            raw, level = found > 0 and found >= decision.min_area, found
         yield FrameResult(
             frame=i,
             time_s=i / fps if fps else t0 - start,
-            has_glare=hyst.update(found),
+            has_glare=hyst.update(level),
             raw_has_glare=bool(raw),
             result=r,
             latency_ms=latency,

@@ -25,8 +25,10 @@ def _model_name(args: argparse.Namespace) -> str:
     if args.baseline:
         return "baseline-v240"
     if args.leave_source_out:
-        return f"{Path(args.recipe).stem if args.recipe else 'default'}-leave-source-out"
-    return Path(args.model).name if args.model else "default"
+        name = f"{Path(args.recipe).stem if args.recipe else 'default'}-leave-source-out"
+    else:
+        name = Path(args.model).name if args.model else "default"
+    return name + ("-no-score" if args.no_frame_score else "")
 
 
 def _chosen_specs(args: argparse.Namespace) -> list[Any]:
@@ -80,6 +82,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     if args.max_frames is not None and args.max_frames < 1:
         raise Usage(f"--max-frames must be >= 1, got {args.max_frames}")
+    if args.no_frame_score and args.baseline:
+        raise Usage("--no-frame-score applies to a model, not to --baseline")
     if args.leave_source_out and (args.baseline or args.model):
         raise Usage("--leave-source-out trains its own models: leave out --model and --baseline")
     specs = _chosen_specs(args)
@@ -95,6 +99,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     else:
         one = BrightnessBaseline() if args.baseline else detector_from_args(args)
         detectors = {s.name: one for s in specs}
+    if args.no_frame_score:  # the hand-set checks decide, as for a model without a score
+        for det in detectors.values():
+            det.decision = replace(det.decision, frame_score=None)
     progress = sys.stderr.isatty()
     rows = []
     for report in reports:
@@ -125,6 +132,12 @@ def add_eval(sub: Subparsers) -> None:
     ev.add_argument("--sources", default=None, help="only these sources, comma-separated")
     ev.add_argument(
         "--max-frames", type=int, default=None, help="at most this many frames per source"
+    )
+    ev.add_argument(
+        "--no-frame-score",
+        action="store_true",
+        help="decide with the hand-set checks even where the model has a learned frame "
+        "score (writes <model>-no-score; what the score adds over them)",
     )
     ev.add_argument("--force", action="store_true", help="replace existing outputs")
     lso = ev.add_argument_group("leave-source-out (what a new camera looks like)")

@@ -25,7 +25,6 @@ from glaredet.errors import GlareDetError
 from glaredet.model import ModelConfig
 from glaredet.modelio import CONFIG_NAME
 from glaredet.sources.manifest import read_manifest
-from glaredet.training.checkpoints import checkpoint_progress
 from glaredet.training.config import TrainConfig, recipe_identity
 
 __all__ = ["HeldOut", "ensure_trained", "plan"]
@@ -55,12 +54,11 @@ def plan(manifest: str | os.PathLike[str], work: str | os.PathLike[str]) -> list
     return out
 
 
-def _finished(held: HeldOut, model: ModelConfig, train: TrainConfig) -> bool:
-    """Whether ``held.model_dir`` holds this recipe's finished model of the right sources;
-    refuses one of another recipe or other sources."""
+def _refuse_foreign(held: HeldOut, model: ModelConfig, train: TrainConfig) -> None:
+    """Refuse a model under ``held.model_dir`` of another recipe or other sources."""
     config = held.model_dir / CONFIG_NAME
     if not config.is_file():
-        return False
+        return
     doc = json.loads(config.read_text(encoding="utf-8"))
     info = doc.get("training", {})
     same = (
@@ -73,8 +71,6 @@ def _finished(held: HeldOut, model: ModelConfig, train: TrainConfig) -> bool:
             f"{held.model_dir} holds a model of another recipe or other sources; "
             "use another --work folder"
         )
-    progress = checkpoint_progress(held.model_dir)
-    return progress is None or progress[0] >= progress[1]
 
 
 def ensure_trained(
@@ -87,11 +83,11 @@ def ensure_trained(
     log: Callable[[str], None] | None = None,
 ) -> Path:
     """``held.model_dir``, trained there first unless its finished model is already there
-    (an interrupted training is resumed)."""
+    (an interrupted training is resumed; a finished one only has its frame score fitted
+    again, which gives the same score)."""
     from glaredet.training.loop import train as train_model
 
-    if _finished(held, model, train):
-        return held.model_dir
+    _refuse_foreign(held, model, train)
     train_model(
         manifest,
         model,

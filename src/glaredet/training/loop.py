@@ -28,7 +28,7 @@ from glaredet.distill import teacher_maps
 from glaredet.errors import DatasetError, GlareDetError
 from glaredet.losses import box_peak_loss, overlap_loss, soft_bce, training_loss, weighted_bce
 from glaredet.model import ModelConfig, build_model
-from glaredet.modelio import save_model
+from glaredet.modelio import load_network, read_model_files, save_model, set_decision
 from glaredet.training.augment import Batch, augmenter, make_batch
 from glaredet.training.checkpoints import (
     CHECKPOINT_NAME,
@@ -39,7 +39,12 @@ from glaredet.training.checkpoints import (
 from glaredet.training.config import TrainConfig, recipe_identity
 from glaredet.training.data import Prepared, prepare, share_of_ids, split_grouped, split_ids
 from glaredet.training.frames import is_manifest, prepare_sources, training_reports
-from glaredet.training.validate import TRAIN_DECISION, predict_probabilities, tune_decision
+from glaredet.training.validate import (
+    TRAIN_DECISION,
+    fit_frame_decision,
+    predict_probabilities,
+    tune_decision,
+)
 
 __all__ = ["TrainResult", "lr_at", "train", "train_prepared"]
 
@@ -459,13 +464,32 @@ def train_prepared(
         best = f"{state['best_val_f1']:.3f}@{state['best_epoch']}"
         bar.set_postfix(loss=f"{rec['loss']:.4f}", val_f1=f"{val_shown(rec):.3f}", best=best)
     bar.close()
+    decision = _with_frame_score(out, va, say) or DecisionConfig.from_dict(state["decision"])
     return TrainResult(
         out,
         int(state["best_epoch"]),
         float(state["best_val_f1"]),
-        DecisionConfig.from_dict(state["decision"]),
+        decision,
         list(state["history"]),
     )
+
+
+def _with_frame_score(
+    out: Path, va: Sequence[Prepared], say: Callable[[str], None]
+) -> DecisionConfig | None:
+    """Fit the saved model's frame score on the validation frames (when they hold frames
+    with glare and without: a manifest's sources) and write it into its config."""
+    files = read_model_files(out)
+    decision = fit_frame_decision(load_network(files), va, files.model, files.decision)
+    if decision is None:
+        return None
+    set_decision(out, decision)
+    assert decision.frame_score is not None
+    say(
+        f"frame score fitted on {len(va)} validation frames "
+        f"(threshold {decision.frame_score.threshold:.3f})"
+    )
+    return decision
 
 
 def _load_data(

@@ -1,4 +1,5 @@
-"""Validation during training: probabilities at network scale and the tuned floor."""
+"""Validation during training: probabilities at network scale, the tuned floor, and the
+frame score fitted on the validation frames of every kind."""
 
 from __future__ import annotations
 
@@ -9,11 +10,18 @@ from typing import Any
 import numpy as np
 
 from glaredet.decision import P_MIN_GRID, DecisionConfig, decide
+from glaredet.framescore import fit_frame_score, frame_features
 from glaredet.metrics import counts, scores
 from glaredet.model import ModelConfig
 from glaredet.preprocess import network_input
 
-__all__ = ["TRAIN_DECISION", "predict_probabilities", "tune_decision"]
+__all__ = [
+    "TRAIN_DECISION",
+    "fit_frame_decision",
+    "frame_labels",
+    "predict_probabilities",
+    "tune_decision",
+]
 
 
 def predict_probabilities(
@@ -68,3 +76,23 @@ def tune_decision(
     table = {str(p): _mean_f1(probs, masks, replace(base, p_min=p), vals) for p in P_MIN_GRID}
     best = max(P_MIN_GRID, key=lambda p: (table[str(p)], -abs(p - 0.5)))
     return replace(base, p_min=best), table
+
+
+def frame_labels(samples: Sequence[Any]) -> list[bool]:
+    """Whether each :class:`~glaredet.training.data.Prepared` frame has glare: a mask frame
+    with a glare pixel or a box frame (a clear frame has none)."""
+    return [s.kind == "boxes" or (s.kind == "mask" and bool(s.mask.any())) for s in samples]
+
+
+def fit_frame_decision(
+    network: Any, samples: Sequence[Any], model: ModelConfig, decision: DecisionConfig
+) -> DecisionConfig | None:
+    """``decision`` with a frame score (:func:`glaredet.framescore.fit_frame_score`) fitted
+    on ``samples`` (validation frames at network scale) as ``network`` sees them; None
+    unless they hold frames with glare and frames without."""
+    labels = frame_labels(samples)
+    if all(labels) or not any(labels):
+        return None
+    probs = predict_probabilities(network, [s.image for s in samples], model)
+    features = [frame_features(p, s.image) for p, s in zip(probs, samples, strict=True)]
+    return replace(decision, frame_score=fit_frame_score(features, labels))

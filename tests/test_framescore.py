@@ -1,0 +1,172 @@
+"""The learned frame score: its features by hand, the fit, the decision it drives, the
+smoothed status on it, and the models trained with and without one."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from PIL import Image
+
+from glaredet.decision import DecisionConfig, decide
+from glaredet.framescore import FEATURES, FrameScore, fit_frame_score, frame_features
+from glaredet.smoothing import Hysteresis, HysteresisConfig
+
+
+def test_features_by_hand():
+    prob = np.zeros((10, 20), np.float32)  # 200 pixels
+    prob[0, :4] = [1.0, 0.95, 0.6, 0.5]  # 4 at >= 0.5, 2 at >= 0.9; top 0.5% = 1 pixel
+    image = np.zeros((10, 20, 3), np.uint8)
+    image[0, :2] = 255  # the two brightest found pixels are white
+    image[0, 2:4] = (255, 255, 51)  # min 51
+    f = dict(zip(FEATURES, frame_features(prob, image), strict=True))
+    assert f["peak"] == pytest.approx(1.0) and f["top"] == pytest.approx(1.0)
+    assert f["area50"] == pytest.approx(math.sqrt(4 / 200))
+    assert f["area90"] == pytest.approx(math.sqrt(2 / 200))
+    assert f["found_white"] == pytest.approx((255 + 255 + 51 + 51) / 4 / 255)
+    luma = np.zeros(200)
+    luma[:2] = 255
+    luma[2:4] = 0.299 * 255 + 0.587 * 255 + 0.114 * 51
+    assert f["contrast"] == pytest.approx(luma.std() / 128)
+    assert f["white_frame"] == pytest.approx(math.sqrt(2 / 200))
+    assert frame_features(prob)[4:].tolist() == [0.0, 0.0, 0.0]  # no image: no image cues
+    assert frame_features(np.zeros((0, 0), np.float32)).tolist() == [0.0] * 7
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.floats(-50, 50), min_size=7, max_size=7),
+    st.floats(-50, 50),
+    st.integers(0, 2**31 - 1),
+)
+def test_the_score_is_a_probability_for_any_frame(weights, bias, seed):
+    rng = np.random.default_rng(seed)
+    h, w = int(rng.integers(1, 30)), int(rng.integers(1, 30))
+    prob = rng.random((h, w), dtype=np.float32)
+    image = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    features = frame_features(prob, image)
+    assert features.shape == (7,) and np.all((features >= 0) & (features <= 1))
+    s = FrameScore(tuple(weights), bias, 0.5).score(features)
+    assert 0.0 <= s <= 1.0
+
+
+def test_the_fit_separates_frames_and_picks_a_threshold_between_them():
+    rng = np.random.default_rng(0)
+    glare = rng.uniform(0, 1, (40, 7))
+    glare[:, 0] = rng.uniform(0.8, 1.0, 40)  # a high peak
+    clear = rng.uniform(0, 1, (60, 7))
+    clear[:, 0] = rng.uniform(0.0, 0.5, 60)
+    x = np.vstack([glare, clear])
+    y = [True] * 40 + [False] * 60
+    fs = fit_frame_score(x, y)
+    scores = np.array([fs.score(f) for f in x])
+    flagged = scores >= fs.threshold
+    assert flagged[:40].all() and not flagged[40:].any()
+    assert fs.weights[0] > 0 and 0 < fs.threshold < 1
+    with pytest.raises(ValueError, match="frames with glare and frames without"):
+        fit_frame_score(glare, [True] * 40)
+
+
+def test_a_stored_score_round_trips_and_old_configs_have_none():
+    fs = FrameScore((1.0, 0, 0, 0, 0, 0, 0), -0.5, 0.4)
+    d = DecisionConfig(frame_score=fs)
+    back = DecisionConfig.from_dict(json.loads(json.dumps(d.to_dict())))
+    assert back == d and back.frame_score == fs
+    assert "frame_score" not in DecisionConfig().to_dict()  # older readers never see it
+    assert DecisionConfig.from_dict(DecisionConfig().to_dict()).frame_score is None
+    for bad in ({"weights": [1.0], "bias": 0, "threshold": 0.5}, {"bias": 0}, [1, 2]):
+        with pytest.raises(ValueError, match="frame score"):
+            DecisionConfig.from_dict({**DecisionConfig().to_dict(), "frame_score": bad})
+    with pytest.raises(ValueError, match="finite"):
+        FrameScore((math.nan,) * 7, 0.0, 0.5)
+
+
+def _by_peak(threshold: float = 0.5) -> DecisionConfig:
+    """A score of sigmoid(20 (peak - 0.5)): a frame has glare when its peak passes 0.5."""
+    return DecisionConfig(p_min=0.5, frame_score=FrameScore((20.0,) + (0.0,) * 6, -10.0, threshold))
+
+
+def test_the_score_decides_the_frame_and_empties_the_mask_of_a_clear_one():
+    prob = np.full((8, 8), 0.05, np.float32)
+    prob[:2, :2] = 0.9  # 6% of the frame
+    small = np.zeros((8, 8, 3), np.uint8)  # nothing washed out: the checks would drop it
+    r = decide(prob, _by_peak(), image=small, out_size=(16, 16))
+    assert r.has_glare and r.score == pytest.approx(1 / (1 + math.exp(-8.0)))
+    assert r.mask.shape == (16, 16) and r.mask[:4, :4].all() and not r.mask[8:].any()
+    assert r.to_dict()["score"] == pytest.approx(r.score, abs=1e-6)
+    without = decide(prob, replace(_by_peak(), frame_score=None), image=small)
+    assert not without.has_glare and without.score is None  # the white-clipping check
+    faint = np.full((8, 8), 0.3, np.float32)
+    r = decide(faint, _by_peak(), image=small)
+    assert not r.has_glare and not r.mask.any() and r.glare_fraction == 0.0
+    assert not decide(prob, _by_peak(threshold=0.9999), image=small).has_glare
+
+
+def test_a_status_smoothed_on_the_score():
+    h = Hysteresis(HysteresisConfig(min_on_frames=2, min_off_frames=2), threshold=0.6)
+    assert (h.config.on_score, h.config.off_score) == (0.6, 0.3)
+    got = [h.update(s) for s in (0.7, 0.2, 0.7, 0.7, 0.5, 0.4, 0.2, 0.1)]
+    assert got == [False, False, False, True, True, True, True, False]
+    with pytest.raises(ValueError, match="off_score"):
+        HysteresisConfig(on_score=0.3, off_score=0.5)
+
+
+def _frames_manifest(root):
+    """Six box frames with a bright sun, six dark glare-free frames of six cameras."""
+    b = root / "boxes"
+    (b / "images").mkdir(parents=True)
+    (b / "labels").mkdir()
+    (b / "data.yaml").write_text("names: [sun]\n")
+    (root / "free").mkdir()
+    rng = np.random.default_rng(1)
+    for i in range(6):
+        a = rng.integers(0, 90, (48, 64, 3), dtype=np.uint8)
+        y, x = 6 + 4 * i, 8 + 6 * i
+        a[y : y + 12, x : x + 12] = 255
+        Image.fromarray(a).save(b / "images" / f"sun{i}.png")
+        (b / "labels" / f"sun{i}.txt").write_text(
+            f"0 {(x + 6) / 64} {(y + 6) / 48} {12 / 64} {12 / 48}\n"
+        )
+        (root / "free" / f"camera{i}").mkdir()  # a folder is a group: six cameras
+        Image.fromarray(rng.integers(0, 90, (48, 64, 3), dtype=np.uint8)).save(
+            root / "free" / f"camera{i}" / f"c{i}.png"
+        )
+    m = root / "m.toml"
+    m.write_text(
+        '[[source]]\nname = "boxes"\nkind = "boxes"\npath = "boxes"\n'
+        '[[source]]\nname = "free"\nkind = "frames"\npath = "free"\n'
+    )
+    return m
+
+
+def test_a_mixed_training_fits_a_frame_score_that_the_detector_and_stream_use(tmp_path):
+    from glaredet.detector import GlareDetector
+    from glaredet.training import RECIPES, train
+
+    model, tc = RECIPES["tiny"]
+    res = train(_frames_manifest(tmp_path), model, replace(tc, epochs=1, threads=1),
+                tmp_path / "m", progress=False)  # fmt: skip
+    assert res.decision.frame_score is not None
+    stored = json.loads((tmp_path / "m" / "config.json").read_text())["decision"]
+    assert FrameScore.from_dict(stored["frame_score"]) == res.decision.frame_score
+    det = GlareDetector.load(tmp_path / "m", backend="torch")
+    frame = np.asarray(Image.open(tmp_path / "boxes" / "images" / "sun0.png"))
+    r = det.detect(frame)
+    assert r.score is not None and 0 <= r.score <= 1
+    assert r.has_glare == (r.score >= res.decision.frame_score.threshold)
+    got = list(det.stream([frame] * 4))
+    assert all(f.raw_has_glare == f.result.has_glare for f in got)
+
+
+def test_a_model_without_a_score_behaves_as_before():
+    from glaredet.detector import GlareDetector
+
+    det = GlareDetector.from_pretrained("fast", backend="torch")
+    assert det.decision.frame_score is None
+    r = det.detect(np.full((40, 60, 3), 255, np.uint8))
+    assert r.score is None and "score" not in r.to_dict()
