@@ -225,3 +225,23 @@ def test_eval_leave_source_out_trains_once_and_reuses_its_models(tmp_path, capsy
     assert main(other) != 0
     assert "another recipe or other sources" in capsys.readouterr().err
     assert main([*args, "--force", "--model", "fast"]) != 0
+
+
+def test_fine_tuning_starts_from_a_shipped_models_weights(tmp_path, capsys):
+    from glaredet.detector import pretrained_dir
+
+    manifest = mixed_sources(tmp_path / "src")
+    out = tmp_path / "mine"
+    args = ["train", "--init", "fast", "--data", str(manifest), "--out", str(out)]
+    assert main([*args, "--epochs", "1", "--threads", "1"]) == 0
+    info = json.loads((out / "config.json").read_text())["training"]
+    assert info["init"].endswith("fast") and info["recipe"]["epochs"] == 1
+    start = load_file(str(pretrained_dir("fast") / "model.safetensors"))
+    tuned = load_file(str(out / "model.safetensors"))
+    assert start.keys() == tuned.keys()
+    floats = [k for k in start if not k.endswith("num_batches_tracked")]
+    near = [k for k in floats if np.allclose(start[k], tuned[k], atol=0.05)]
+    assert len(near) > 0.9 * len(floats)  # one short epoch moves the weights a little
+    assert not all(np.array_equal(start[k], tuned[k]) for k in floats)
+    assert main([*args[:-1], str(tmp_path / "x"), "--recipe", "tiny"]) != 0
+    assert "is not the recipe's" in capsys.readouterr().err

@@ -6,8 +6,9 @@ import argparse
 import math
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
-from glaredet.cli.common import Subparsers, logger, refuse_existing
+from glaredet.cli.common import Subparsers, Usage, logger, refuse_existing
 
 __all__ = ["add_ensemble", "add_export", "add_train"]
 
@@ -42,13 +43,38 @@ def _cmd_ensemble(args: argparse.Namespace) -> int:
     return 0
 
 
+def _init_dir(name: str) -> Path:
+    """A shipped model's folder by name, or the model directory given."""
+    from glaredet.detector import PRETRAINED, pretrained_dir
+
+    if name in PRETRAINED and not Path(name).exists():
+        return Path(pretrained_dir(name))
+    return Path(name)
+
+
+def _recipe_of(model_dir: Path) -> tuple[Any, Any]:
+    """``(ModelConfig, TrainConfig)`` a trained model was made with (its config.json)."""
+    from glaredet.modelio import read_model_files
+    from glaredet.training import TrainConfig
+
+    files = read_model_files(model_dir)
+    recorded = files.training.get("recipe")
+    if not isinstance(recorded, dict):
+        raise Usage(f"{model_dir}: its config.json records no recipe; give --recipe")
+    return files.model, TrainConfig.from_dict(recorded)
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from glaredet.dataset import dataset_version
     from glaredet.training import SHIPPED_DEFAULT_RECIPE, held_out_ids, recipe, train
     from glaredet.training.frames import is_manifest
 
-    name = args.recipe or SHIPPED_DEFAULT_RECIPE
-    model, tcfg = recipe(name, args.representations)
+    init = _init_dir(args.init) if args.init else None
+    if init is not None and not args.recipe:
+        name, (model, tcfg) = f"fine-tune of {args.init}", _recipe_of(init)
+    else:
+        name = args.recipe or SHIPPED_DEFAULT_RECIPE
+        model, tcfg = recipe(name, args.representations)
     val_ids = held_out_ids(args.val_like) if args.val_like else None
     if args.epochs is not None:
         tcfg = replace(tcfg, epochs=args.epochs)
@@ -78,6 +104,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         val_ids=val_ids,
         teacher_dirs=args.teacher,
         leave_out=leave_out,
+        init=init,
     )
     judged = (
         f"best epoch {res.best_epoch}, validation F1 {res.best_val_f1:.4f}"
@@ -141,6 +168,13 @@ def add_train(sub: Subparsers) -> None:
         "file (glaredet.training.recipes; default: the shipped default model's)",
     )
     tr.add_argument("--out", required=True, help="model directory to write")
+    tr.add_argument(
+        "--init",
+        default=None,
+        metavar="MODEL",
+        help="fine-tune: start from this model's weights (a shipped name such as default, "
+        "or a model directory) with its recipe unless --recipe is given",
+    )
     tr.add_argument("--epochs", type=int, default=None)
     tr.add_argument("--seed", type=int, default=None)
     tr.add_argument("--threads", type=int, default=None)

@@ -299,15 +299,29 @@ def _resumed_state(
 
 
 def _network(
-    model: ModelConfig, train: TrainConfig, fresh: bool, say: Callable[[str], None]
+    model: ModelConfig,
+    train: TrainConfig,
+    fresh: bool,
+    say: Callable[[str], None],
+    init: str | os.PathLike[str] | None = None,
 ) -> tuple[Any, Any, WeightAverage | None]:
-    """``(network, optimizer, weight average or None)``, seeded; a fresh run's pretrained
-    encoder starts from ImageNet (a resumed one takes every weight from its checkpoint)."""
+    """``(network, optimizer, weight average or None)``, seeded; a fresh run starts from
+    the weights of the model directory ``init`` (fine-tuning) or else its pretrained
+    encoder from ImageNet (a resumed one takes every weight from its checkpoint)."""
     import torch
 
     torch.manual_seed(train.seed)
     network = build_model(model)
-    if fresh:
+    if fresh and init is not None:
+        files = read_model_files(init)
+        if files.model != model:
+            raise GlareDetError(
+                f"{init}: its network ({files.model.to_dict()}) is not the recipe's; "
+                "fine-tune it with its own recipe (leave out --recipe)"
+            )
+        network.load_state_dict(load_network(files).state_dict())
+        say(f"every weight starts from {init}")
+    elif fresh:
         pretrained = _start_pretrained(network)
         if pretrained:
             say(f"the RGB encoder starts from ImageNet weights ({pretrained} tensors)")
@@ -407,6 +421,7 @@ def train_prepared(
     extra_info: dict[str, Any] | None = None,
     val_ids: Sequence[str] | None = None,
     teacher_dirs: Sequence[str | os.PathLike[str]] | None = None,
+    init: str | os.PathLike[str] | None = None,
 ) -> TrainResult:
     """Train on prepared samples; write the best model (by validation F1) to ``out_dir``.
 
@@ -421,6 +436,9 @@ def train_prepared(
     ``teacher_dirs``: the trained models that teach when ``train.distill_weight > 0`` (one
     per recipe of ``train.teachers``, trained without this training's test images); their
     maps of the training images are computed once, before the first epoch.
+
+    ``init``: a model directory whose weights the training starts from (fine-tuning a
+    trained model on new sources; its network must be the recipe's).
     """
     import torch
     from tqdm import tqdm
@@ -442,7 +460,7 @@ def train_prepared(
         n = len(teacher_dirs or [])
         say(f"distillation: {n} teachers' maps of {len(tr)} training images")
     fresh = not (resume and ckpt.exists())
-    parts = _network(model, train, fresh, say)
+    parts = _network(model, train, fresh, say, init)
     state = (
         _fresh_state(model, train, held)
         if fresh
@@ -543,13 +561,14 @@ def train(
     val_ids: Sequence[str] | None = None,
     teacher_dirs: Sequence[str | os.PathLike[str]] | None = None,
     leave_out: Sequence[str] = (),
+    init: str | os.PathLike[str] | None = None,
 ) -> TrainResult:
     """Train on the complete pairs of a dataset folder, or on the training sources of a
     manifest (``data_dir`` a ``.toml`` file: masks, boxes and glare-free frames,
     :mod:`glaredet.training.frames`) less those named in ``leave_out``; only the samples in
     ``ids`` when given (a manifest's ids are ``source/frame id``), validating on
-    ``val_ids`` when given, distilling from ``teacher_dirs`` when the recipe does (see
-    :func:`train_prepared`)."""
+    ``val_ids`` when given, distilling from ``teacher_dirs`` when the recipe does, starting
+    from the weights of ``init`` when given (see :func:`train_prepared`)."""
     data, info = _load_data(data_dir, model, train_config, leave_out, ids, progress)
     return train_prepared(
         data,
@@ -559,7 +578,13 @@ def train(
         resume=resume,
         progress=progress,
         log=log,
-        extra_info={"images": len(data), **info, **(extra or {})},
+        extra_info={
+            "images": len(data),
+            **info,
+            **({"init": str(init)} if init is not None else {}),
+            **(extra or {}),
+        },
         val_ids=val_ids,
         teacher_dirs=teacher_dirs,
+        init=init,
     )
