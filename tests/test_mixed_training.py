@@ -141,6 +141,8 @@ def test_validation_holds_out_whole_groups_of_every_kind():
     assert sum(i.startswith("b/") for i in va) == 6  # 2 of 10 groups of 3
     assert sum(i.startswith("c/") for i in va) == 4
     assert split_grouped(data, 0.2, seed=3) == (tr, va)
+    one = [Prepared(f"f/{i:02d}", img, no, kind="clear", group="f/folder") for i in range(20)]
+    assert split_grouped(one, 0.2, seed=3)[1] == ["f/16", "f/17", "f/18", "f/19"]
 
 
 def test_a_mixed_training_runs_records_its_sources_and_resumes_bit_identically(tmp_path):

@@ -107,11 +107,19 @@ def split_grouped(
 ) -> tuple[list[str], list[str]]:
     """``(training ids, validation ids)`` of samples from several sources: for each kind of
     label (mask, boxes, clear) a seeded ``fraction`` of its groups held out whole
-    (:func:`split_ids` over the group names), so no group is on both sides. Sorted."""
+    (:func:`split_ids` over the group names), so no group is on both sides. A kind whose
+    frames are all one group (a user's one folder of glare-free frames) holds out as many
+    frames as one block, the last by id (consecutive frames meet only at its edge).
+    Sorted."""
     held: set[str] = set()
     for kind in sorted({d.kind for d in data}):
         members = [d for d in data if d.kind == kind]
         groups = sorted({d.group or d.id for d in members})
+        if len(groups) == 1 and len(members) > 1:  # one folder, one clip: a block at its end
+            ids = sorted(d.id for d in members)
+            _, val = split_ids(ids, fraction, seed)
+            held |= set(ids[len(ids) - len(val) :])
+            continue
         _, val_groups = split_ids(groups, fraction, seed)
         chosen = set(val_groups)
         held |= {d.id for d in members if (d.group or d.id) in chosen}
