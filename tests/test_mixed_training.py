@@ -131,9 +131,9 @@ def test_validation_holds_out_whole_groups_of_every_kind():
     from glaredet.training.data import split_grouped
 
     img, no = np.zeros((4, 4, 3), np.uint8), np.zeros((4, 4), bool)
-    data = [
-        Prepared(f"b/{i}", img, no, kind="boxes", group=f"b/g{i // 3}") for i in range(30)
-    ] + [Prepared(f"c/{i}", img, no, kind="clear", group=f"c/{i}") for i in range(20)]
+    data = [Prepared(f"b/{i}", img, no, kind="boxes", group=f"b/g{i // 3}") for i in range(30)] + [
+        Prepared(f"c/{i}", img, no, kind="clear", group=f"c/{i}") for i in range(20)
+    ]
     tr, va = split_grouped(data, 0.2, seed=3)
     assert sorted(tr + va) == sorted(d.id for d in data) and not set(tr) & set(va)
     groups = {d.id: d.group for d in data}
@@ -247,3 +247,33 @@ def test_fine_tuning_starts_from_a_shipped_models_weights(tmp_path, capsys):
     assert not all(np.array_equal(start[k], tuned[k]) for k in floats)
     assert main([*args[:-1], str(tmp_path / "x"), "--recipe", "tiny"]) != 0
     assert "is not the recipe's" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ out of fold
+def test_eval_scores_each_frame_with_the_fold_model_that_never_saw_it(tmp_path, capsys):
+    from glaredet.detector import GlareDetector
+    from glaredet.evaluate import OutOfFold
+    from tests.helpers import make_synthetic_dataset
+
+    data = make_synthetic_dataset(tmp_path / "release", n=6)
+    model, tc = _tiny(1)
+    halves = [[f"try_{i:03d}" for i in range(3)], [f"try_{i:03d}" for i in range(3, 6)]]
+    dirs = [tmp_path / "cv" / f"fold_{k}" for k in range(2)]
+    for k, d in enumerate(dirs):  # fold k holds out halves[k]: it trains on the other half
+        train(data, model, tc, d, ids=halves[1 - k], progress=False)
+    folds = OutOfFold(
+        [(GlareDetector.load(d, backend="torch"), frozenset(halves[1 - k]))
+         for k, d in enumerate(dirs)]
+    )  # fmt: skip
+    assert folds.for_frame("release", "try_001") is folds.models[0][0]
+    assert folds.for_frame("release", "try_004") is folds.models[1][0]
+    manifest = tmp_path / "m.toml"
+    manifest.write_text('[[source]]\nname = "release"\nkind = "release"\npath = "release"\n')
+    out = tmp_path / "out"
+    args = ["eval", str(manifest), "--out", str(out), "--backend", "torch", "--fold-models"]
+    assert main([*args, *map(str, dirs)]) == 0
+    doc = json.loads((out / "cv-out-of-fold.json").read_text())
+    assert doc["sources"][0]["frames"] == 6 and doc["sources"][0]["scored_by"]
+    capsys.readouterr()
+    assert main([*args, str(dirs[0]), "--force"]) != 0  # fold 0 alone saw try_003..5
+    assert "every fold model saw try_003" in capsys.readouterr().err

@@ -27,11 +27,19 @@ from typing import Any, Protocol
 import numpy as np
 
 from glaredet.dataset import load_mask
+from glaredet.errors import GlareDetError
 from glaredet.io import read_image
 from glaredet.metrics import counts, scores
 from glaredet.sources.items import Frame, SourceReport
 
-__all__ = ["BrightnessBaseline", "SourceScore", "contact_sheet", "evaluate_source", "markdown"]
+__all__ = [
+    "BrightnessBaseline",
+    "OutOfFold",
+    "SourceScore",
+    "contact_sheet",
+    "evaluate_source",
+    "markdown",
+]
 
 WORST = 6  # frames per source on the contact sheet
 
@@ -62,6 +70,35 @@ class BrightnessBaseline:
         mask = np.asarray(image, np.uint8).max(axis=2) >= self.level
         fraction = float(mask.mean()) if mask.size else 0.0
         return _Found(mask, fraction > 0 and fraction >= self.min_area, fraction)
+
+
+class OutOfFold:
+    """The fold models of a cross-validation: each frame is scored by the first of them that
+    never saw it (neither trained nor validated on it: ``seen`` holds those frame ids, bare
+    or as ``source/id``). A video, which no model trains on, is scored by the first."""
+
+    def __init__(self, models: Sequence[tuple[Detects, frozenset[str]]]) -> None:
+        if not models:
+            raise ValueError("out-of-fold scoring needs at least one fold model")
+        self.models = list(models)
+
+    def for_frame(self, source: str, frame_id: str) -> Detects:
+        """The first model that never saw ``frame_id`` of ``source``."""
+        for det, seen in self.models:
+            if frame_id not in seen and f"{source}/{frame_id}" not in seen:
+                return det
+        raise GlareDetError(
+            f"{source}: every fold model saw {frame_id}; give the fold models of one "
+            "cross-validation (each frame held out by one of them)"
+        )
+
+    def detect(self, image: np.ndarray) -> Any:
+        """The first model's detection (for frames no model trains on: a video's)."""
+        return self.models[0][0].detect(image)
+
+
+def _model_for(detector: Detects, source: str, frame_id: str) -> Detects:
+    return detector.for_frame(source, frame_id) if isinstance(detector, OutOfFold) else detector
 
 
 @dataclass
@@ -137,7 +174,7 @@ def _score_frames(detector: Detects, report: SourceReport, progress: bool) -> So
     worst: list[tuple[float, str, str, str]] = []
     for f in tqdm(report.frames, desc=report.name, unit="frame", disable=not progress):
         image = read_image(f.path)
-        r = detector.detect(image)
+        r = _model_for(detector, report.name, f.id).detect(image)
         truth_mask = None
         if f.mask is not None:
             with warnings.catch_warnings():
@@ -219,7 +256,8 @@ def evaluate_source(
     """Score ``detector`` on one source (see the module); ``max_frames`` caps a video, and
     the frames of any other source (the first ones, in order)."""
     if report.video is not None:
-        return _score_video(detector, report, progress, max_frames)
+        first = detector.models[0][0] if isinstance(detector, OutOfFold) else detector
+        return _score_video(first, report, progress, max_frames)
     if max_frames is not None:
         report = replace(report, frames=report.frames[:max_frames])
     return _score_frames(detector, report, progress)
@@ -302,7 +340,8 @@ def contact_sheet(
         det = detector[r.name] if isinstance(detector, Mapping) else detector
         for kind, fid, _, path in r.worst:
             image = read_image(path)
-            shown = _with_truth(overlay(image, det.detect(image).mask), frames.get((r.name, fid)))
+            found = _model_for(det, r.name, fid).detect(image).mask
+            shown = _with_truth(overlay(image, found), frames.get((r.name, fid)))
             small = resize_long_side(shown, tile)
             cell = np.full((tile, tile, 3), 255, np.uint8)
             cell[: small.shape[0], : small.shape[1]] = small

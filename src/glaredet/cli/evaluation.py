@@ -26,6 +26,8 @@ def _model_name(args: argparse.Namespace) -> str:
         return "baseline-v240"
     if args.leave_source_out:
         name = f"{Path(args.recipe).stem if args.recipe else 'default'}-leave-source-out"
+    elif args.fold_models:
+        name = f"{Path(args.fold_models[0]).resolve().parent.name}-out-of-fold"
     else:
         name = Path(args.model).name if args.model else "default"
     return name + ("-no-score" if args.no_frame_score else "")
@@ -75,6 +77,34 @@ def _held_out_detectors(
     return out, by
 
 
+def _out_of_fold(args: argparse.Namespace) -> Any:
+    """The fold models of ``--fold-models``, each with the frames it saw."""
+    from glaredet.detector import GlareDetector
+    from glaredet.evaluate import OutOfFold
+
+    models = []
+    for d in args.fold_models:
+        det = GlareDetector.load(d, backend=args.backend, threads=args.threads)
+        seen = det.info.get("trained_on")
+        if not isinstance(seen, list):
+            raise Usage(
+                f"{d}: its config.json does not list the frames it trained on (trained_on); "
+                "out-of-fold scoring needs models trained by this version of glaredet"
+            )
+        models.append((det, frozenset([*seen, *det.info.get("val_ids", [])])))
+    return OutOfFold(models)
+
+
+def _models_of(detectors: Any) -> list[Any]:
+    """The models behind ``detectors`` (a fold set's members)."""
+    from glaredet.evaluate import OutOfFold
+
+    out = []
+    for d in detectors:
+        out += [m for m, _ in d.models] if isinstance(d, OutOfFold) else [d]
+    return out
+
+
 def _cmd_eval(args: argparse.Namespace) -> int:
     from glaredet.evaluate import BrightnessBaseline, contact_sheet, evaluate_source, markdown
     from glaredet.io import atomic_open, write_image, write_json
@@ -84,8 +114,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         raise Usage(f"--max-frames must be >= 1, got {args.max_frames}")
     if args.no_frame_score and args.baseline:
         raise Usage("--no-frame-score applies to a model, not to --baseline")
-    if args.leave_source_out and (args.baseline or args.model):
-        raise Usage("--leave-source-out trains its own models: leave out --model and --baseline")
+    chosen = [args.leave_source_out, bool(args.fold_models), args.baseline, bool(args.model)]
+    if sum(chosen) > 1:
+        raise Usage("give one of --model, --baseline, --fold-models and --leave-source-out")
     specs = _chosen_specs(args)
     name = _model_name(args)
     out = Path(args.out)
@@ -96,11 +127,15 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     scored_by: dict[str, str] = {}
     if args.leave_source_out:
         detectors, scored_by = _held_out_detectors(args, [s.name for s in specs])
+    elif args.fold_models:
+        folds = _out_of_fold(args)
+        detectors = {s.name: folds for s in specs}
+        scored_by = {s.name: "its fold's model" for s in specs}
     else:
         one = BrightnessBaseline() if args.baseline else detector_from_args(args)
         detectors = {s.name: one for s in specs}
     if args.no_frame_score:  # the hand-set checks decide, as for a model without a score
-        for det in detectors.values():
+        for det in _models_of(detectors.values()):
             det.decision = replace(det.decision, frame_score=None)
     progress = sys.stderr.isatty()
     rows = []
@@ -140,6 +175,14 @@ def add_eval(sub: Subparsers) -> None:
         "score (writes <model>-no-score; what the score adds over them)",
     )
     ev.add_argument("--force", action="store_true", help="replace existing outputs")
+    ev.add_argument(
+        "--fold-models",
+        nargs="+",
+        default=None,
+        metavar="MODEL_DIR",
+        help="the fold models of a cross-validation: each frame scored out of fold, by the "
+        "first of them that never trained or validated on it",
+    )
     lso = ev.add_argument_group("leave-source-out (what a new camera looks like)")
     lso.add_argument(
         "--leave-source-out",

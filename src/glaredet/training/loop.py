@@ -395,6 +395,7 @@ def _run_epoch(
             "val_f1": rec["val_f1"],
             "val_p_min_table": table,
             "train_ids": len(run.tr),
+            "trained_on": sorted(d.id for d in run.tr),
             "val_ids": run.held,
             **({"teacher_dirs": teachers} if run.soft is not None else {}),
             **run.extra_info,
