@@ -87,6 +87,7 @@ def _cmd_cv(args: argparse.Namespace) -> int:
         only_folds=folds,
         log=log,
         threads=args.threads,
+        extra_sources=args.extra_sources,
     )
     print_cv(doc, args.representations)
     return 0
@@ -286,6 +287,13 @@ def add_cv(sub: Subparsers) -> None:
     _cv_common(cv, "results/cv")
     cv.add_argument("--representations", default="rgb,photometric")
     cv.add_argument("--folds", default=None, help="only these folds, e.g. 0,1 (default all)")
+    cv.add_argument(
+        "--extra-sources",
+        default=None,
+        metavar="MANIFEST",
+        help="a manifest whose other sources (boxes, glare-free frames) join every fold's "
+        "training; folds and scoring stay the release's",
+    )
     cv.set_defaults(func=_cmd_cv)
 
 

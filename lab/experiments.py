@@ -144,9 +144,14 @@ def run_cv(
     model_override: ModelConfig | None = None,
     train_override: TrainConfig | None = None,
     threads: int | None = None,
+    extra_sources: str | os.PathLike[str] | None = None,
 ) -> dict[str, Any] | None:
     """Cross-validate one representation combination; returns the assembled document
     when every fold is done (else None, after finishing the folds asked for).
+
+    ``extra_sources``: a manifest whose training sources (all but the release itself:
+    boxes, glare-free frames, other masks) join every fold's training; the folds and the
+    scoring stay the release's.
 
     The out-of-fold scoring needs every fold's model under ``work_dir``; a fresh checkout
     holds the fold records (committed) but not the models. Without ``only_folds`` the lost
@@ -167,7 +172,10 @@ def run_cv(
     if missing:
         raise DatasetError(f"{data_dir}: fold ids without a complete pair: {missing[:5]}")
     todo = [k for k in range(len(folds)) if only_folds is None or k in only_folds]
+    extras, extra_names = _extra_samples(extra_sources, model, tcfg, progress)
     identity = {"model": model.to_dict(), "train": tcfg.identity()}
+    if extra_names:
+        identity["extra_sources"] = extra_names
     check_same_recipe(out / f"{combo}.json", identity)
     for stored in sorted(parts_dir.glob("fold_*.json")) if parts_dir.exists() else []:
         check_same_recipe(stored, identity)
@@ -203,7 +211,7 @@ def run_cv(
         say(f"{combo} fold {k}: train {len(train_ids)}, test {len(test_ids)}")
         teachers = fold_teachers(tcfg, work_dir, combo, k, test_ids)
         res = train_prepared(
-            [by_id[i] for i in train_ids],
+            [by_id[i] for i in train_ids] + extras,
             model,
             tcfg,
             fold_dir(work_dir, recipe_name, combo, k),
@@ -252,8 +260,31 @@ def run_cv(
         "train": tcfg.to_dict(),
         "protocol": PROTOCOL,
         "decisions": DECISIONS,
+        **({"extra_sources": extra_names} if extra_names else {}),
     }
     return _assemble_cv(out, combo, parts, items, meta)
+
+
+def _extra_samples(
+    manifest: str | os.PathLike[str] | None,
+    model: ModelConfig,
+    train: TrainConfig,
+    progress: bool,
+) -> tuple[list[Prepared], dict[str, int]]:
+    """The training samples of a manifest's sources other than the release (none without
+    a manifest), and how many frames each source gave."""
+    if manifest is None:
+        return [], {}
+    from glaredet.sources import read_manifest
+    from glaredet.training.frames import prepare_sources, training_reports
+
+    release = [s.name for s in read_manifest(manifest) if s.kind == "release"]
+    reports = training_reports(manifest, leave_out=release)
+    extras = prepare_sources(
+        reports, model.input_size, train.box_margin, train.glare_classes, progress=progress
+    )
+    names = {r.name: sum(p.id.startswith(r.name + "/") for p in extras) for r in reports}
+    return extras, names
 
 
 def fold_teachers(

@@ -458,3 +458,24 @@ def test_cv_distils_from_the_teachers_models_of_the_same_fold(setup, tmp_path, m
     for k in range(2):
         info = read_model_files(work / "tiny-student" / "rgb" / f"fold_{k}").training
         assert info["teacher_dirs"] == [str(work / "tiny" / "rgb" / f"fold_{k}")]
+
+
+def test_cv_with_extra_sources_adds_them_to_every_fold_and_records_them(setup, tmp_path):
+    """--extra-sources: the manifest's box and glare-free frames join each fold's training
+    (never its test images, which stay the release's), and the record names them."""
+    from tests.helpers import mixed_sources
+
+    root, data = setup
+    manifest = mixed_sources(tmp_path / "src")
+    work = tmp_path / "work"
+    doc = ex.run_cv(
+        data, "rgb", "tiny", root / "folds.json", tmp_path / "results", work,
+        progress=False, train_override=_tiny_train(), extra_sources=manifest,
+    )  # fmt: skip
+    assert doc is not None and len(doc["images"]) == 6
+    want = {"boxes": 2, "free": 1, "masks": 1, "train-only": 1}
+    assert doc["extra_sources"] == want and doc["folds"][0]["recipe"]["extra_sources"] == want
+    info = json.loads((ex.fold_dir(work, "tiny", "rgb", 0) / "config.json").read_text())
+    seen = set(info["training"]["trained_on"]) | set(info["training"]["val_ids"])
+    assert {"boxes/sun", "free/white_wall", "masks/a"} <= seen
+    assert not seen & set(json.loads((root / "folds.json").read_text())["folds"][0])
