@@ -21,11 +21,11 @@ import numpy as np
 
 from glaredet.decision import GlareResult
 from glaredet.detector import GlareDetector
-from glaredet.errors import GlareDetError, ImageReadError
+from glaredet.errors import GlareDetError, ImageReadError, OutputPathError
 from glaredet.io import IMAGE_EXTENSIONS, read_image, write_image
 from glaredet.visualize import overlay
 
-__all__ = ["Job", "expand_inputs", "plan_jobs", "run_jobs"]
+__all__ = ["Job", "check_outputs", "expand_inputs", "plan_jobs", "run_jobs"]
 
 T = TypeVar("T")
 
@@ -62,34 +62,68 @@ def expand_inputs(inputs: list[str]) -> Iterator[tuple[Path, str | None]]:
             yield p, "no such file; check the path"
 
 
-def plan_jobs(inputs: list[str], out_dir: Path, with_overlay: bool) -> list[Job]:
-    """Name each input's outputs ``<stem>_mask.png`` / ``<stem>_overlay.jpg`` in ``out_dir``.
-
-    Two inputs with the same stem get a short hash of their path added, so that no output
-    overwrites another.
-    """
-    pairs = list(expand_inputs(inputs))
-    stems: dict[str, int] = {}
+def _unique_stems(pairs: list[tuple[Path, str | None]]) -> list[tuple[Path, str | None, str]]:
+    """Each distinct input with an output stem no other input's shares: its own stem, or,
+    where stems repeat, the stem plus a short hash of its path, lengthened (and at last
+    numbered) until it is free. Unique by construction, whatever the inputs are named."""
+    count: dict[str, int] = {}
     for p, _ in pairs:
-        stems[p.stem] = stems.get(p.stem, 0) + 1
-    jobs, seen = [], set()
+        count[p.stem] = count.get(p.stem, 0) + 1
+    used: set[str] = set()
+    out, seen = [], set()
+    wanted = [p for p, _ in pairs]
+    plain = {p.stem for p in wanted if count[p.stem] == 1}
     for p, err in pairs:
         key = str(p.resolve()) if p.exists() else str(p)
         if key in seen:
             continue
         seen.add(key)
-        stem = p.stem
-        if stems[stem] > 1:
-            stem = f"{stem}_{hashlib.sha1(key.encode()).hexdigest()[:6]}"
-        jobs.append(
-            Job(
-                p,
-                out_dir / f"{stem}_mask.png",
-                out_dir / f"{stem}_overlay.jpg" if with_overlay else None,
-                err,
-            )
-        )
+        digest = hashlib.sha1(key.encode()).hexdigest()
+        stem = p.stem if count[p.stem] == 1 else f"{p.stem}_{digest[:6]}"
+        n = 6
+        while stem in used or (count[p.stem] > 1 and stem in plain):
+            n += 2
+            stem = f"{p.stem}_{digest[:n]}" if n <= len(digest) else f"{p.stem}_{digest}_{n}"
+        used.add(stem)
+        out.append((p, err, stem))
+    return out
+
+
+def plan_jobs(inputs: list[str], out_dir: Path, with_overlay: bool) -> list[Job]:
+    """Name each input's outputs ``<stem>_mask.png`` / ``<stem>_overlay.jpg`` in ``out_dir``.
+
+    Two inputs with the same stem get a short hash of their path added; the names are
+    unique by construction (:func:`_unique_stems`), so no output overwrites another.
+
+    Raises:
+        OutputPathError: ``out_dir`` exists and is not a folder (before any input is read).
+    """
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputPathError(out_dir, "exists and is not a folder; give a folder for --out")
+    jobs = []
+    for p, err, stem in _unique_stems(list(expand_inputs(inputs))):
+        overlay_out = out_dir / f"{stem}_overlay.jpg" if with_overlay else None
+        jobs.append(Job(p, out_dir / f"{stem}_mask.png", overlay_out, err))
     return jobs
+
+
+def check_outputs(jobs: list[Job], others: list[Path]) -> None:
+    """Refuse a run whose outputs meet: ``others`` (a JSONL file) naming one of the jobs'
+    outputs or an input, or two outputs with one path.
+
+    Raises:
+        OutputPathError: the first such path, before any input is read.
+    """
+    outputs = [q for j in jobs if j.error is None for q in (j.mask_out, j.overlay_out) if q]
+    inputs = {j.path.resolve() for j in jobs if j.error is None}
+    seen: set[Path] = set()
+    for q in [*outputs, *others]:
+        r = q.resolve()
+        if r in seen:
+            raise OutputPathError(q, "is also another output of this run; give another path")
+        if r in inputs:
+            raise OutputPathError(q, "is also an input of this run; give another path")
+        seen.add(r)
 
 
 def _read(job: Job) -> np.ndarray:
@@ -110,10 +144,19 @@ class _Skip(Exception):
 
 
 def _error_message(exc: BaseException) -> str:
-    return exc.reason if isinstance(exc, ImageReadError) else str(exc)
+    """One line for an input's failure: the reason of a named error, else the exception's
+    type and text (an unexpected failure of one input is still only that input's)."""
+    if isinstance(exc, ImageReadError):
+        return exc.reason
+    if isinstance(exc, (_Skip, GlareDetError)):
+        return str(exc)
+    text = " ".join(str(exc).split()) or "no message"
+    return f"unexpected {type(exc).__name__}: {text}"[:500]
 
 
-_EXPECTED = (_Skip, ImageReadError, GlareDetError, ValueError, OSError)
+# every failure of one input is that input's error record; only a stop (Ctrl-C, SIGTERM:
+# KeyboardInterrupt, SystemExit) ends the run
+_PER_INPUT = (Exception,)
 
 
 def run_jobs(
@@ -143,7 +186,7 @@ def run_jobs(
         else:
             ok += 1
         if jsonl is not None:
-            jsonl.write(json.dumps(rec) + "\n")
+            jsonl.write(json.dumps(rec, allow_nan=False) + "\n")
             jsonl.flush()
         bar.update(1)
         bar.set_postfix(failed=failed)
@@ -151,7 +194,7 @@ def run_jobs(
     def outcome(job: Job, fut: Future[dict[str, Any]]) -> dict[str, Any]:
         try:
             return fut.result()
-        except _EXPECTED as exc:
+        except _PER_INPUT as exc:
             return {"path": str(job.path), "error": _error_message(exc)}
 
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
@@ -167,7 +210,7 @@ def run_jobs(
                 image = fut.result()
                 result = detector.detect(image)
                 writes.append((job, run(_write, job, image, result)))
-            except _EXPECTED as exc:
+            except _PER_INPUT as exc:
                 writes.append((job, _failed(exc)))
             while writes and writes[0][1].done():
                 emit(outcome(*writes.popleft()))

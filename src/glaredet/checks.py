@@ -1,12 +1,23 @@
-"""Named input checks shared by the public functions."""
+"""Named input checks shared by the public functions.
+
+- :func:`check_rgb_image`: an image array as the detector takes it;
+- :func:`check_fields`: the fields of a config read from a file (``config.json``, ONNX
+  metadata, a recipe) hold whatever the file says, so every field is checked when the
+  config is made, a type and a range each: a wrong one fails at load with one line
+  naming it, not later per image or silently.
+"""
 
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from glaredet.errors import InvalidImageError
 
-__all__ = ["check_rgb_image"]
+__all__ = ["Field", "check_fields", "check_rgb_image"]
 
 
 def check_rgb_image(image: object, name: str = "image") -> np.ndarray:
@@ -32,3 +43,50 @@ def check_rgb_image(image: object, name: str = "image") -> np.ndarray:
     if image.shape[0] < 1 or image.shape[1] < 1:
         raise InvalidImageError(f"{name} is empty: shape {image.shape}")
     return np.ascontiguousarray(image)
+
+
+@dataclass(frozen=True)
+class Field:
+    """What one field must be: ``kind`` ``"int"``, ``"number"``, ``"bool"`` or ``"str"``,
+    and for numbers the closed range ``[lo, hi]`` (None: unbounded)."""
+
+    kind: str
+    lo: float | None = None
+    hi: float | None = None
+
+    def problem(self, value: Any) -> str | None:
+        """Why ``value`` is not such a field, or None."""
+        if self.kind == "bool":
+            return None if isinstance(value, bool) else "true or false"
+        if self.kind == "str":
+            return None if isinstance(value, str) else "a string"
+        is_int = isinstance(value, int) and not isinstance(value, bool)
+        if self.kind == "int" and not is_int:
+            return "an integer"
+        if self.kind == "number" and not (is_int or isinstance(value, float)):
+            return "a number"
+        if not math.isfinite(value):
+            return "a finite number"
+        low = self.lo is not None and value < self.lo
+        high = self.hi is not None and value > self.hi
+        if low or high:
+            return self._range()
+        return None
+
+    def _range(self) -> str:
+        if self.lo is not None and self.hi is not None:
+            return f"in [{self.lo:g}, {self.hi:g}]"
+        return f">= {self.lo:g}" if self.lo is not None else f"<= {self.hi:g}"
+
+
+def check_fields(obj: Any, rules: dict[str, Field]) -> None:
+    """Check every field of ``obj`` named in ``rules``.
+
+    Raises:
+        ValueError: ``"<field> must be <what>, got <value>"`` for the first wrong field.
+    """
+    for name, rule in rules.items():
+        value = getattr(obj, name)
+        why = rule.problem(value)
+        if why is not None:
+            raise ValueError(f"{name} must be {why}, got {value!r}")

@@ -37,6 +37,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from glaredet.checks import Field, check_fields
 from glaredet.framescore import FrameScore, frame_features
 
 __all__ = [
@@ -61,6 +62,20 @@ __all__ = [
 # The probability floors ``p_min`` that a training tunes on its validation images
 # (glaredet.training.tune_decision) and that a cross-validation chooses among.
 P_MIN_GRID = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
+
+
+# the type of every field of a decision read from a file (the ranges are checked below)
+_DECISION_RULES = {
+    "method": Field("str"),
+    "p_min": Field("number"),
+    "min_area": Field("number"),
+    "saturation_level": Field("int", 0, 255),
+    "min_saturated": Field("number"),
+    "saturation_channel": Field("str"),
+    "max_surround": Field("int"),
+    "white_level": Field("int"),
+    "grow_to": Field("number"),
+}
 
 
 @dataclass(frozen=True)
@@ -104,6 +119,9 @@ class DecisionConfig:
     frame_score: FrameScore | None = None
 
     def __post_init__(self) -> None:
+        check_fields(self, _DECISION_RULES)
+        if self.frame_score is not None and not isinstance(self.frame_score, FrameScore):
+            raise ValueError(f"frame_score must be a FrameScore, got {self.frame_score!r}")
         if self.method not in ("otsu+floor", "otsu", "fixed"):
             raise ValueError(
                 f"unknown decision method {self.method!r}; valid: otsu+floor, otsu, fixed"

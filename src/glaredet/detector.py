@@ -13,7 +13,7 @@ import numpy as np
 from glaredet.backends import Backend, resolve_backend
 from glaredet.checks import check_rgb_image
 from glaredet.decision import DecisionConfig, GlareResult, decide
-from glaredet.errors import ModelFileError, UnknownNameError
+from glaredet.errors import ModelFileError, ModelOutputError, UnknownNameError
 from glaredet.modelconfig import ModelConfig
 from glaredet.modelio import ModelFiles, load_network, read_model_files
 from glaredet.preprocess import network_input, resize_long_side
@@ -119,6 +119,8 @@ class GlareDetector:
         b = open_onnx(path, threads)
         try:
             doc = json.loads(b.metadata["glaredet_config"])
+        except RecursionError as exc:
+            raise ModelFileError(path, "its glaredet_config metadata is nested too deeply") from exc
         except json.JSONDecodeError as exc:
             raise ModelFileError(path, f"its glaredet_config metadata is not JSON ({exc})") from exc
         files = parse_config(doc, path, path.parent)
@@ -147,7 +149,15 @@ class GlareDetector:
         return self._probability(resize_long_side(image, self.config.input_size))
 
     def _probability(self, small: np.ndarray) -> np.ndarray:
-        return self.backend.probability(network_input(small, self.config, resize=False))
+        """The network's map of an image at network scale; refuses a map that is not finite
+        (a model with broken weights must fail closed: glare unknown, not absent)."""
+        prob = self.backend.probability(network_input(small, self.config, resize=False))
+        if not np.isfinite(prob).all():
+            raise ModelOutputError(
+                "the model gave non-finite glare probabilities (NaN or inf): its weights are "
+                "broken; retrain it or use a shipped model (glare is unknown, not absent)"
+            )
+        return prob
 
     def detect(
         self,

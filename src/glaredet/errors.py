@@ -14,6 +14,7 @@ __all__ = [
     "ImageReadError",
     "InvalidImageError",
     "ModelFileError",
+    "ModelOutputError",
     "OutputPathError",
     "ResultsError",
     "UnknownNameError",
@@ -61,6 +62,10 @@ class ModelFileError(GlareDetError, OSError):
         self.path = str(path)
         self.reason = reason
         super().__init__(f"{self.path}: {reason}")
+
+
+class ModelOutputError(GlareDetError, ValueError):
+    """A model gave non-finite probabilities: glare is unknown for that input, never absent."""
 
 
 class ResultsError(GlareDetError, ValueError):

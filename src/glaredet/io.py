@@ -231,7 +231,7 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO[A
 def write_json(path: str | os.PathLike[str], doc: Any) -> None:
     """Write ``doc`` as indented JSON with a final newline, atomically (:func:`atomic_open`)."""
     with atomic_open(path, "w") as fh:
-        json.dump(doc, fh, indent=1)
+        json.dump(doc, fh, indent=1, allow_nan=False)
         fh.write("\n")
 
 

@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from glaredet import representations as reps
+from glaredet.checks import Field, check_fields
 
 __all__ = ["ENCODERS", "ModelConfig"]
 
@@ -60,6 +61,9 @@ class ModelConfig:
     members: tuple[ModelConfig, ...] = ()
 
     def __post_init__(self) -> None:
+        check_fields(self, _RULES)
+        if not isinstance(self.representations, (list, tuple)):
+            raise ValueError(f"representations must be a list, got {self.representations!r}")
         object.__setattr__(self, "representations", reps.canonical(self.representations))
         if self.members:
             self._check_members()
@@ -132,6 +136,20 @@ class ModelConfig:
                 raise ValueError("an ensemble's members must be a list of model configs")
             kw["members"] = tuple(cls.from_dict(m) for m in kw["members"])
         return cls(**kw)
+
+
+# the bounds of a network anyone may load: a file saying input_size 100000 would make every
+# frame allocate gigabytes (glaredet.checks)
+MAX_INPUT_SIZE = 2048
+_RULES = {
+    "width": Field("int", 1, 256),
+    "depth": Field("int", 1, 6),
+    "input_size": Field("int", 2, MAX_INPUT_SIZE),
+    "window": Field("int", 3, 255),
+    "separable": Field("bool"),
+    "context": Field("bool"),
+    "encoder": Field("str"),
+}
 
 
 def _ensemble_fields(members: Sequence[ModelConfig]) -> dict[str, Any]:

@@ -107,6 +107,8 @@ def read_model_files(path: str | os.PathLike[str]) -> ModelFiles:
         doc = json.loads(cfg_path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ModelFileError(cfg_path, f"not valid JSON ({exc})") from exc
+    except RecursionError as exc:
+        raise ModelFileError(cfg_path, "JSON nested too deeply to be a model config") from exc
     return parse_config(doc, cfg_path, p)
 
 
@@ -115,6 +117,8 @@ def parse_config(doc: Any, where: str | os.PathLike[str], model_dir: Path) -> Mo
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise ModelFileError(where, f'not a glaredet model config (no "format": "{FORMAT}")')
     try:
+        if not isinstance(doc["model"], dict) or not isinstance(doc.get("decision", {}), dict):
+            raise ValueError("model and decision must be JSON objects")
         model = ModelConfig.from_dict(doc["model"])
         decision = DecisionConfig.from_dict(doc.get("decision", {}))
     except (KeyError, TypeError, ValueError) as exc:

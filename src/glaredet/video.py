@@ -214,7 +214,7 @@ class _AtomicLines:
         self.lines = 0
 
     def write(self, obj: dict[str, Any]) -> None:
-        self.fh.write(json.dumps(obj) + "\n")
+        self.fh.write(json.dumps(obj, allow_nan=False) + "\n")
         self.lines += 1
 
     def close(self, keep: bool) -> None:

@@ -99,15 +99,15 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_detect(args: argparse.Namespace) -> int:
-    from glaredet.batch import plan_jobs, run_jobs
+    from glaredet.batch import check_outputs, plan_jobs, run_jobs
     from glaredet.io import atomic_open
 
     out = Path(args.out)
     jobs = plan_jobs(args.inputs, out, args.overlay)
+    jsonl = [Path(args.jsonl)] if args.jsonl and args.jsonl != "-" else []
+    check_outputs(jobs, jsonl)
     outputs = [p for j in jobs if j.error is None for p in (j.mask_out, j.overlay_out) if p]
-    if args.jsonl and args.jsonl != "-":
-        outputs.append(Path(args.jsonl))
-    refuse_existing(outputs, args.force)
+    refuse_existing(outputs + jsonl, args.force)
     detector = detector_from_args(args)
     flags = ("p_min", "min_area", "max_surround", "grow_to")
     overrides = {k: getattr(args, k) for k in flags if getattr(args, k) is not None}

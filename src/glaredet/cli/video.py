@@ -14,7 +14,23 @@ from glaredet.cli.common import (
     refuse_existing,
 )
 
-__all__ = ["add_video"]
+__all__ = ["MAX_MARGIN", "add_video"]
+
+# the widest feature-mask margin (px): a wider one would cover any frame many times over
+MAX_MARGIN = 1000
+
+
+def _refuse_shared_paths(args: argparse.Namespace) -> None:
+    """Refuse outputs that are one path, or the input, before any frame is read."""
+    named = [("--out", args.out), ("--jsonl", args.jsonl), ("--feature-mask", args.feature_mask)]
+    given = [(flag, Path(p).resolve()) for flag, p in named if p]
+    source = Path(args.input)
+    if source.exists():
+        given.append(("the input", source.resolve()))
+    for i, (flag, path) in enumerate(given):
+        for other, q in given[:i]:
+            if path == q:
+                raise Usage(f"{flag} and {other} are one path ({path}); give each its own")
 
 
 def _cmd_video(args: argparse.Namespace) -> int:
@@ -23,6 +39,11 @@ def _cmd_video(args: argparse.Namespace) -> int:
 
     if not (args.out or args.jsonl or args.feature_mask):
         raise Usage("give at least one of --out, --jsonl, --feature-mask")
+    if args.max_frames is not None and args.max_frames < 1:
+        raise Usage(f"--max-frames must be >= 1, got {args.max_frames}")
+    if not 0 <= args.margin <= MAX_MARGIN:
+        raise Usage(f"--margin must be in 0..{MAX_MARGIN} px, got {args.margin}")
+    _refuse_shared_paths(args)
     refuse_existing([Path(p) for p in (args.out, args.jsonl) if p], args.force)
     if args.feature_mask and Path(args.feature_mask).is_dir() and not args.force:
         if any(Path(args.feature_mask).glob("frame_*.png")):
