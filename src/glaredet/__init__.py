@@ -12,6 +12,12 @@ Quick start::
 
 from __future__ import annotations
 
+import os
+
+# OpenCV's decoders refuse images over this many pixels (glaredet.io.MAX_PIXELS); it is
+# read when cv2 is first imported, so it is set before any glaredet module imports it
+os.environ.setdefault("OPENCV_IO_MAX_IMAGE_PIXELS", "100000000")
+
 from glaredet.errors import (
     DatasetError,
     GlareDetError,

@@ -126,10 +126,10 @@ def check_outputs(jobs: list[Job], others: list[Path]) -> None:
         seen.add(r)
 
 
-def _read(job: Job) -> np.ndarray:
+def _read(job: Job, max_pixels: int | None = None) -> np.ndarray:
     if job.error is not None:
         raise _Skip(job.error)
-    return read_image(job.path)
+    return read_image(job.path, max_pixels)
 
 
 def _write(job: Job, image: np.ndarray, result: GlareResult) -> dict[str, Any]:
@@ -165,8 +165,11 @@ def run_jobs(
     jsonl: IO[str] | None = None,
     progress: bool = False,
     workers: int = 2,
+    max_pixels: int | None = None,
 ) -> tuple[int, int]:
     """Run every job; write one JSON line per input, in input order; returns ``(ok, failed)``.
+    An image over ``max_pixels`` (default :data:`glaredet.io.MAX_PIXELS`) is refused from
+    its header, before it is decoded.
 
     Decoding runs ``workers`` images ahead and writing runs behind, in a pool of threads,
     while the detector works on the current image (OpenCV and Pillow release the GIL), so
@@ -204,7 +207,7 @@ def run_jobs(
         ahead = max(1, workers)
         for i, job in enumerate(jobs):
             while len(reads) <= ahead and i + len(reads) < len(jobs):
-                reads.append(run(_read, jobs[i + len(reads)]))
+                reads.append(run(_read, jobs[i + len(reads)], max_pixels))
             fut = reads.popleft()
             try:
                 image = fut.result()

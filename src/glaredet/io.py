@@ -20,10 +20,13 @@ Outputs are written atomically: to a temporary file in the target folder, then r
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import json
 import os
+import shutil
 import tempfile
+import threading
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -37,6 +40,7 @@ from glaredet.errors import ImageReadError, InvalidImageError, OutputPathError
 
 __all__ = [
     "IMAGE_EXTENSIONS",
+    "MAX_PIXELS",
     "atomic_open",
     "read_image",
     "to_rgb8",
@@ -52,8 +56,10 @@ IMAGE_EXTENSIONS = frozenset(
 # the bit depths an integer image's maximum is matched against (see to_rgb8)
 BIT_DEPTHS = (8, 10, 12, 14, 16)
 
-# Camera images can be large (5184x3456 is in the dataset); allow up to ~200 MP.
+# Camera images can be large (5184x3456 is in the dataset); Pillow's bomb check stays at
+# ~200 MP, and read_image refuses more than MAX_PIXELS from the header (--max-pixels).
 Image.MAX_IMAGE_PIXELS = 200_000_000
+MAX_PIXELS = 100_000_000
 
 
 def to_rgb8(array: np.ndarray) -> np.ndarray:
@@ -78,38 +84,66 @@ def to_rgb8(array: np.ndarray) -> np.ndarray:
         )
     if a.shape[0] < 1 or a.shape[1] < 1:
         raise InvalidImageError(f"image is empty: shape {a.shape}")
-    f = _to_unit_float(a)
+    if a.dtype == np.uint8 and a.shape[2] == 3:
+        return np.ascontiguousarray(a)  # no copy of what is already in the right form
+    out = np.empty((a.shape[0], a.shape[1], 3), np.uint8)
+    scale = _value_scale(a)
+    for y in range(0, a.shape[0], _ROWS):  # a few rows at a time: bounded extra memory
+        out[y : y + _ROWS] = _rgb8_rows(a[y : y + _ROWS], scale)
+    return out
+
+
+# rows converted at a time by to_rgb8 (its float copies then hold at most this many rows)
+_ROWS = 256
+
+
+def _value_scale(a: np.ndarray) -> float:
+    """What a value of ``a`` is divided by to reach [0, 1] (see :func:`to_rgb8`): 255 for
+    uint8, 1 for bool, the bit depth's top for other integers, 1 or 255 for floats (by
+    their finite maximum)."""
+    if a.dtype == np.uint8:
+        return 255.0
+    if a.dtype == np.bool_:
+        return 1.0
+    if np.issubdtype(a.dtype, np.integer):
+        top = float(a.max()) if a.size else 0.0
+        bits = next((b for b in BIT_DEPTHS if top <= 2**b - 1), BIT_DEPTHS[-1])
+        return float(2**bits - 1)
+    if np.issubdtype(a.dtype, np.floating):
+        finite = a[np.isfinite(a)] if not np.isfinite(a).all() else a
+        top = float(finite.max()) if finite.size else 0.0
+        return 1.0 if top <= 1.0 else 255.0
+    raise InvalidImageError(f"unsupported image dtype {a.dtype}")
+
+
+def _rgb8_rows(a: np.ndarray, scale: float) -> np.ndarray:
+    """Rows ``(h, W, C)`` of any dtype -> ``(h, W, 3) uint8`` RGB: divided by ``scale``
+    and clipped to [0, 1] (NaN as 0, +inf as the top), alpha composited over black."""
+    f = a.astype(np.float32)
+    if np.issubdtype(a.dtype, np.floating):
+        f = np.nan_to_num(f, nan=0.0, posinf=scale, neginf=0.0)
+    f /= np.float32(scale)
+    np.clip(f, 0.0, 1.0, out=f)
     if f.shape[2] == 4:
         f = f[..., :3] * f[..., 3:4]
     elif f.shape[2] == 1:
         f = np.repeat(f, 3, axis=2)
-    return np.ascontiguousarray(np.clip(np.rint(f * 255.0), 0, 255).astype(np.uint8))
+    return np.rint(f * 255.0).astype(np.uint8)
 
 
-def _to_unit_float(a: np.ndarray) -> np.ndarray:
-    """Any dtype -> float32 in [0, 1] (see :func:`to_rgb8` for the rules)."""
-    if a.dtype == np.uint8:
-        return a.astype(np.float32) / 255.0
-    if a.dtype == np.bool_:
-        return a.astype(np.float32)
-    if np.issubdtype(a.dtype, np.integer):
-        top = float(a.max()) if a.size else 0.0
-        bits = next((b for b in BIT_DEPTHS if top <= 2**b - 1), BIT_DEPTHS[-1])
-        return np.clip(a.astype(np.float32) / float(2**bits - 1), 0.0, 1.0)
-    if np.issubdtype(a.dtype, np.floating):
-        f = np.nan_to_num(a.astype(np.float32), nan=0.0, posinf=1.0, neginf=0.0)
-        top = float(f.max()) if f.size else 0.0
-        return np.clip(f if top <= 1.0 else f / 255.0, 0.0, 1.0)
-    raise InvalidImageError(f"unsupported image dtype {a.dtype}")
-
-
-def read_image(path: str | os.PathLike[str]) -> np.ndarray:
+def read_image(path: str | os.PathLike[str], max_pixels: int | None = None) -> np.ndarray:
     """Read an image file into ``(H, W, 3) uint8`` RGB (see the module docs for the rules).
+
+    ``max_pixels`` (default :data:`MAX_PIXELS`): a larger image is refused from its header,
+    before it is decoded. Memory is about 7-8 bytes per pixel while decoding (Pillow's
+    buffer and the array), the 3 bytes per pixel of the result after.
 
     Raises:
         ImageReadError: missing file, a directory, an empty file, a corrupt or truncated
-            image, or a file that is not an image; the message names the file.
+            image, a file that is not an image, or one over ``max_pixels`` or too large
+            for the memory left; the message names the file.
     """
+    limit = MAX_PIXELS if max_pixels is None else max_pixels
     p = Path(path)
     if not p.exists():
         raise ImageReadError(p, "no such file; check the path")
@@ -123,29 +157,51 @@ def read_image(path: str | os.PathLike[str]) -> np.ndarray:
         raise ImageReadError(p, "empty file (0 bytes); not an image")
     try:
         data = p.read_bytes()
+        return _decode(p, data, limit)
+    except MemoryError as exc:
+        raise ImageReadError(p, "too large to decode in the memory left") from exc
     except OSError as exc:
+        if isinstance(exc, ImageReadError):
+            raise
         raise ImageReadError(p, f"cannot read: {exc.strerror or exc}") from exc
+
+
+def _decode(p: Path, data: bytes, limit: int) -> np.ndarray:
+    """Pillow, else OpenCV (formats Pillow lacks), within ``limit`` pixels."""
     try:
-        return _decode_pillow(p, data)
+        return _decode_pillow(p, data, limit)
     except ImageReadError:
         raise
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
         pillow_error = exc
     fallback = _decode_opencv(data)
     if fallback is not None:
+        h, w = fallback.shape[:2]
+        if h * w > limit:
+            raise ImageReadError(p, _too_large(w, h, limit))
         return fallback
     if isinstance(pillow_error, UnidentifiedImageError):
         raise ImageReadError(p, "not an image file (unknown or unsupported format)")
     raise ImageReadError(p, f"corrupt or truncated image ({pillow_error})")
 
 
-def _decode_pillow(p: Path, data: bytes) -> np.ndarray:
+def _too_large(w: int, h: int, limit: int) -> str:
+    return (
+        f"{w}x{h} = {w * h:,} pixels, over the limit of {limit:,}; "
+        "downscale it or raise the limit (--max-pixels)"
+    )
+
+
+def _decode_pillow(p: Path, data: bytes, limit: int) -> np.ndarray:
     import io as _io
 
     with warnings.catch_warnings():
         warnings.simplefilter("error", Image.DecompressionBombWarning)
         try:
             with Image.open(_io.BytesIO(data)) as opened:
+                w, h = opened.size  # the header only: nothing decoded yet
+                if w * h > limit:
+                    raise ImageReadError(p, _too_large(w, h, limit))
                 opened.load()
                 upright: Image.Image = ImageOps.exif_transpose(opened) or opened
                 arr = _pil_to_array(upright)
@@ -176,12 +232,36 @@ def _pil_to_array(im: Image.Image) -> np.ndarray:
     return np.asarray(im.convert("RGB"))
 
 
+_CV_LOCK = threading.Lock()
+_CV_TEMP: list[str] = []
+
+
+def _opencv_temp_dir() -> str:
+    """A folder of this process's own for the files OpenCV's decoders write (and leave
+    behind when they refuse an image); removed at exit."""
+    if not _CV_TEMP:
+        d = tempfile.mkdtemp(prefix="glaredet-opencv-")
+        atexit.register(shutil.rmtree, d, True)
+        _CV_TEMP.append(d)
+    return _CV_TEMP[0]
+
+
 def _decode_opencv(data: bytes) -> np.ndarray | None:
+    """OpenCV's decoding of ``data`` (one at a time: its temporary files go to a folder of
+    our own, emptied after each), or None. OpenCV refuses images over
+    ``OPENCV_IO_MAX_IMAGE_PIXELS``, which ``import glaredet`` sets to :data:`MAX_PIXELS`
+    unless the environment or an earlier ``import cv2`` did."""
     buf = np.frombuffer(data, np.uint8)
-    try:
-        arr = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
-    except cv2.error:
-        return None
+    with _CV_LOCK:
+        folder = _opencv_temp_dir()
+        os.environ["OPENCV_TEMP_PATH"] = folder
+        try:
+            arr = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+        except cv2.error:
+            arr = None
+        finally:
+            for left in Path(folder).glob("__opencv_temp*"):
+                left.unlink(missing_ok=True)
     if arr is None or arr.size == 0:
         return None
     if arr.ndim == 3 and arr.shape[2] == 3:

@@ -99,9 +99,13 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_detect(args: argparse.Namespace) -> int:
+    from functools import partial
+
     from glaredet.batch import check_outputs, plan_jobs, run_jobs
     from glaredet.io import atomic_open
 
+    if args.max_pixels is not None and args.max_pixels < 1:
+        raise Usage(f"--max-pixels must be >= 1, got {args.max_pixels}")
     out = Path(args.out)
     jobs = plan_jobs(args.inputs, out, args.overlay)
     jsonl = [Path(args.jsonl)] if args.jsonl and args.jsonl != "-" else []
@@ -117,13 +121,14 @@ def _cmd_detect(args: argparse.Namespace) -> int:
         names = ", ".join("--" + f.replace("_", "-") for f in overrides)
         raise Usage(f"{exc} (given by {names})") from exc
     progress = sys.stderr.isatty() and len(jobs) > 1
+    run = partial(run_jobs, progress=progress, workers=args.workers, max_pixels=args.max_pixels)
     if args.jsonl == "-":
-        ok, failed = run_jobs(jobs, detector, sys.stdout, progress, args.workers)
+        ok, failed = run(jobs, detector, sys.stdout)
     elif args.jsonl:
         with atomic_open(args.jsonl, "w") as fh:
-            ok, failed = run_jobs(jobs, detector, fh, progress, args.workers)
+            ok, failed = run(jobs, detector, fh)
     else:
-        ok, failed = run_jobs(jobs, detector, None, progress, args.workers)
+        ok, failed = run(jobs, detector, None)
     print(f"{ok} image(s) done, {failed} failed; outputs in {out}/", file=sys.stderr)
     return 1 if failed else 0
 
@@ -172,6 +177,13 @@ def add_detect(sub: Subparsers) -> None:
     add_model_args(det)
     det.add_argument(
         "--workers", type=int, default=2, help="threads decoding and writing images (0: none)"
+    )
+    det.add_argument(
+        "--max-pixels",
+        type=int,
+        default=None,
+        help="refuse an image over this many pixels, from its header, before decoding it "
+        "(default 100,000,000: glaredet.io.MAX_PIXELS)",
     )
     det.add_argument("--p-min", type=float, default=None, help="override the probability floor")
     det.add_argument(

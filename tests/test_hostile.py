@@ -1,0 +1,242 @@
+"""Hostile input: the reproducers of the hostile-input report, one regression test each
+(a batch that never dies, outputs that meet, models that fail closed, configs checked at
+load)."""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file, save_file
+
+from glaredet import GlareDetector
+from glaredet.batch import plan_jobs, run_jobs
+from glaredet.cli import main
+from glaredet.decision import DecisionConfig
+from glaredet.errors import ModelFileError, ModelOutputError
+from glaredet.io import write_image
+from glaredet.model import ModelConfig, build_model
+from glaredet.modelio import read_model_files, save_model
+from glaredet.synthetic import example_scene
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory):
+    torch.manual_seed(0)
+    net = build_model(ModelConfig(("rgb",), width=2, depth=2, input_size=32))
+    return save_model(tmp_path_factory.mktemp("m") / "m", net, DecisionConfig(p_min=0.0))
+
+
+def _images(folder: Path, names: list[str]) -> list[Path]:
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for i, n in enumerate(names):
+        write_image(folder / n, example_scene(40, 30, seed=i)[0])
+        out.append(folder / n)
+    return out
+
+
+class _Breaks:
+    """A detector that fails on the second image the way a real one did (an unexpected
+    exception of any type), and detects the others."""
+
+    def __init__(self, inner: GlareDetector, exc: BaseException) -> None:
+        self.inner, self.exc, self.calls = inner, exc, 0
+
+    def detect(self, image: np.ndarray):  # noqa: ANN201
+        self.calls += 1
+        if self.calls == 2:
+            raise self.exc
+        return self.inner.detect(image)
+
+
+@pytest.mark.parametrize(
+    "exc",
+    [MemoryError("Unable to allocate 2.19 GiB"), TypeError("bad"), IndexError("i"),
+     RuntimeError("cv2.error: (-215)")],
+)  # fmt: skip
+def test_an_unexpected_failure_of_one_input_never_stops_the_batch(model_dir, tmp_path, exc):
+    paths = _images(tmp_path / "in", ["a.png", "b.png", "c.png"])
+    jobs = plan_jobs([str(p) for p in paths], tmp_path / "out", with_overlay=False)
+    buf = io.StringIO()
+    det = _Breaks(GlareDetector.load(model_dir, backend="torch"), exc)
+    ok, failed = run_jobs(jobs, det, buf, workers=0)  # type: ignore[arg-type]
+    recs = [json.loads(line) for line in buf.getvalue().splitlines()]
+    assert (ok, failed) == (2, 1) and len(recs) == 3
+    assert recs[1]["error"].startswith(f"unexpected {type(exc).__name__}: ")
+    assert (tmp_path / "out" / "c_mask.png").is_file()
+
+
+def test_stems_stay_unique_whatever_the_inputs_are_named(tmp_path):
+    """good.png, good.jpg and a file already named like good.png's hashed stem."""
+    a, b = _images(tmp_path / "in", ["good.png", "good.jpg"])
+    first = plan_jobs([str(a), str(b)], tmp_path / "out", False)
+    taken = first[0].mask_out.name.removesuffix("_mask.png")
+    (c,) = _images(tmp_path / "other", [f"{taken}.png"])
+    jobs = plan_jobs([str(a), str(b), str(c)], tmp_path / "out", False)
+    names = [j.mask_out.name for j in jobs]
+    assert len(set(names)) == 3, names
+
+
+def test_outputs_that_meet_are_refused_before_any_input_is_read(model_dir, tmp_path, capsys):
+    (a,) = _images(tmp_path / "in", ["x.png"])
+    out = tmp_path / "out"
+    base = ["detect", str(a), "--out", str(out), "--model", str(model_dir), "--backend", "torch"]
+    assert main([*base, "--jsonl", str(out / "x_mask.png")]) != 0
+    assert "also another output" in capsys.readouterr().err and not out.exists()
+    assert main([*base, "--jsonl", str(a)]) != 0
+    assert "also an input" in capsys.readouterr().err and a.stat().st_size > 0
+    file_out = tmp_path / "taken"
+    file_out.write_text("keep me")
+    assert main(["detect", str(a), "--out", str(file_out), "--model", str(model_dir)]) != 0
+    assert "is not a folder" in capsys.readouterr().err
+    assert file_out.read_text() == "keep me"
+
+
+def test_a_video_refuses_outputs_on_one_path_and_silly_limits(tmp_path, capsys):
+    clip = tmp_path / "in.mp4"
+    clip.write_bytes(b"not read")
+    same = str(tmp_path / "s.mp4")
+    assert main(["video", str(clip), "--out", same, "--jsonl", same]) == 2
+    assert "are one path" in capsys.readouterr().err
+    assert main(["video", str(clip), "--out", str(clip), "--force"]) == 2
+    assert "are one path" in capsys.readouterr().err and clip.read_bytes() == b"not read"
+    assert main(["video", str(clip), "--jsonl", str(tmp_path / "j"), "--max-frames", "0"]) == 2
+    assert "--max-frames must be >= 1" in capsys.readouterr().err
+    assert main(["video", str(clip), "--jsonl", str(tmp_path / "j"), "--margin", "100000"]) == 2
+    assert "--margin must be in" in capsys.readouterr().err
+
+
+def _nan_model(model_dir: Path, tmp_path: Path) -> Path:
+    bad = tmp_path / "nan_model"
+    bad.mkdir()
+    (bad / "config.json").write_text((model_dir / "config.json").read_text())
+    state = load_file(str(model_dir / "model.safetensors"))
+    save_file({k: torch.full_like(v, float("nan")) if v.is_floating_point() else v
+               for k, v in state.items()}, str(bad / "model.safetensors"))  # fmt: skip
+    return bad
+
+
+def test_a_model_with_nan_weights_fails_closed(model_dir, tmp_path, capsys):
+    bad = _nan_model(model_dir, tmp_path)
+    det = GlareDetector.load(bad, backend="torch")
+    with pytest.raises(ModelOutputError, match="non-finite"):
+        det.detect(example_scene(40, 30, seed=0)[0])
+    (a,) = _images(tmp_path / "in", ["x.png"])
+    out, jsonl = tmp_path / "out", tmp_path / "r.jsonl"
+    args = ["detect", str(a), "--out", str(out), "--jsonl", str(jsonl), "--model", str(bad)]
+    assert main([*args, "--backend", "torch"]) == 1
+    rec = json.loads(jsonl.read_text())  # strict JSON: no NaN anywhere
+    assert "non-finite" in rec["error"] and "has_glare" not in rec
+
+
+@pytest.mark.parametrize(
+    ("section", "key", "value", "says"),
+    [
+        ("decision", "saturation_level", "abc", "saturation_level must be an integer"),
+        ("model", "window", "17", "window must be an integer"),
+        ("model", "window", 0, "window must be in"),
+        ("model", "input_size", 64.5, "input_size must be an integer"),
+        ("model", "input_size", 100000, "input_size must be in"),
+        ("model", "separable", "no", "separable must be true or false"),
+        ("decision", "p_min", None, "p_min must be a number"),
+    ],
+)
+def test_a_wrong_config_field_fails_at_load_with_one_line(model_dir, tmp_path, section, key,
+                                                          value, says):  # fmt: skip
+    doc = json.loads((model_dir / "config.json").read_text())
+    doc[section][key] = value
+    d = tmp_path / "m"
+    d.mkdir()
+    (d / "config.json").write_text(json.dumps(doc))
+    (d / "model.safetensors").write_bytes((model_dir / "model.safetensors").read_bytes())
+    with pytest.raises(ModelFileError, match=says):
+        read_model_files(d)
+
+
+def test_a_deeply_nested_config_is_refused(model_dir, tmp_path):
+    d = tmp_path / "m"
+    d.mkdir()
+    (d / "config.json").write_text("[" * 100_000 + "]" * 100_000)
+    (d / "model.safetensors").write_bytes((model_dir / "model.safetensors").read_bytes())
+    with pytest.raises(ModelFileError, match="nested too deeply"):
+        read_model_files(d)
+
+
+# ------------------------------------------------------------------ memory and decoders
+def test_inf_in_a_0_255_float_image_is_white_and_nan_black():
+    from glaredet.io import to_rgb8
+
+    a = np.array([[[np.inf] * 3, [np.nan] * 3, [128.0] * 3]], np.float32)
+    assert to_rgb8(a)[0, :, 0].tolist() == [255, 0, 128]
+    assert to_rgb8(np.array([[np.inf, 0.5]], np.float32))[0, :, 0].tolist() == [255, 128]
+
+
+def _png_header_only(path: Path, w: int, h: int) -> Path:
+    """A PNG whose header claims ``w`` x ``h`` and that holds no pixel data."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        crc = struct.pack(">I", zlib.crc32(kind + data))
+        return struct.pack(">I", len(data)) + kind + data + crc
+
+    ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b""))
+    return path
+
+
+def test_a_huge_image_is_refused_from_its_header(tmp_path):
+    from glaredet.errors import ImageReadError
+    from glaredet.io import read_image
+
+    bomb = _png_header_only(tmp_path / "big.png", 14000, 14000)  # 196 MP claimed, 57 bytes
+    with pytest.raises(ImageReadError, match="196,000,000 pixels, over the limit of 100,000,000"):
+        read_image(bomb)
+    write_image(tmp_path / "small.png", np.zeros((50, 100, 3), np.uint8))
+    with pytest.raises(ImageReadError, match="100x50 = 5,000 pixels, over the limit of 4,999"):
+        read_image(tmp_path / "small.png", max_pixels=4999)
+    assert read_image(tmp_path / "small.png", max_pixels=5000).shape == (50, 100, 3)
+
+
+def test_the_batch_refuses_a_huge_input_and_finishes_the_others(model_dir, tmp_path, capsys):
+    (good,) = _images(tmp_path / "in", ["good.png"])
+    bomb = _png_header_only(tmp_path / "in" / "bomb.png", 14000, 14000)
+    out, jsonl = tmp_path / "out", tmp_path / "r.jsonl"
+    args = ["detect", str(bomb), str(good), "--out", str(out), "--jsonl", str(jsonl)]
+    assert main([*args, "--model", str(model_dir), "--backend", "torch"]) == 1
+    recs = [json.loads(line) for line in jsonl.read_text().splitlines()]
+    assert "over the limit" in recs[0]["error"] and recs[1]["has_glare"] in (True, False)
+
+
+def test_opencvs_decoders_leave_no_temporary_file_and_obey_the_limit(tmp_path):
+    """A Radiance HDR named .png goes to OpenCV; refused there (its pixel limit, here set
+    low in a fresh process), it leaves nothing behind in the temporary folder."""
+    import os
+    import subprocess
+    import sys
+
+    import cv2
+
+    ok, buf = cv2.imencode(".hdr", np.full((60, 80, 3), 0.5, np.float32))
+    assert ok
+    fake = tmp_path / "radiance.png"
+    fake.write_bytes(buf.tobytes())
+    from glaredet.io import read_image
+
+    assert read_image(fake).shape == (60, 80, 3)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = {**os.environ, "TMPDIR": str(tmp), "OPENCV_IO_MAX_IMAGE_PIXELS": "1000"}
+    code = (
+        "from glaredet.io import read_image\n"
+        f"try: read_image({str(fake)!r})\n"
+        "except Exception as e: print(type(e).__name__, e)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert "ImageReadError" in out.stdout, out.stdout + out.stderr
+    assert list(tmp.rglob("*")) == []  # no __opencv_temp file, no folder of ours left
