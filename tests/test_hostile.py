@@ -47,7 +47,7 @@ class _Breaks:
     def __init__(self, inner: GlareDetector, exc: BaseException) -> None:
         self.inner, self.exc, self.calls = inner, exc, 0
 
-    def detect(self, image: np.ndarray):  # noqa: ANN201
+    def detect(self, image: np.ndarray):
         self.calls += 1
         if self.calls == 2:
             raise self.exc
