@@ -182,7 +182,7 @@ def test_detect_decision_overrides(tmp_path, monkeypatch):
 
     seen = []
 
-    def fake_run_jobs(jobs, detector, fh, progress, workers):
+    def fake_run_jobs(jobs, detector, fh, progress, workers, max_pixels):
         seen.append(detector.decision)
         return len(jobs), 0
 

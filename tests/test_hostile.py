@@ -240,3 +240,94 @@ def test_opencvs_decoders_leave_no_temporary_file_and_obey_the_limit(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert "ImageReadError" in out.stdout, out.stdout + out.stderr
     assert list(tmp.rglob("*")) == []  # no __opencv_temp file, no folder of ours left
+
+
+# ------------------------------------------------------------------ signals and locks
+def _wait_for(pred, seconds: float = 60.0) -> bool:
+    import time
+
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def _stop_midway(cmd: list[str], started, signum: int):
+    """Run ``cmd``, send ``signum`` once ``started()`` holds; ``(exit code, stderr)``."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "glaredet.cli", *cmd],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        assert _wait_for(lambda: started() or proc.poll() is not None)
+        proc.send_signal(signum)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    return proc.returncode, err
+
+
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGINT"])
+def test_a_signal_stops_detect_after_the_input_in_progress(model_dir, tmp_path, signame):
+    import signal
+
+    src = tmp_path / "in"
+    src.mkdir()
+    image = np.random.default_rng(0).integers(0, 255, (240, 320, 3), dtype=np.uint8)
+    for i in range(400):
+        write_image(src / f"f{i:03d}.png", image)
+    out, jsonl = tmp_path / "out", tmp_path / "r.jsonl"
+    cmd = ["detect", str(src), "--out", str(out), "--jsonl", str(jsonl)]
+    cmd += ["--model", str(model_dir), "--backend", "torch"]
+    code, err = _stop_midway(cmd, lambda: out.is_dir() and any(out.glob("*_mask.png")),
+                             getattr(signal, signame))  # fmt: skip
+    signum = int(getattr(signal, signame))
+    assert code == 128 + signum, err
+    recs = [json.loads(line) for line in jsonl.read_text().splitlines()]
+    assert 1 <= len(recs) < 400
+    assert all((out / f"{Path(r['path']).stem}_mask.png").is_file() for r in recs)
+    assert not [p for p in tmp_path.rglob("*") if p.name.endswith((".tmp", "-lock"))]
+    assert f"stopped by signal {signum}" in err
+
+
+def test_sigterm_leaves_a_playable_video_and_its_status_lines(model_dir, tmp_path):
+    import signal
+
+    import cv2
+
+    clip = tmp_path / "in.mp4"
+    w = cv2.VideoWriter(str(clip), cv2.VideoWriter_fourcc(*"mp4v"), 30, (160, 120))
+    rng = np.random.default_rng(0)
+    for _ in range(900):
+        w.write(rng.integers(0, 255, (120, 160, 3), dtype=np.uint8))
+    w.release()
+    out, jsonl = tmp_path / "o.mp4", tmp_path / "s.jsonl"
+    cmd = ["video", str(clip), "--out", str(out), "--jsonl", str(jsonl)]
+    cmd += ["--model", str(model_dir), "--backend", "torch"]
+
+    def writing() -> bool:
+        return any(p.stat().st_size > 20_000 for p in tmp_path.glob(".o.mp4*"))
+
+    code, err = _stop_midway(cmd, writing, signal.SIGTERM)
+    assert code == 143, err
+    lines = jsonl.read_text().splitlines()
+    cap = cv2.VideoCapture(str(out))
+    frames = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    cap.release()
+    assert 1 <= len(lines) < 900 and frames == len(lines)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_two_runs_into_one_folder_cannot_overlap(model_dir, tmp_path, capsys):
+    from glaredet.io import output_lock
+
+    (a,) = _images(tmp_path / "in", ["x.png"])
+    out = tmp_path / "out"
+    with output_lock(out):
+        code = main(["detect", str(a), "--out", str(out), "--model", str(model_dir)])
+    assert code == 1 and "another glaredet run is writing there" in capsys.readouterr().err
+    assert main(["detect", str(a), "--out", str(out), "--model", str(model_dir)]) == 0
+    assert not list(tmp_path.glob(".*lock"))

@@ -23,6 +23,7 @@ from glaredet.decision import GlareResult
 from glaredet.detector import GlareDetector
 from glaredet.errors import GlareDetError, ImageReadError, OutputPathError
 from glaredet.io import IMAGE_EXTENSIONS, read_image, write_image
+from glaredet.stopping import requested
 from glaredet.visualize import overlay
 
 __all__ = ["Job", "check_outputs", "expand_inputs", "plan_jobs", "run_jobs"]
@@ -169,7 +170,8 @@ def run_jobs(
 ) -> tuple[int, int]:
     """Run every job; write one JSON line per input, in input order; returns ``(ok, failed)``.
     An image over ``max_pixels`` (default :data:`glaredet.io.MAX_PIXELS`) is refused from
-    its header, before it is decoded.
+    its header, before it is decoded. A stop asked by a signal (:mod:`glaredet.stopping`)
+    ends the run after the input in progress; the inputs not started are not counted.
 
     Decoding runs ``workers`` images ahead and writing runs behind, in a pool of threads,
     while the detector works on the current image (OpenCV and Pillow release the GIL), so
@@ -206,6 +208,8 @@ def run_jobs(
         writes: deque[tuple[Job, Future[dict[str, Any]]]] = deque()
         ahead = max(1, workers)
         for i, job in enumerate(jobs):
+            if requested() is not None:  # SIGINT/SIGTERM: the inputs so far are published
+                break
             while len(reads) <= ahead and i + len(reads) < len(jobs):
                 reads.append(run(_read, jobs[i + len(reads)], max_pixels))
             fut = reads.popleft()

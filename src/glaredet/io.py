@@ -42,6 +42,7 @@ __all__ = [
     "IMAGE_EXTENSIONS",
     "MAX_PIXELS",
     "atomic_open",
+    "output_lock",
     "read_image",
     "to_rgb8",
     "usual_permissions",
@@ -306,6 +307,42 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO[A
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+@contextlib.contextmanager
+def output_lock(path: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold an exclusive lock on an output (a file, or a folder a run writes into) for the
+    block: a second run writing to it at the same time is refused, so the two cannot both
+    pass the no-overwrite check and replace each other's files. The lock is a file beside
+    ``path`` (``.<name>.glaredet-lock``), removed at the end; without ``fcntl`` (Windows)
+    nothing is locked.
+
+    Raises:
+        OutputPathError: another process holds the lock.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not on POSIX
+        yield
+        return
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    lock = target.parent / f".{target.name}.glaredet-lock"
+    fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            raise OutputPathError(
+                target, "another glaredet run is writing there now; wait for it or use another"
+            ) from exc
+        try:
+            yield
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(lock)
+    finally:
+        os.close(fd)
 
 
 def write_json(path: str | os.PathLike[str], doc: Any) -> None:

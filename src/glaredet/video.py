@@ -34,6 +34,7 @@ import numpy as np
 from glaredet.errors import GlareDetError
 from glaredet.io import usual_permissions, write_image
 from glaredet.smoothing import HysteresisConfig
+from glaredet.stopping import requested
 from glaredet.visualize import annotate_frame
 
 if TYPE_CHECKING:
@@ -290,6 +291,9 @@ def run_video(
                 summary.peak = max(summary.peak, int(r.image.max()))
                 bar.update(1)
                 bar.set_postfix(glare=summary.glare_frames)
+                if requested() is not None:  # SIGINT/SIGTERM: stop after this frame
+                    summary.interrupted = True
+                    break
         except KeyboardInterrupt:
             summary.interrupted = True
         ok = summary.frames > 0

@@ -102,7 +102,8 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     from functools import partial
 
     from glaredet.batch import check_outputs, plan_jobs, run_jobs
-    from glaredet.io import atomic_open
+    from glaredet.io import atomic_open, output_lock
+    from glaredet.stopping import exit_code, graceful, requested
 
     if args.max_pixels is not None and args.max_pixels < 1:
         raise Usage(f"--max-pixels must be >= 1, got {args.max_pixels}")
@@ -122,14 +123,21 @@ def _cmd_detect(args: argparse.Namespace) -> int:
         raise Usage(f"{exc} (given by {names})") from exc
     progress = sys.stderr.isatty() and len(jobs) > 1
     run = partial(run_jobs, progress=progress, workers=args.workers, max_pixels=args.max_pixels)
-    if args.jsonl == "-":
-        ok, failed = run(jobs, detector, sys.stdout)
-    elif args.jsonl:
-        with atomic_open(args.jsonl, "w") as fh:
-            ok, failed = run(jobs, detector, fh)
-    else:
-        ok, failed = run(jobs, detector, None)
+    with output_lock(out), graceful():
+        refuse_existing(outputs + jsonl, args.force)  # again, now that no other run can write
+        if args.jsonl == "-":
+            ok, failed = run(jobs, detector, sys.stdout)
+        elif args.jsonl:
+            with atomic_open(args.jsonl, "w") as fh:
+                ok, failed = run(jobs, detector, fh)
+        else:
+            ok, failed = run(jobs, detector, None)
+        stopped = requested()
     print(f"{ok} image(s) done, {failed} failed; outputs in {out}/", file=sys.stderr)
+    if stopped is not None:
+        left = len(jobs) - ok - failed
+        print(f"stopped by signal {stopped}; {left} input(s) not started", file=sys.stderr)
+        return exit_code(stopped)
     return 1 if failed else 0
 
 

@@ -34,7 +34,11 @@ def _refuse_shared_paths(args: argparse.Namespace) -> None:
 
 
 def _cmd_video(args: argparse.Namespace) -> int:
+    from contextlib import ExitStack
+
+    from glaredet.io import output_lock
     from glaredet.smoothing import HysteresisConfig
+    from glaredet.stopping import exit_code, graceful, requested
     from glaredet.video import run_video
 
     if not (args.out or args.jsonl or args.feature_mask):
@@ -52,18 +56,27 @@ def _cmd_video(args: argparse.Namespace) -> int:
         args.on_fraction, args.off_fraction, args.min_on_frames, args.min_off_frames
     )
     detector = detector_from_args(args)
-    s = run_video(
-        detector,
-        args.input,
-        out=args.out,
-        jsonl=args.jsonl,
-        feature_dir=args.feature_mask,
-        margin=args.margin,
-        smoothing=smoothing,
-        max_frames=args.max_frames,
-        progress=sys.stderr.isatty(),
-    )
+    outputs = [Path(p) for p in (args.out, args.jsonl, args.feature_mask) if p]
+    with ExitStack() as stack:
+        for p in outputs:
+            stack.enter_context(output_lock(p))
+        refuse_existing([Path(p) for p in (args.out, args.jsonl) if p], args.force)  # again
+        stack.enter_context(graceful())
+        s = run_video(
+            detector,
+            args.input,
+            out=args.out,
+            jsonl=args.jsonl,
+            feature_dir=args.feature_mask,
+            margin=args.margin,
+            smoothing=smoothing,
+            max_frames=args.max_frames,
+            progress=sys.stderr.isatty(),
+        )
+        stopped = requested()
     print(f"{args.input}: {s.to_text()}; wrote {', '.join(s.outputs)}", file=sys.stderr)
+    if stopped is not None:
+        return exit_code(stopped)
     return 130 if s.interrupted else 0
 
 
