@@ -15,7 +15,7 @@ PYTEST := OMP_NUM_THREADS=1 $(BIN)/pytest -n 2 --durations=15
 # every folder of Python the checks read
 CODE   := src lab tests benchmarks conftest.py
 
-.PHONY: demo test test-fast lint typecheck pytest pytest-fast bench lab-report clean
+.PHONY: demo test test-fast lint typecheck pytest pytest-fast fuzz bench lab-report clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -51,6 +51,10 @@ test: lint typecheck pytest
 
 test-fast: lint typecheck pytest-fast
 
+# the fuzz targets with many more examples than make test runs (tests/test_fuzz.py)
+fuzz: $(STAMP)
+	GLAREDET_FUZZ_EXAMPLES=20000 $(BIN)/pytest -q -p no:cacheprovider tests/test_fuzz.py
+
 # the lab's report of the kept results (results/REPORT.md and results/figures)
 lab-report: $(STAMP)
 	$(BIN)/python -m lab report
@@ -64,6 +68,7 @@ bench: $(STAMP)
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_false_alarms.py
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_headlights.py
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_camera_range.py
+	PYTHONPATH=. $(BIN)/python benchmarks/bench_memory.py
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache .ruff_cache .mypy_cache

@@ -331,3 +331,21 @@ def test_two_runs_into_one_folder_cannot_overlap(model_dir, tmp_path, capsys):
     assert code == 1 and "another glaredet run is writing there" in capsys.readouterr().err
     assert main(["detect", str(a), "--out", str(out), "--model", str(model_dir)]) == 0
     assert not list(tmp_path.glob(".*lock"))
+
+
+def test_an_onnx_file_is_bound_to_the_whole_network_config(model_dir, tmp_path):
+    """Weights alone do not pin a network: an ONNX file exported before config.json's
+    model section changed (same tensors, another window) is stale and is rebuilt."""
+    pytest.importorskip("onnxruntime")
+    import shutil
+
+    from glaredet.onnxexport import export_onnx
+
+    d = tmp_path / "m"
+    shutil.copytree(model_dir, d)
+    export_onnx(d, d / "model.onnx")
+    doc = json.loads((d / "config.json").read_text())
+    doc["model"]["window"] = 19
+    (d / "config.json").write_text(json.dumps(doc))
+    det = GlareDetector.load(d, backend="onnxruntime")
+    assert json.loads(det.backend.metadata["glaredet_config"])["model"]["window"] == 19

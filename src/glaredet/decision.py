@@ -350,14 +350,32 @@ def cut(prob: np.ndarray, t: float, t_otsu: float, method: str) -> np.ndarray:
 def grow_regions(mask: np.ndarray, prob: np.ndarray, level: float) -> np.ndarray:
     """``mask (H, W) bool``, ``prob (H, W) float32`` -> ``(H, W) bool``: the connected
     regions (8-connected) of ``prob >= level`` that hold a pixel of ``mask``, with ``mask``
-    itself. A region of ``prob >= level`` that ``mask`` does not touch stays out."""
+    itself. A region of ``prob >= level`` that ``mask`` does not touch stays out. Only the
+    bounding box of ``prob >= level`` is labelled (4 bytes per pixel of it, not of the
+    frame)."""
     low = np.asarray(prob >= level, np.uint8)
     low[mask] = 1
-    n, labels = cv2.connectedComponents(low, connectivity=8)
+    out = np.zeros(mask.shape, bool)
+    box = _bbox(low)
+    if box is None:
+        return out
+    (y0, y1), (x0, x1) = box  # label only the box that holds every candidate pixel
+    n, labels = cv2.connectedComponents(low[y0:y1, x0:x1], connectivity=8)
     keep = np.zeros(n, bool)
-    keep[labels[mask]] = True  # (repeated labels are fine: no np.unique sort)
+    keep[labels[mask[y0:y1, x0:x1]]] = True  # (repeated labels are fine: no np.unique sort)
     keep[0] = False  # the background label
-    return np.asarray(keep[labels], bool)
+    out[y0:y1, x0:x1] = keep[labels]
+    return out
+
+
+def _bbox(a: np.ndarray) -> tuple[tuple[int, int], tuple[int, int]] | None:
+    """``((y0, y1), (x0, x1))``, end exclusive, of the nonzero pixels of ``a`` (None if
+    there are none)."""
+    rows = np.flatnonzero(a.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(a[rows[0] : rows[-1] + 1].any(axis=0))
+    return (int(rows[0]), int(rows[-1]) + 1), (int(cols[0]), int(cols[-1]) + 1)
 
 
 def washed_out_map(image: np.ndarray, channel: str = "min") -> np.ndarray:

@@ -197,6 +197,7 @@ def _decode_pillow(p: Path, data: bytes, limit: int) -> np.ndarray:
     import io as _io
 
     with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # Pillow's notes on odd tags: not ours
         warnings.simplefilter("error", Image.DecompressionBombWarning)
         try:
             with Image.open(_io.BytesIO(data)) as opened:
@@ -204,13 +205,20 @@ def _decode_pillow(p: Path, data: bytes, limit: int) -> np.ndarray:
                 if w * h > limit:
                     raise ImageReadError(p, _too_large(w, h, limit))
                 opened.load()
-                upright: Image.Image = ImageOps.exif_transpose(opened) or opened
-                arr = _pil_to_array(upright)
+                arr = _pil_to_array(_upright(opened))
         except (Image.DecompressionBombError, Image.DecompressionBombWarning) as exc:
             raise ImageReadError(p, f"image too large to decode safely ({exc})") from exc
     if arr.shape[0] < 1 or arr.shape[1] < 1:
         raise ImageReadError(p, f"image has zero size {arr.shape[1]}x{arr.shape[0]}")
     return to_rgb8(arr)
+
+
+def _upright(im: Image.Image) -> Image.Image:
+    """``im`` turned as its EXIF orientation says; ``im`` itself (no copy: 4 bytes per
+    pixel saved) when it says nothing or "upright"."""
+    if im.getexif().get(0x0112, 1) in (0, 1):
+        return im
+    return ImageOps.exif_transpose(im) or im
 
 
 def _pil_to_array(im: Image.Image) -> np.ndarray:

@@ -62,8 +62,9 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         check_fields(self, _RULES)
-        if not isinstance(self.representations, (list, tuple)):
-            raise ValueError(f"representations must be a list, got {self.representations!r}")
+        names = self.representations
+        if not isinstance(names, (list, tuple)) or not all(isinstance(n, str) for n in names):
+            raise ValueError(f"representations must be a list of names, got {names!r}")
         object.__setattr__(self, "representations", reps.canonical(self.representations))
         if self.members:
             self._check_members()

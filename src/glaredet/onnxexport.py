@@ -341,6 +341,24 @@ def onnx_for(model_dir: str | os.PathLike[str]) -> Path:
     return path
 
 
+def _same_network(backend: Any, model_dir: Path) -> bool:
+    """Whether an ONNX file was exported from the network ``model_dir``'s config.json
+    describes now (its ``model`` section, which the weights alone do not pin: the same
+    tensors under other representations or another input size give wrong masks) and takes
+    that many input channels."""
+    from glaredet.modelio import read_model_files
+
+    try:
+        stored = json.loads(backend.metadata["glaredet_config"]).get("model")
+    except (KeyError, ValueError, RecursionError, AttributeError):
+        return False
+    current = read_model_files(model_dir).model
+    shape = backend.session.get_inputs()[0].shape
+    channels = shape[1] if len(shape) == 4 and isinstance(shape[1], int) else None
+    wanted = sum(current.in_channels)
+    return stored == current.to_dict() and channels in (None, wanted)
+
+
 def open_current_onnx(model_dir: str | os.PathLike[str], threads: int | None = None) -> Any:
     """:func:`onnx_for`, opened: the :class:`~glaredet.backends.OnnxBackend` of the current
     ONNX file (the session that checked the file is the one returned)."""
@@ -357,7 +375,7 @@ def open_current_onnx(model_dir: str | os.PathLike[str], threads: int | None = N
                 backend = open_onnx(cand, threads)
             except ModelFileError:
                 continue  # corrupt or foreign: rebuild below
-            if backend.metadata.get("weights_sha256") == digest:
+            if backend.metadata.get("weights_sha256") == digest and _same_network(backend, d):
                 return backend
     if "torch" not in available_backends():
         why = "is stale (made from other weights)" if local.is_file() else "is missing"
