@@ -122,15 +122,25 @@ def _nan_model(model_dir: Path, tmp_path: Path) -> Path:
 
 
 def test_a_model_with_nan_weights_fails_closed(model_dir, tmp_path, capsys):
+    """Refused at load, on either backend (no 2-minute ONNX re-export first), and a map
+    that comes out non-finite anyway is that input's error, never "no glare"."""
     bad = _nan_model(model_dir, tmp_path)
-    det = GlareDetector.load(bad, backend="torch")
-    with pytest.raises(ModelOutputError, match="non-finite"):
-        det.detect(example_scene(40, 30, seed=0)[0])
+    for backend in ("torch", "auto"):
+        with pytest.raises(ModelFileError, match="hold NaN or inf"):
+            GlareDetector.load(bad, backend=backend)
     (a,) = _images(tmp_path / "in", ["x.png"])
     out, jsonl = tmp_path / "out", tmp_path / "r.jsonl"
     args = ["detect", str(a), "--out", str(out), "--jsonl", str(jsonl), "--model", str(bad)]
-    assert main([*args, "--backend", "torch"]) == 1
-    rec = json.loads(jsonl.read_text())  # strict JSON: no NaN anywhere
+    assert main(args) == 1 and "hold NaN or inf" in capsys.readouterr().err
+    assert not out.exists() and not jsonl.exists()
+    det = GlareDetector.load(model_dir, backend="torch")
+    det.backend.probability = lambda x: np.full(x.shape[2:], np.nan, np.float32)
+    with pytest.raises(ModelOutputError, match="non-finite"):
+        det.detect(example_scene(40, 30, seed=0)[0])
+    jobs = plan_jobs([str(a)], tmp_path / "out2", with_overlay=False)
+    buf = io.StringIO()
+    assert run_jobs(jobs, det, buf, workers=0) == (0, 1)
+    rec = json.loads(buf.getvalue())  # strict JSON: no NaN anywhere
     assert "non-finite" in rec["error"] and "has_glare" not in rec
 
 

@@ -155,5 +155,12 @@ def load_network(files: ModelFiles) -> Any:
                 f"tensor {k} has shape {tuple(state[k].shape)} but config.json needs "
                 f"{tuple(v.shape)}; weights and config are from different models",
             )
+    broken = [k for k, v in state.items() if v.is_floating_point() and not v.isfinite().all()]
+    if broken:
+        raise ModelFileError(
+            wpath,
+            f"{len(broken)} tensors hold NaN or inf (e.g. {broken[0]}): the model would "
+            "give no answer; retrain it or use a shipped model",
+        )
     net.load_state_dict(state, strict=True)
     return net.eval()
