@@ -359,3 +359,39 @@ def test_an_onnx_file_is_bound_to_the_whole_network_config(model_dir, tmp_path):
     (d / "config.json").write_text(json.dumps(doc))
     det = GlareDetector.load(d, backend="onnxruntime")
     assert json.loads(det.backend.metadata["glaredet_config"])["model"]["window"] == 19
+
+
+def test_memory_running_out_while_decoding_is_that_files_error(tmp_path, monkeypatch):
+    import glaredet.io as gio
+    from glaredet.errors import ImageReadError
+
+    (a,) = _images(tmp_path, ["x.png"])
+
+    def no_memory(*args, **kw):
+        raise MemoryError("Unable to allocate 2.19 GiB")
+
+    monkeypatch.setattr(gio, "_decode", no_memory)
+    with pytest.raises(ImageReadError, match="too large to decode in the memory left"):
+        gio.read_image(a)
+
+
+def test_an_onnx_file_whose_metadata_was_copied_onto_another_graph_is_refused(model_dir,
+                                                                            tmp_path):  # fmt: skip
+    """The graph of a 3-channel network under the metadata of a 6-channel one."""
+    onnx = pytest.importorskip("onnx")
+    pytest.importorskip("onnxruntime")
+    from glaredet.onnxexport import export_onnx
+
+    torch.manual_seed(1)
+    two = build_model(ModelConfig(("rgb", "hsv"), width=2, depth=2, input_size=32))
+    other = save_model(tmp_path / "two", two, DecisionConfig())
+    export_onnx(other, tmp_path / "two.onnx")
+    export_onnx(model_dir, tmp_path / "one.onnx")
+    graph = onnx.load(str(tmp_path / "one.onnx"))
+    meta = {p.key: p.value for p in onnx.load(str(tmp_path / "two.onnx")).metadata_props}
+    del graph.metadata_props[:]
+    for k, v in meta.items():
+        graph.metadata_props.add(key=k, value=v)
+    onnx.save(graph, str(tmp_path / "forged.onnx"))
+    with pytest.raises(ModelFileError, match="metadata copied from another model"):
+        GlareDetector.load(tmp_path / "forged.onnx")

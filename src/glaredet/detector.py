@@ -124,6 +124,14 @@ class GlareDetector:
         except json.JSONDecodeError as exc:
             raise ModelFileError(path, f"its glaredet_config metadata is not JSON ({exc})") from exc
         files = parse_config(doc, path, path.parent)
+        shape = b.session.get_inputs()[0].shape
+        wanted = sum(files.model.in_channels)
+        if len(shape) != 4 or (isinstance(shape[1], int) and shape[1] != wanted):
+            raise ModelFileError(
+                path,
+                f"its graph takes input {shape} but its metadata describes a network of "
+                f"{wanted} input channels: metadata copied from another model; re-export it",
+            )
         return cls(b, files.model, files.decision, files.training)
 
     @classmethod

@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 
 from glaredet.errors import GlareDetError
-from glaredet.io import usual_permissions, write_image
+from glaredet.io import MAX_PIXELS, usual_permissions, write_image
 from glaredet.smoothing import HysteresisConfig
 from glaredet.stopping import requested
 from glaredet.visualize import annotate_frame
@@ -70,6 +70,10 @@ def open_source(source: str | int) -> cv2.VideoCapture:
     cap = cv2.VideoCapture(str(p))
     if not cap.isOpened():
         raise VideoError(f"{p}: not a video OpenCV can read (corrupt, or an unsupported codec)")
+    w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+    if w * h > MAX_PIXELS:
+        cap.release()
+        raise VideoError(f"{p}: frames of {w}x{h} are over the limit of {MAX_PIXELS:,} pixels")
     return cap
 
 
