@@ -13,7 +13,7 @@ EXTRAS := .[train,onnx,export,dev]
 # start two threads per worker and share the cores four ways)
 PYTEST := OMP_NUM_THREADS=1 $(BIN)/pytest -n 2 --durations=15
 # every folder of Python the checks read
-CODE   := src lab tests benchmarks conftest.py
+CODE   := src lab tests benchmarks fuzz conftest.py
 
 .PHONY: demo test test-fast lint typecheck pytest pytest-fast fuzz bench lab-report clean
 
@@ -54,6 +54,11 @@ test-fast: lint typecheck pytest-fast
 # the fuzz targets with many more examples than make test runs (tests/test_fuzz.py)
 fuzz: $(STAMP)
 	GLAREDET_FUZZ_EXAMPLES=20000 $(BIN)/pytest -q -p no:cacheprovider tests/test_fuzz.py
+	$(BIN)/uv pip install -q --python $(BIN)/python -c constraints.txt atheris
+	mkdir -p runs/fuzz && cd runs/fuzz && PYTHONPATH=$(CURDIR) $(CURDIR)/$(BIN)/python \
+	    $(CURDIR)/fuzz/atheris_targets.py image -max_total_time=300 && \
+	    PYTHONPATH=$(CURDIR) $(CURDIR)/$(BIN)/python \
+	    $(CURDIR)/fuzz/atheris_targets.py config -max_total_time=300
 
 # the lab's report of the kept results (results/REPORT.md and results/figures)
 lab-report: $(STAMP)

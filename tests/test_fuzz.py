@@ -4,7 +4,8 @@ The contract: ``read_image`` returns ``(H, W, 3) uint8`` or raises ``ImageReadEr
 and ``detect`` on what it returns gives a result; ``parse_config`` returns a model's
 files or raises ``ModelFileError``. Nothing else, ever. ``make test`` runs a bounded
 number of examples (about 20 seconds); ``make fuzz`` runs many more
-(``GLAREDET_FUZZ_EXAMPLES``). A crasher found becomes a regression test below.
+(``GLAREDET_FUZZ_EXAMPLES``) and then the same contracts under atheris, coverage-guided
+(``fuzz/atheris_targets.py``). A crasher found becomes a regression test below.
 """
 
 from __future__ import annotations
@@ -69,8 +70,8 @@ def mutated_files(draw: st.DrawFn) -> bytes:
     return bytes(data)
 
 
-@pytest.fixture(scope="module")
-def detector(tmp_path_factory):
+def tiny_detector(folder: Path) -> object:
+    """A detector of a small random network (saved under ``folder``), on torch."""
     import torch
 
     from glaredet import GlareDetector
@@ -80,14 +81,24 @@ def detector(tmp_path_factory):
 
     torch.manual_seed(0)
     net = build_model(ModelConfig(("rgb", "photometric"), width=2, depth=2, input_size=32))
-    d = save_model(tmp_path_factory.mktemp("m") / "m", net, DecisionConfig(p_min=0.0))
+    d = save_model(folder / "m", net, DecisionConfig(p_min=0.0))
     return GlareDetector.load(d, backend="torch")
+
+
+@pytest.fixture(scope="module")
+def detector(tmp_path_factory):
+    return tiny_detector(tmp_path_factory.mktemp("m"))
 
 
 @FUZZ
 @given(data=st.one_of(mutated_files(), st.binary(max_size=64)))
 def test_any_bytes_are_an_image_or_one_clear_error(data, detector, tmp_path):
-    path = tmp_path / "input.png"
+    image_contract(data, detector, tmp_path / "input.png")
+
+
+def image_contract(data: bytes, detector: object, path: Path) -> None:
+    """``data`` as a file: an ``(H, W, 3) uint8`` image that ``detector`` detects on, or one
+    line of ``ImageReadError`` naming the file (the atheris target runs this too)."""
     path.write_bytes(data)
     try:
         image = read_image(path, max_pixels=4_000_000)
@@ -95,7 +106,7 @@ def test_any_bytes_are_an_image_or_one_clear_error(data, detector, tmp_path):
         assert str(path) in str(exc) and "\n" not in str(exc)
         return
     assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
-    r = detector.detect(image)
+    r = detector.detect(image)  # type: ignore[attr-defined]
     assert r.mask.shape == image.shape[:2] and r.has_glare in (True, False)
 
 
@@ -134,8 +145,14 @@ def test_any_json_is_a_model_config_or_one_clear_error(section, key, value):
         doc = value  # the whole document replaced
     else:
         doc[section][key] = value  # type: ignore[index]
+    config_contract(json.loads(json.dumps(doc)))
+
+
+def config_contract(doc: object) -> None:
+    """Any parsed JSON: a model's files, within bounds, or one line of ``ModelFileError``
+    (the atheris target runs this too)."""
     try:
-        files = parse_config(json.loads(json.dumps(doc)), "config.json", Path("."))
+        files = parse_config(doc, "config.json", Path("."))
     except ModelFileError as exc:
         assert "\n" not in str(exc)
         return

@@ -17,8 +17,9 @@ import os
 # OpenCV's decoders refuse images over this many pixels (glaredet.io.MAX_PIXELS); it is
 # read when cv2 is first imported, so it is set before any glaredet module imports it
 os.environ.setdefault("OPENCV_IO_MAX_IMAGE_PIXELS", "100000000")
-# and OpenCV's own warnings stay off stderr, where each failure is one line of ours
-os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
+# and OpenCV's own messages (a TIFF decoder's complaints) stay off stderr, where each
+# failure is one line of ours
+os.environ.setdefault("OPENCV_LOG_LEVEL", "SILENT")
 
 from glaredet.errors import (
     DatasetError,
