@@ -145,12 +145,16 @@ def _frames_manifest(root):
 
 
 def test_a_mixed_training_fits_a_frame_score_that_the_detector_and_stream_use(tmp_path):
+    """With the recipe's frame_score on; off (the default) the checks decide as before."""
     from glaredet.detector import GlareDetector
     from glaredet.training import RECIPES, train
 
     model, tc = RECIPES["tiny"]
-    res = train(_frames_manifest(tmp_path), model, replace(tc, epochs=1, threads=1),
-                tmp_path / "m", progress=False)  # fmt: skip
+    tc = replace(tc, epochs=1, threads=1)
+    manifest = _frames_manifest(tmp_path)
+    off = train(manifest, model, tc, tmp_path / "off", progress=False)
+    assert off.decision.frame_score is None and not tc.frame_score
+    res = train(manifest, model, replace(tc, frame_score=True), tmp_path / "m", progress=False)
     assert res.decision.frame_score is not None
     stored = json.loads((tmp_path / "m" / "config.json").read_text())["decision"]
     assert FrameScore.from_dict(stored["frame_score"]) == res.decision.frame_score

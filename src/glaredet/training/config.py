@@ -121,6 +121,14 @@ class TrainConfig:
         box_classes: the box classes that are glare, joined by ``+`` (``"sun"``,
             ``"sun+headlights"``), in place of each manifest's class map; empty: the
             manifests' maps. A class left out is no glare (taught as such).
+        frame_score: fit a learned frame score (:mod:`glaredet.framescore`) on the
+            validation frames at the end of training, when they hold frames with glare and
+            without (a manifest's sources); the model then decides ``has_glare`` by it in
+            place of the hand-set checks. Off by default: scored by models that never saw
+            the source (``glaredet eval --leave-source-out``, ``fast-mixed``), the score
+            fitted on about 50 validation frames flagged more glare-free frames of a new
+            camera than the checks and found fewer glare frames of the release
+            (docs/RESULTS.md, Real cameras).
         seed: seeds the split, the shuffling, the augmentation and the initial weights.
         threads: torch CPU threads (None: torch's default).
     """
@@ -155,6 +163,7 @@ class TrainConfig:
     box_share: float = 0.5
     box_margin: float = 0.25
     box_classes: str = ""
+    frame_score: bool = False
     seed: int = 0
     threads: int | None = None
 
@@ -253,6 +262,7 @@ _NEUTRAL = {
     "box_share": 0.5,
     "box_margin": 0.25,
     "box_classes": "",
+    "frame_score": False,
 }
 
 

@@ -483,7 +483,8 @@ def train_prepared(
         best = f"{state['best_val_f1']:.3f}@{state['best_epoch']}"
         bar.set_postfix(loss=f"{rec['loss']:.4f}", val_f1=f"{val_shown(rec):.3f}", best=best)
     bar.close()
-    decision = _with_frame_score(out, va, say) or DecisionConfig.from_dict(state["decision"])
+    scored = _with_frame_score(out, va, say) if train.frame_score else None
+    decision = scored or DecisionConfig.from_dict(state["decision"])
     return TrainResult(
         out,
         int(state["best_epoch"]),
