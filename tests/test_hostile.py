@@ -395,3 +395,23 @@ def test_an_onnx_file_whose_metadata_was_copied_onto_another_graph_is_refused(mo
     onnx.save(graph, str(tmp_path / "forged.onnx"))
     with pytest.raises(ModelFileError, match="metadata copied from another model"):
         GlareDetector.load(tmp_path / "forged.onnx")
+
+
+def test_a_decoders_own_complaints_stay_off_stderr(tmp_path):
+    """A TIFF without its strips: Pillow refuses it, OpenCV's TIFF decoder would print an
+    [ERROR] line of its own; stderr holds only glaredet's one line and the summary."""
+    import struct
+    import subprocess
+    import sys
+
+    entries = [(256, 3, 1, 4), (257, 3, 1, 4), (258, 3, 1, 8), (259, 3, 1, 1), (262, 3, 1, 1)]
+    ifd = struct.pack("<H", len(entries))
+    for tag, typ, count, value in entries:
+        ifd += struct.pack("<HHII", tag, typ, count, value)
+    tif = tmp_path / "nostrips.tif"
+    tif.write_bytes(b"II*\x00" + struct.pack("<I", 8) + ifd + struct.pack("<I", 0))
+    cmd = [sys.executable, "-m", "glaredet.cli", "detect", str(tif), "--out", str(tmp_path / "o")]
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    lines = out.stderr.splitlines()
+    assert out.returncode == 1 and len(lines) == 2, out.stderr
+    assert lines[0].startswith("glaredet: error: ") and "ERROR" not in out.stderr
