@@ -16,17 +16,16 @@ Run: ``python benchmarks/bench_memory.py [--sizes 1,10,50,100]``; writes
 from __future__ import annotations
 
 import argparse
-import struct
 import subprocess
 import sys
 import tempfile
-import zlib
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from glaredet.io import write_json
+from tests.helpers import header_only_png
 
 # the child reports VmHWM (its own peak; ru_maxrss would count the parent's memory at
 # the fork, which exec does not reset)
@@ -61,15 +60,6 @@ def _scene(megapixels: float, path: Path) -> int:
     return h * w
 
 
-def _header_only_png(path: Path, w: int, h: int) -> None:
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        crc = struct.pack(">I", zlib.crc32(kind + data))
-        return struct.pack(">I", len(data)) + kind + data + crc
-
-    ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
-    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b""))
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="1,10,50,100", help="megapixels, comma-separated")
@@ -89,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
                          "bytes_per_pixel": round(per, 2), "exit": code})  # fmt: skip
             print(f"{mp:6.1f} MP: peak {peak / 1024:6.0f} MiB, {per:5.2f} bytes/pixel, exit {code}")
             (t / "in.png").unlink()
-        _header_only_png(t / "bomb.png", 14000, 14000)
+        header_only_png(t / "bomb.png", 14000, 14000)
         peak, code = _peak_kib(t / "bomb.png", t / "o")
         extra = (peak - base) / 1024
         print(f"196 MP header, refused: peak {peak / 1024:.0f} MiB (+{extra:.0f} MiB), exit {code}")

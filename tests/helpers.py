@@ -74,3 +74,18 @@ def mixed_sources(root: Path) -> Path:
         '[[source]]\nname = "train-only"\nkind = "frames"\npath = "free"\nrole = "train"\n'
     )
     return manifest
+
+
+def header_only_png(path: Path, w: int, h: int) -> Path:
+    """A PNG of 57 bytes whose header claims ``w`` x ``h`` pixels and that holds no pixel
+    data: a decompression bomb's header, to be refused before decoding."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        crc = struct.pack(">I", zlib.crc32(kind + data))
+        return struct.pack(">I", len(data)) + kind + data + crc
+
+    ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b""))
+    return path

@@ -22,6 +22,7 @@ from glaredet.io import write_image
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import read_model_files, save_model
 from glaredet.synthetic import example_scene
+from tests.helpers import header_only_png
 
 
 @pytest.fixture(scope="module")
@@ -186,25 +187,11 @@ def test_inf_in_a_0_255_float_image_is_white_and_nan_black():
     assert to_rgb8(np.array([[np.inf, 0.5]], np.float32))[0, :, 0].tolist() == [255, 128]
 
 
-def _png_header_only(path: Path, w: int, h: int) -> Path:
-    """A PNG whose header claims ``w`` x ``h`` and that holds no pixel data."""
-    import struct
-    import zlib
-
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        crc = struct.pack(">I", zlib.crc32(kind + data))
-        return struct.pack(">I", len(data)) + kind + data + crc
-
-    ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
-    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b""))
-    return path
-
-
 def test_a_huge_image_is_refused_from_its_header(tmp_path):
     from glaredet.errors import ImageReadError
     from glaredet.io import read_image
 
-    bomb = _png_header_only(tmp_path / "big.png", 14000, 14000)  # 196 MP claimed, 57 bytes
+    bomb = header_only_png(tmp_path / "big.png", 14000, 14000)  # 196 MP claimed, 57 bytes
     with pytest.raises(ImageReadError, match="196,000,000 pixels, over the limit of 100,000,000"):
         read_image(bomb)
     write_image(tmp_path / "small.png", np.zeros((50, 100, 3), np.uint8))
@@ -215,7 +202,7 @@ def test_a_huge_image_is_refused_from_its_header(tmp_path):
 
 def test_the_batch_refuses_a_huge_input_and_finishes_the_others(model_dir, tmp_path, capsys):
     (good,) = _images(tmp_path / "in", ["good.png"])
-    bomb = _png_header_only(tmp_path / "in" / "bomb.png", 14000, 14000)
+    bomb = header_only_png(tmp_path / "in" / "bomb.png", 14000, 14000)
     out, jsonl = tmp_path / "out", tmp_path / "r.jsonl"
     args = ["detect", str(bomb), str(good), "--out", str(out), "--jsonl", str(jsonl)]
     assert main([*args, "--model", str(model_dir), "--backend", "torch"]) == 1

@@ -482,21 +482,37 @@ def decide(
     has = fraction > 0 if config.method == "otsu" else fraction >= max(config.min_area, 1e-12)
     if not has and config.method != "otsu":
         mask[:] = False
-        fraction = 0.0
+    return _result(mask, p, bool(has), (t, t_otsu), config.grow_to, with_regions)
+
+
+def _result(
+    mask: np.ndarray,
+    p: np.ndarray,
+    has: bool,
+    thresholds: tuple[float, float],
+    grow_to: float,
+    with_regions: bool,
+    score: float | None = None,
+) -> GlareResult:
+    """The :class:`GlareResult` of a decided ``mask`` on ``p`` (both at the output size):
+    a frame with glare has its regions grown to ``grow_to`` first (below the threshold)."""
+    t, t_otsu = thresholds
+    fraction = np.count_nonzero(mask) / mask.size if mask.size else 0.0
     found = None
-    if has and config.grow_to < t:
+    if has and grow_to < t:
         found = fraction
-        mask = grow_regions(mask, p, config.grow_to)
+        mask = grow_regions(mask, p, grow_to)
         fraction = np.count_nonzero(mask) / mask.size
     return GlareResult(
         mask=mask,
         probability=p,
-        has_glare=bool(has),
+        has_glare=has,
         glare_fraction=fraction,
         threshold=float(t),
         otsu_threshold=float(t_otsu),
         regions=regions(mask) if with_regions else [],
         found_fraction=found,
+        score=score,
     )
 
 
@@ -517,20 +533,4 @@ def _decide_by_score(
     if out_size is not None and (p.shape[1], p.shape[0]) != tuple(out_size):
         p = upsample(p, out_size)
     mask = cut(p, t, t_otsu, config.method) if has else np.zeros(p.shape, bool)
-    fraction = np.count_nonzero(mask) / mask.size if mask.size else 0.0
-    found = None
-    if has and config.grow_to < t:
-        found = fraction
-        mask = grow_regions(mask, p, config.grow_to)
-        fraction = np.count_nonzero(mask) / mask.size
-    return GlareResult(
-        mask=mask,
-        probability=p,
-        has_glare=bool(has),
-        glare_fraction=fraction,
-        threshold=float(t),
-        otsu_threshold=float(t_otsu),
-        regions=regions(mask) if with_regions else [],
-        found_fraction=found,
-        score=float(score),
-    )
+    return _result(mask, p, bool(has), (t, t_otsu), config.grow_to, with_regions, score)
