@@ -402,3 +402,27 @@ def test_a_decoders_own_complaints_stay_off_stderr(tmp_path):
     lines = out.stderr.splitlines()
     assert out.returncode == 1 and len(lines) == 2, out.stderr
     assert lines[0].startswith("glaredet: error: ") and "ERROR" not in out.stderr
+
+
+def test_a_bomb_between_two_good_images_under_a_4_gb_address_limit(model_dir, tmp_path):
+    """The report's reproducer: under ``ulimit -v 4 GB``, a 14000x14000 PNG between two
+    good images; it is refused from its header and both good images are done."""
+    import subprocess
+    import sys
+
+    a, b = _images(tmp_path / "in", ["a.png", "c.png"])
+    bomb = header_only_png(tmp_path / "in" / "b.png", 14000, 14000)
+    jsonl = tmp_path / "r.jsonl"
+    code = (
+        "import resource, sys\n"
+        "resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))\n"
+        "from glaredet.cli import main\n"
+        "sys.exit(main(sys.argv[1:]))\n"
+    )
+    args = ["detect", str(a), str(bomb), str(b), "--out", str(tmp_path / "o")]
+    args += ["--jsonl", str(jsonl), "--model", str(model_dir), "--backend", "torch"]
+    env_run = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True)
+    assert env_run.returncode == 1, env_run.stderr
+    recs = [json.loads(line) for line in jsonl.read_text().splitlines()]
+    assert ["error" in r for r in recs] == [False, True, False]
+    assert "over the limit" in recs[1]["error"]
