@@ -48,11 +48,13 @@ def check_rgb_image(image: object, name: str = "image") -> np.ndarray:
 @dataclass(frozen=True)
 class Field:
     """What one field must be: ``kind`` ``"int"``, ``"number"``, ``"bool"`` or ``"str"``,
-    and for numbers the closed range ``[lo, hi]`` (None: unbounded)."""
+    for numbers the closed range ``[lo, hi]`` (None: unbounded), and a ``note`` that the
+    range's message adds (what the field means)."""
 
     kind: str
     lo: float | None = None
     hi: float | None = None
+    note: str = ""
 
     def problem(self, value: Any) -> str | None:
         """Why ``value`` is not such a field, or None."""
@@ -75,8 +77,10 @@ class Field:
 
     def _range(self) -> str:
         if self.lo is not None and self.hi is not None:
-            return f"in [{self.lo:g}, {self.hi:g}]"
-        return f">= {self.lo:g}" if self.lo is not None else f"<= {self.hi:g}"
+            text = f"in [{self.lo:g}, {self.hi:g}]"
+        else:
+            text = f">= {self.lo:g}" if self.lo is not None else f"<= {self.hi:g}"
+        return f"{text} ({self.note})" if self.note else text
 
 
 def check_fields(obj: Any, rules: dict[str, Field]) -> None:

@@ -64,17 +64,17 @@ __all__ = [
 P_MIN_GRID = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
 
 
-# the type of every field of a decision read from a file (the ranges are checked below)
+# the type and range of every field of a decision (one read from a file holds anything)
 _DECISION_RULES = {
     "method": Field("str"),
-    "p_min": Field("number"),
-    "min_area": Field("number"),
+    "p_min": Field("number", 0, 1),
+    "min_area": Field("number", 0, 1),
     "saturation_level": Field("int", 0, 255),
-    "min_saturated": Field("number"),
+    "min_saturated": Field("number", 0, 1),
     "saturation_channel": Field("str"),
-    "max_surround": Field("int"),
-    "white_level": Field("int"),
-    "grow_to": Field("number"),
+    "max_surround": Field("int", 0, 256),
+    "white_level": Field("int", 128, 255, note="the level the camera clips at"),
+    "grow_to": Field("number", 0, 1),
 }
 
 
@@ -126,21 +126,6 @@ class DecisionConfig:
             raise ValueError(
                 f"unknown decision method {self.method!r}; valid: otsu+floor, otsu, fixed"
             )
-        if not 0.0 <= self.p_min <= 1.0:
-            raise ValueError(f"p_min must be in [0, 1], got {self.p_min}")
-        if not 0.0 <= self.grow_to <= 1.0:
-            raise ValueError(f"grow_to must be in [0, 1], got {self.grow_to}")
-        if not 0.0 <= self.min_area <= 1.0:
-            raise ValueError(f"min_area must be in [0, 1], got {self.min_area}")
-        if not 0.0 <= self.min_saturated <= 1.0:
-            raise ValueError(f"min_saturated must be in [0, 1], got {self.min_saturated}")
-        if not 128 <= self.white_level <= 255:
-            raise ValueError(
-                f"white_level must be in [128, 255] (the level the camera clips at), "
-                f"got {self.white_level}"
-            )
-        if not 0 <= self.max_surround <= 256:
-            raise ValueError(f"max_surround must be in [0, 256], got {self.max_surround}")
         if self.saturation_channel not in ("min", "max"):
             raise ValueError(
                 f"saturation_channel must be 'min' or 'max', got {self.saturation_channel!r}"

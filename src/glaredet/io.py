@@ -161,9 +161,9 @@ def read_image(path: str | os.PathLike[str], max_pixels: int | None = None) -> n
         return _decode(p, data, limit)
     except MemoryError as exc:
         raise ImageReadError(p, "too large to decode in the memory left") from exc
+    except ImageReadError:
+        raise
     except OSError as exc:
-        if isinstance(exc, ImageReadError):
-            raise
         raise ImageReadError(p, f"cannot read: {exc.strerror or exc}") from exc
 
 

@@ -23,6 +23,7 @@ __all__ = [
     "detector_from_args",
     "err",
     "logger",
+    "model_location",
     "refuse_existing",
     "run",
 ]
@@ -48,17 +49,23 @@ def refuse_existing(paths: Sequence[Path], force: bool) -> None:
         raise Usage(f"{existing[0]} exists; pass --force to replace it")
 
 
+def model_location(name: str) -> Path:
+    """Where the model named on the command line is: a shipped model's folder by its name
+    (``default``, ``fast``; a path of that name wins), else the directory or file given."""
+    from glaredet.detector import PRETRAINED, pretrained_dir
+
+    if name in PRETRAINED and not Path(name).exists():
+        return Path(pretrained_dir(name))
+    return Path(name)
+
+
 def detector_from_args(args: argparse.Namespace) -> Any:
     """The detector of ``--model`` (a shipped name or a directory/.onnx), ``--backend``,
     ``--threads``."""
-    from glaredet.detector import PRETRAINED, GlareDetector
+    from glaredet.detector import GlareDetector
 
-    model = args.model or "default"
-    kw = {"backend": args.backend, "threads": args.threads}
-    if model in PRETRAINED and not Path(model).exists():
-        det = GlareDetector.from_pretrained(model, **kw)
-    else:
-        det = GlareDetector.load(model, **kw)
+    location = model_location(args.model or "default")
+    det = GlareDetector.load(location, backend=args.backend, threads=args.threads)
     if getattr(args, "white_level", None) is not None:
         try:
             det.decision = replace(det.decision, white_level=args.white_level)

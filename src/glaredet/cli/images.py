@@ -22,8 +22,9 @@ __all__ = ["add_data", "add_demo", "add_detect", "add_represent"]
 
 def _cmd_data_check(args: argparse.Namespace) -> int:
     from glaredet.dataset import check_dataset
+    from glaredet.sources.manifest import is_manifest
 
-    if str(args.dir).endswith(".toml"):
+    if is_manifest(args.dir):
         return _check_manifest(args)
     report = check_dataset(args.dir, progress=not args.json and sys.stderr.isatty())
     if args.json:

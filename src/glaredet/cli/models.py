@@ -8,7 +8,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from glaredet.cli.common import Subparsers, Usage, logger, refuse_existing
+from glaredet.cli.common import Subparsers, Usage, logger, model_location, refuse_existing
 
 __all__ = ["add_ensemble", "add_export", "add_train"]
 
@@ -43,15 +43,6 @@ def _cmd_ensemble(args: argparse.Namespace) -> int:
     return 0
 
 
-def _init_dir(name: str) -> Path:
-    """A shipped model's folder by name, or the model directory given."""
-    from glaredet.detector import PRETRAINED, pretrained_dir
-
-    if name in PRETRAINED and not Path(name).exists():
-        return Path(pretrained_dir(name))
-    return Path(name)
-
-
 def _recipe_of(model_dir: Path) -> tuple[Any, Any]:
     """``(ModelConfig, TrainConfig)`` a trained model was made with (its config.json)."""
     from glaredet.modelio import read_model_files
@@ -66,10 +57,10 @@ def _recipe_of(model_dir: Path) -> tuple[Any, Any]:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from glaredet.dataset import dataset_version
+    from glaredet.sources.manifest import is_manifest
     from glaredet.training import SHIPPED_DEFAULT_RECIPE, held_out_ids, recipe, train
-    from glaredet.training.frames import is_manifest
 
-    init = _init_dir(args.init) if args.init else None
+    init = model_location(args.init) if args.init else None
     if init is not None and not args.recipe:
         name, (model, tcfg) = f"fine-tune of {args.init}", _recipe_of(init)
     else:

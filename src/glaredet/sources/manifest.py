@@ -34,6 +34,7 @@ __all__ = [
     "ROLES",
     "SourceSpec",
     "check_manifest",
+    "is_manifest",
     "read_manifest",
     "read_source",
     "usable_source",
@@ -90,6 +91,12 @@ def _spec(entry: object, base: Path, where: str) -> SourceSpec:
             f"{label_path} is not one"
         )
     return SourceSpec(name, kind, path, role, dict(classes), glare, label_path)
+
+
+def is_manifest(path: str | os.PathLike[str]) -> bool:
+    """Whether a path given as data names a manifest (a ``.toml`` file) rather than a
+    dataset folder in the release's layout."""
+    return Path(path).suffix.lower() == ".toml"
 
 
 def read_manifest(path: str | os.PathLike[str]) -> list[SourceSpec]:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 
@@ -27,7 +26,6 @@ from glaredet.training.data import Prepared, network_mask
 __all__ = [
     "MAX_BOXES",
     "box_maps",
-    "is_manifest",
     "prepare_frame",
     "prepare_sources",
     "training_reports",
@@ -136,8 +134,3 @@ def prepare_sources(
         names = ", ".join(r.name for r in reports)
         raise DatasetError(f"{names}: need at least 2 labelled frames to train on, got {len(out)}")
     return out
-
-
-def is_manifest(path: str | os.PathLike[str]) -> bool:
-    """Whether ``--data`` names a manifest (a ``.toml`` file) rather than a dataset folder."""
-    return Path(path).suffix.lower() == ".toml"

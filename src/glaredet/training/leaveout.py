@@ -15,7 +15,6 @@ other sources refused (:func:`plan`, :func:`ensure_trained`).
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -23,7 +22,7 @@ from pathlib import Path
 
 from glaredet.errors import GlareDetError
 from glaredet.model import ModelConfig
-from glaredet.modelio import CONFIG_NAME
+from glaredet.modelio import CONFIG_NAME, read_model_files
 from glaredet.sources.manifest import read_manifest
 from glaredet.training.config import TrainConfig, recipe_identity
 
@@ -56,15 +55,13 @@ def plan(manifest: str | os.PathLike[str], work: str | os.PathLike[str]) -> list
 
 def _refuse_foreign(held: HeldOut, model: ModelConfig, train: TrainConfig) -> None:
     """Refuse a model under ``held.model_dir`` of another recipe or other sources."""
-    config = held.model_dir / CONFIG_NAME
-    if not config.is_file():
+    if not (held.model_dir / CONFIG_NAME).is_file():
         return
-    doc = json.loads(config.read_text(encoding="utf-8"))
-    info = doc.get("training", {})
+    files = read_model_files(held.model_dir)
     same = (
-        recipe_identity(info.get("recipe", {})) == train.identity()
-        and doc.get("model") == model.to_dict()
-        and info.get("left_out") == sorted(held.left_out)
+        recipe_identity(files.training.get("recipe", {})) == train.identity()
+        and files.model == model
+        and files.training.get("left_out") == sorted(held.left_out)
     )
     if not same:
         raise GlareDetError(

@@ -29,6 +29,7 @@ from glaredet.errors import DatasetError, GlareDetError
 from glaredet.losses import box_peak_loss, overlap_loss, soft_bce, training_loss, weighted_bce
 from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import load_network, read_model_files, save_model, set_decision
+from glaredet.sources.manifest import is_manifest
 from glaredet.training.augment import Batch, augmenter, make_batch
 from glaredet.training.checkpoints import (
     CHECKPOINT_NAME,
@@ -38,7 +39,7 @@ from glaredet.training.checkpoints import (
 )
 from glaredet.training.config import TrainConfig, recipe_identity
 from glaredet.training.data import Prepared, prepare, share_of_ids, split_grouped, split_ids
-from glaredet.training.frames import is_manifest, prepare_sources, training_reports
+from glaredet.training.frames import prepare_sources, training_reports
 from glaredet.training.validate import (
     TRAIN_DECISION,
     fit_frame_decision,
