@@ -13,6 +13,7 @@ __all__ = [
     "GlareDetError",
     "ImageReadError",
     "InvalidImageError",
+    "MissingExtraError",
     "ModelFileError",
     "ModelOutputError",
     "OutputPathError",
@@ -79,3 +80,11 @@ class OutputPathError(GlareDetError, OSError):
         self.path = str(path)
         self.reason = reason
         super().__init__(f"{self.path}: {reason}")
+
+
+class MissingExtraError(GlareDetError, ImportError):
+    """A feature whose optional dependencies are not installed (the message names the
+    extra to install)."""
+
+    def __init__(self, feature: str, extra: str) -> None:
+        super().__init__(f"{feature} needs the {extra} extra: pip install 'glaredet[{extra}]'")

@@ -42,6 +42,7 @@ __all__ = [
     "IMAGE_EXTENSIONS",
     "MAX_PIXELS",
     "atomic_open",
+    "decode_image",
     "output_lock",
     "read_image",
     "to_rgb8",
@@ -165,6 +166,22 @@ def read_image(path: str | os.PathLike[str], max_pixels: int | None = None) -> n
         raise
     except OSError as exc:
         raise ImageReadError(p, f"cannot read: {exc.strerror or exc}") from exc
+
+
+def decode_image(data: bytes, name: str = "<bytes>", max_pixels: int | None = None) -> np.ndarray:
+    """Decode an encoded image held in memory (a JPEG or PNG from a message, an upload)
+    into ``(H, W, 3) uint8`` RGB, by the rules of :func:`read_image`.
+
+    Raises:
+        ImageReadError: empty, corrupt, not an image, or over ``max_pixels``; the message
+            starts with ``name``.
+    """
+    if not data:
+        raise ImageReadError(name, "empty (0 bytes); not an image")
+    try:
+        return _decode(Path(name), bytes(data), MAX_PIXELS if max_pixels is None else max_pixels)
+    except MemoryError as exc:
+        raise ImageReadError(name, "too large to decode in the memory left") from exc
 
 
 def _decode(p: Path, data: bytes, limit: int) -> np.ndarray:

@@ -24,7 +24,7 @@ from glaredet.smoothing import Hysteresis, HysteresisConfig
 if TYPE_CHECKING:
     from glaredet.detector import GlareDetector
 
-__all__ = ["FrameResult", "stream"]
+__all__ = ["FrameResult", "StatusTracker", "stream"]
 
 
 @dataclass
@@ -80,6 +80,57 @@ class FrameResult:
         }
 
 
+class StatusTracker:
+    """The smoothed glare status of one camera, one frame at a time.
+
+    :func:`stream` runs one over an iterable; a log holding several cameras (a robot log
+    with interleaved topics, :mod:`glaredet.rosbag`) keeps one per camera.
+
+    Example:
+        >>> from glaredet import GlareDetector
+        >>> from glaredet.synthetic import example_scene
+        >>> tracker = StatusTracker(GlareDetector.from_pretrained("fast"))
+        >>> r = tracker.update(example_scene()[0], time_s=0.0)
+        >>> r.frame, r.raw_has_glare
+        (0, True)
+    """
+
+    def __init__(self, detector: GlareDetector, smoothing: HysteresisConfig | None = None):
+        self.detector = detector
+        decision = detector.decision
+        self._per_frame = replace(decision, min_area=0.0)
+        scored = decision.frame_score
+        self._hyst = Hysteresis(
+            smoothing, decision.min_area, scored.threshold if scored is not None else None
+        )
+        self.frames = 0
+
+    def update(self, frame: np.ndarray, time_s: float) -> FrameResult:
+        """Detect glare in ``frame`` (``(H, W, 3) uint8`` RGB) and advance the status."""
+        min_area = self.detector.decision.min_area
+        t0 = time.perf_counter()
+        r = self.detector.detect(frame, decision=self._per_frame)
+        latency = (time.perf_counter() - t0) * 1000
+        # the status reads the fraction found before any growth (DecisionConfig.grow_to):
+        # growing the found regions flags no frame that was not flagged
+        found = r.glare_fraction if r.found_fraction is None else r.found_fraction
+        if r.score is not None:  # a learned frame score decides, and is smoothed
+            raw, level = r.has_glare, r.score
+        else:
+            raw, level = found > 0 and found >= min_area, found
+        out = FrameResult(
+            frame=self.frames,
+            time_s=time_s,
+            has_glare=self._hyst.update(level),
+            raw_has_glare=bool(raw),
+            result=r,
+            latency_ms=latency,
+            image=frame,
+        )
+        self.frames += 1
+        return out
+
+
 def stream(
     detector: GlareDetector,
     frames: Iterable[np.ndarray],
@@ -94,30 +145,7 @@ def stream(
         smoothing: hysteresis parameters (default :class:`HysteresisConfig`).
         fps: frame rate for ``time_s``; None: wall-clock seconds since the first frame.
     """
-    decision = detector.decision
-    per_frame = replace(decision, min_area=0.0)
-    scored = decision.frame_score
-    hyst = Hysteresis(
-        smoothing, decision.min_area, scored.threshold if scored is not None else None
-    )
+    tracker = StatusTracker(detector, smoothing)
     start = time.perf_counter()
     for i, frame in enumerate(frames):
-        t0 = time.perf_counter()
-        r = detector.detect(frame, decision=per_frame)
-        latency = (time.perf_counter() - t0) * 1000
-        # the status reads the fraction found before any growth (DecisionConfig.grow_to):
-        # growing the found regions flags no frame that was not flagged
-        found = r.glare_fraction if r.found_fraction is None else r.found_fraction
-        if r.score is not None:  # a learned frame score decides, and is smoothed
-            raw, level = r.has_glare, r.score
-        else:
-            raw, level = found > 0 and found >= decision.min_area, found
-        yield FrameResult(
-            frame=i,
-            time_s=i / fps if fps else t0 - start,
-            has_glare=hyst.update(level),
-            raw_has_glare=bool(raw),
-            result=r,
-            latency_ms=latency,
-            image=frame,
-        )
+        yield tracker.update(frame, i / fps if fps else time.perf_counter() - start)

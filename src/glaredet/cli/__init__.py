@@ -12,6 +12,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from glaredet.cli.bag import add_bag
 from glaredet.cli.common import command_parser, run
 from glaredet.cli.evaluation import add_eval
 from glaredet.cli.images import add_data, add_demo, add_detect, add_represent
@@ -26,6 +27,7 @@ SUBCOMMANDS = (
     add_demo,
     add_detect,
     add_video,
+    add_bag,
     add_eval,
     add_export,
     add_ensemble,
