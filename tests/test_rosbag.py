@@ -11,17 +11,17 @@ import pytest
 pytest.importorskip("rosbags", reason="the ros extra is not installed (pip install '.[ros]')")
 pytest.importorskip("mcap_ros2", reason="the ros extra is not installed (pip install '.[ros]')")
 
-from glaredet import GlareDetector  # noqa: E402
-from glaredet.cli import main  # noqa: E402
-from glaredet.rosbag import BadMessage, LogReader, iter_frames  # noqa: E402
-from glaredet.rosbag.images import image_to_rgb  # noqa: E402
-from glaredet.smoothing import HysteresisConfig  # noqa: E402
-from glaredet.stream import StatusTracker  # noqa: E402
-from tests.robot_logs import (  # noqa: E402
+from glaredet import GlareDetector
+from glaredet.cli import main
+from glaredet.rosbag import BadMessage, LogReader, iter_frames
+from glaredet.rosbag.images import image_to_rgb
+from glaredet.smoothing import HysteresisConfig
+from glaredet.stream import StatusTracker
+from tests.robot_logs import (
     JPEG,
-    N,
     RAW,
     SUN,
+    N,
     frames,
     jpeg_bytes,
     stamp,
