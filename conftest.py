@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import pytest
+
+# the optional extras' modules are not collected (as doctests) where the extra is absent
+collect_ignore_glob = [
+    f"src/glaredet/{module}/*"
+    for module, needs in (("rosbag", "rosbags"),)
+    if importlib.util.find_spec(needs) is None
+]
 
 DATASET = Path(__file__).resolve().parents[1] / "shared" / "data" / "glare-dataset"
 
