@@ -14,7 +14,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "src" / "glaredet"
 PRODUCT_COMMANDS = {
-    "data", "represent", "demo", "detect", "video", "eval", "export", "ensemble", "train"
+    "data", "represent", "demo", "detect", "video", "eval", "export", "ensemble", "train",
+    "bag",
 }  # fmt: skip
 
 
