@@ -8,10 +8,10 @@ OUT    ?= demo_out
 # Local wheel folders (this machine's torch 2.13.0+cpu among them). With them, uv installs
 # the whole set in seconds; without them uv would fetch a multi-GB CUDA torch, so pip does.
 FIND_LINKS ?= $(PIP_FIND_LINKS)
-EXTRAS := .[train,onnx,export,dev,ros]
+EXTRAS := .[train,onnx,export,dev,ros,fleet]
 # two workers on a 2-core machine, one thread each (torch and onnxruntime would otherwise
 # start two threads per worker and share the cores four ways)
-PYTEST := OMP_NUM_THREADS=1 $(BIN)/pytest -n 2 --durations=15
+PYTEST := OMP_NUM_THREADS=1 $(BIN)/pytest -n 2 --dist loadgroup --durations=15
 # every folder of Python the checks read
 CODE   := src lab tests benchmarks fuzz conftest.py
 

@@ -26,7 +26,7 @@ from glaredet.io import IMAGE_EXTENSIONS, read_image, write_image
 from glaredet.stopping import requested
 from glaredet.visualize import overlay
 
-__all__ = ["Job", "check_outputs", "expand_inputs", "plan_jobs", "run_jobs"]
+__all__ = ["Job", "check_outputs", "error_message", "expand_inputs", "plan_jobs", "run_jobs"]
 
 T = TypeVar("T")
 
@@ -41,13 +41,16 @@ class Job:
     error: str | None = None
 
 
-def expand_inputs(inputs: list[str]) -> Iterator[tuple[Path, str | None]]:
-    """Files, folders (recursive, image extensions) and globs -> ``(path, error or None)``."""
+def expand_inputs(
+    inputs: list[str], extensions: frozenset[str] = IMAGE_EXTENSIONS
+) -> Iterator[tuple[Path, str | None]]:
+    """Files, folders (recursive, files with ``extensions``) and globs -> ``(path, error or
+    None)``."""
     for item in inputs:
         p = Path(item)
         if p.is_dir():
             found = sorted(
-                f for f in p.rglob("*") if f.is_file() and f.suffix.lower() in IMAGE_EXTENSIONS
+                f for f in p.rglob("*") if f.is_file() and f.suffix.lower() in extensions
             )
             if not found:
                 yield p, "folder holds no image files"
@@ -144,7 +147,7 @@ class _Skip(Exception):
     """An input that was known bad before reading (missing file, empty folder)."""
 
 
-def _error_message(exc: BaseException) -> str:
+def error_message(exc: BaseException) -> str:
     """One line for an input's failure: the reason of a named error, else the exception's
     type and text (an unexpected failure of one input is still only that input's)."""
     if isinstance(exc, ImageReadError):
@@ -200,7 +203,7 @@ def run_jobs(
         try:
             return fut.result()
         except _PER_INPUT as exc:
-            return {"path": str(job.path), "error": _error_message(exc)}
+            return {"path": str(job.path), "error": error_message(exc)}
 
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
         run = pool.submit if workers > 0 else _now

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from glaredet.cli.bag import add_bag
 from glaredet.cli.common import command_parser, run
 from glaredet.cli.evaluation import add_eval
+from glaredet.cli.fleet import add_fleet, add_fleet_summary
 from glaredet.cli.images import add_data, add_demo, add_detect, add_represent
 from glaredet.cli.models import add_ensemble, add_export, add_train
 from glaredet.cli.video import add_video
@@ -28,6 +29,8 @@ SUBCOMMANDS = (
     add_detect,
     add_video,
     add_bag,
+    add_fleet,
+    add_fleet_summary,
     add_eval,
     add_export,
     add_ensemble,
