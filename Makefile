@@ -75,6 +75,7 @@ bench: $(STAMP)
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_camera_range.py
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_memory.py
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_bag.py
+	PYTHONPATH=. $(BIN)/python benchmarks/bench_fleet.py
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache .ruff_cache .mypy_cache

@@ -75,10 +75,10 @@ def add_fleet(sub: Subparsers) -> None:
     p.add_argument("--masks", default=None, help="folder for each frame's mask PNG")
     p.add_argument("--address", default=None, help="a Ray cluster ('auto'); default: this machine")
     p.add_argument(
-        "--actors", type=int, default=None, help="detecting actors (default: one a node)"
+        "--actors", type=int, default=None, help="detecting actors (default: one a core)"
     )
     p.add_argument(
-        "--threads", type=int, default=None, help="threads per actor (default: cores/actors)"
+        "--threads", type=int, default=None, help="threads an actor (default: cores/actors)"
     )
     p.add_argument("--cpus", type=int, default=None, help="CPUs of a local Ray (default: all)")
     p.add_argument("--batch-size", type=int, default=8, help="frames per detection batch")

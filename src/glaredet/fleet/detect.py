@@ -35,6 +35,13 @@ def mask_name(masks: Path, unit: str, path: str, topic: str, frame: int) -> Path
     return masks / folder / f"{name + '_' if name else ''}{frame:06d}.png"
 
 
+def _unpacked(row: dict[str, Any]) -> dict[str, Any]:
+    if "pixels" in row:
+        shape = (int(row.pop("rows")), int(row.pop("cols")), 3)
+        row["image"] = np.frombuffer(row.pop("pixels"), np.uint8).reshape(shape)
+    return row
+
+
 class FrameDetector:
     """Detect glare in batches of decoded rows (:mod:`glaredet.fleet.decode`).
 
@@ -55,9 +62,10 @@ class FrameDetector:
         self.masks = Path(masks) if masks else None
 
     def __call__(self, batch: dict[str, Any]) -> dict[str, Any]:
-        """Columns of decoded rows in, :data:`RESULT_COLUMNS` out."""
+        """Columns of decoded rows in, :data:`RESULT_COLUMNS` out. Each row's image is
+        its ``image`` column, or ``pixels`` (its bytes) with ``rows`` and ``cols``."""
         n = len(batch["unit"])
-        rows = [self._one({k: batch[k][i] for k in batch}) for i in range(n)]
+        rows = [self._one(_unpacked({k: batch[k][i] for k in batch})) for i in range(n)]
         return {c: np.asarray([r[c] for r in rows]) for c in RESULT_COLUMNS}
 
     def _one(self, row: dict[str, Any]) -> dict[str, Any]:

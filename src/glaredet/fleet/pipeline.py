@@ -7,7 +7,7 @@ The job (:func:`detect_dataset`):
 2. Ray Data reads them in parallel tasks (``flat_map`` over :func:`decode_unit`, half a
    CPU each), so decoding never waits for inference;
 3. an actor pool runs :class:`FrameDetector`, one model per actor, each with
-   ``threads`` inference threads (actors x threads = the cluster's cores by default);
+   ``threads`` inference threads (by default one actor a core, of one thread);
 4. the driver gathers each unit's rows (small: no images) and writes its part file
    atomically when the unit's end marker and all its rows have arrived.
 
@@ -50,6 +50,16 @@ class FleetSummary:
     actors: int = 0
     threads: int = 0
     parts: list[str] = field(default_factory=list)
+    first_part_s: float = 0.0
+    seconds: float = 0.0
+    frames_after_first: int = 0
+
+    @property
+    def steady_fps(self) -> float:
+        """Frames a second once the first part was written (Ray's start and the actors'
+        model loading left out): the rate a long job runs at."""
+        span = self.seconds - self.first_part_s
+        return self.frames_after_first / span if span > 0 else 0.0
 
     def to_text(self) -> str:
         return (
@@ -86,10 +96,8 @@ def _ray() -> Any:
 def _start(ray: Any, address: str | None, cpus: int | None) -> None:
     if ray.is_initialized():
         return
-    # Ray's own notes (its C++ core's, Ray Data's progress lines) stay off the user's stderr
+    # Ray's C++ core's notes stay off the user's stderr
     os.environ.setdefault("RAY_BACKEND_LOG_LEVEL", "fatal")
-    for name in ("ray", "ray.data"):
-        logging.getLogger(name).setLevel(logging.ERROR)
     kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
                               "logging_level": logging.WARNING}  # fmt: skip
     if address is None:
@@ -99,10 +107,12 @@ def _start(ray: Any, address: str | None, cpus: int | None) -> None:
 
 def _plan_workers(ray: Any, actors: int | None, threads: int | None) -> tuple[int, int, float]:
     """(actors, threads per actor, logical CPUs per actor): actors x threads = the
-    cluster's cores, and half a core per node left to the decoding tasks."""
+    cluster's cores (by default one thread an actor: on 2 cores, two actors of one thread
+    made 1.5x the frames/s of one of two, ``benchmarks/bench_fleet.py``), and half a
+    core per node left to the decoding tasks."""
     cpus = int(ray.cluster_resources().get("CPU", 1))
     nodes = max(1, sum(1 for n in ray.nodes() if n.get("Alive")))
-    n = actors or nodes
+    n = actors or max(1, cpus // (threads or 1))
     t = threads or max(1, cpus // n)
     share = max(0.1, min(float(t), (cpus - DECODE_CPUS * nodes) / n))
     return n, t, share
@@ -120,7 +130,14 @@ def _blocks(todo: list[Unit], ray: Any) -> int:
 
 
 def _decode_rows(item: dict[str, Any], max_pixels: int | None) -> Any:
-    return decode_unit(Unit(**item), max_pixels)
+    """The unit's rows with each image as bytes and its shape (``pixels``, ``rows``,
+    ``cols``): Ray moves a bytes column as it is, where an array column of varying shapes
+    costs it a conversion per frame (measured: 3x the frames/s at the same batch size)."""
+    for row in decode_unit(Unit(**item), max_pixels):
+        image = row.pop("image")
+        row["rows"], row["cols"] = image.shape[:2]
+        row["pixels"] = image.tobytes()
+        yield row
 
 
 def detect_dataset(
@@ -153,8 +170,11 @@ def detect_dataset(
         FleetOutputError: ``out`` holds another model's rows, or is not a fleet folder.
         MissingExtraError: Ray is not installed (``pip install 'glaredet[fleet]'``).
     """
+    import time
+
     from tqdm import tqdm
 
+    t0 = time.perf_counter()
     ray = _ray()
     out = Path(out)
     version = model_version(model)
@@ -168,6 +188,8 @@ def detect_dataset(
     _start(ray, address, cpus)
     n, t, share = _plan_workers(ray, actors, threads)
     summary.actors, summary.threads = n, t
+    for name in ("ray", "ray.data"):  # Ray Data's progress lines and notes: ours instead
+        logging.getLogger(name).setLevel(logging.ERROR)
     ctx = ray.data.DataContext.get_current()
     ctx.enable_progress_bars = False
     ctx.print_on_execution_start = False
@@ -202,10 +224,16 @@ def detect_dataset(
                 expected.pop(key)
                 summary.parts.append(str(write_part(out, key, rows, model, version)))
                 summary.written += 1
-                summary.frames += sum(1 for r in rows if not r["error"])
+                good = sum(1 for r in rows if not r["error"])
+                if summary.written == 1:
+                    summary.first_part_s = time.perf_counter() - t0
+                else:
+                    summary.frames_after_first += good
+                summary.frames += good
                 summary.errors += sum(1 for r in rows if r["error"])
                 bar.update(1)
     bar.close()
+    summary.seconds = time.perf_counter() - t0
     return summary
 
 
