@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
+import subprocess
+import sys
+import time
 
 import cv2
 import numpy as np
@@ -128,18 +133,34 @@ def local_ray():
 
 @pytest.fixture(scope="module")
 def job(local_ray, inputs, tmp_path_factory):
+    """The whole job as a user whose first run was killed (SIGKILL, after at least 10
+    inputs were done) would run it: ``glaredet fleet`` again on the same --out."""
     out = tmp_path_factory.mktemp("job") / "out.parquet"
     masks = out.parent / "masks"
     args = ["fleet", str(inputs), "--out", str(out), "--masks", str(masks), "--actors", "1"]
-    assert main(args) == 0
+    address = ray.get_runtime_context().gcs_address  # the killed run joins the tests' Ray
+    killed = subprocess.Popen(
+        [sys.executable, "-m", "glaredet.cli", *args, "--address", address],
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.time() + 240
+    while len(list(out.glob("part-*.parquet"))) < 10 and time.time() < deadline:
+        assert killed.poll() is None, "the first run ended before it could be killed"
+        time.sleep(0.05)
+    killed.kill()
+    killed.wait()
+    before = {p: p.stat().st_mtime_ns for p in out.glob("part-*.parquet")}
+    said = io.StringIO()
+    with contextlib.redirect_stderr(said):
+        assert main(args) == 0
     from glaredet.fleet.summary import read_table
 
-    return out, read_table(out)
+    return out, read_table(out), (before, said.getvalue())
 
 
 @pytestmark_ray
 def test_one_row_per_frame_as_glaredet_detect_sees_the_images(job, inputs, tmp_path):
-    _, table = job
+    _, table, _ = job
     images = table[table.path.str.endswith((".png", ".jpg"))]
     assert len(images) == 53 and images.frame.eq(0).all()
     jsonl = tmp_path / "d.jsonl"
@@ -161,7 +182,7 @@ def test_one_row_per_frame_as_glaredet_detect_sees_the_images(job, inputs, tmp_p
 
 @pytestmark_ray
 def test_videos_and_logs_are_expanded_to_their_frames(job, inputs):
-    _, table = job
+    _, table, _ = job
     det = GlareDetector.from_pretrained("default", threads=1)
     video = table[table.path.str.endswith("drive.avi")].sort_values("frame")
     frames = video_frames(inputs / "drive.avi")
@@ -177,7 +198,7 @@ def test_videos_and_logs_are_expanded_to_their_frames(job, inputs):
 
 @pytestmark_ray
 def test_masks_and_the_summary(job, tmp_path, capsys):
-    out, table = job
+    out, table, _ = job
     with_mask = table[table.mask_path.notna()]
     assert len(with_mask) == (table.error.isna()).sum()
     first = with_mask.iloc[0]
@@ -192,33 +213,16 @@ def test_masks_and_the_summary(job, tmp_path, capsys):
 
 
 @pytestmark_ray
-def test_a_killed_job_resumes_without_redoing_finished_inputs(
-    local_ray, inputs, tmp_path, monkeypatch
-):
-    import glaredet.fleet.pipeline as pipeline
-
-    out = tmp_path / "out.parquet"
-    real = pipeline.write_part
-    written = []
-
-    def dies_after_ten(*a, **k):
-        if len(written) == 10:
-            raise KeyboardInterrupt  # the driver killed mid-job
-        written.append(real(*a, **k))
-        return written[-1]
-
-    monkeypatch.setattr(pipeline, "write_part", dies_after_ten)
-    with pytest.raises(KeyboardInterrupt):
-        pipeline.detect_dataset([str(inputs)], out, actors=1)
-    before = {p: p.stat().st_mtime_ns for p in written}
-    monkeypatch.setattr(pipeline, "write_part", real)
-    s = pipeline.detect_dataset([str(inputs)], out, actors=1)
-    assert s.skipped == 10 and s.written == s.units - 10
+def test_a_killed_job_resumes_without_redoing_finished_inputs(job, inputs):
+    out, table, (before, said) = job
+    assert 10 <= len(before) < len(plan_units([str(inputs)]))
     assert all(p.stat().st_mtime_ns == t for p, t in before.items())
-    from glaredet.fleet.summary import read_table
-
-    assert len(read_table(out)) == 53 + 12 + (60 if (inputs / "robot.bag").exists() else 0)
+    assert f"{len(before)} done before" in said
+    n_log = 60 if (inputs / "robot.bag").exists() else 0
+    assert len(table) == 53 + 12 + n_log and table.unit.nunique() == len(list(out.glob("part-*")))
+    assert list(out.glob(".part-*")) == []
     assert main(["fleet", str(inputs), "--out", str(out), "--model", "fast"]) == 1  # another model
+    assert main(["fleet", str(inputs), "--out", str(out)]) == 1  # masks no longer written
 
 
 def test_an_out_that_is_not_a_fleet_folder_is_refused(inputs, tmp_path, capsys):

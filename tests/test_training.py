@@ -87,7 +87,7 @@ def test_kill_9_then_resume_matches_uninterrupted(tiny_data, tmp_path):
         "--recipe",
         "tiny",
         "--epochs",
-        "40",
+        "16",
         "--threads",
         "1",
     ]

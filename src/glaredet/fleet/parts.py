@@ -100,27 +100,29 @@ def done_units(out: Path) -> set[str]:
     return {p.name[len("part-") : -len(".parquet")] for p in out.glob("part-*.parquet")}
 
 
-def check_job(out: Path, model: str, version: str) -> None:
-    """Make ``out`` this job's folder, or refuse one that holds another model's rows."""
+def check_job(out: Path, model: str, version: str, masks: str | None = None) -> None:
+    """Make ``out`` this job's folder, or refuse one that holds another job's rows (another
+    model, or masks written elsewhere or not at all)."""
     if out.exists() and not out.is_dir():
         raise FleetOutputError(f"{out}: is a file; a fleet job writes a folder of Parquet parts")
     job = out / _JOB
+    this = {"model": model, "model_version": version, "masks": masks}
     if job.exists():
         try:
             was = json.loads(job.read_text(encoding="utf-8"))
         except (OSError, json.JSONDecodeError) as exc:
-            raise FleetOutputError(
-                f"{job}: unreadable ({exc}); remove it or use another --out"
-            ) from None
+            raise FleetOutputError(f"{job}: unreadable ({exc}); remove it or use another --out") from None
         for left in out.glob(".part-*.tmp"):  # a killed run's unfinished part
             left.unlink(missing_ok=True)
-        if (was.get("model"), was.get("model_version")) != (model, version):
+        differs = [k for k in this if was.get(k) != this[k]]
+        if differs:
+            k = differs[0]
             raise FleetOutputError(
-                f"{out}: holds rows of model {was.get('model')} {was.get('model_version')}, "
-                f"not {model} {version}; give another --out (or remove it to start again)"
+                f"{out}: holds rows made with {k} {was.get(k)!r}, not {this[k]!r}; "
+                "give another --out (or remove it to start again)"
             )
         return
     if out.is_dir() and any(out.iterdir()):
         raise FleetOutputError(f"{out}: a folder that is not a fleet job's; give another --out")
     out.mkdir(parents=True, exist_ok=True)
-    write_json(job, {"model": model, "model_version": version})
+    write_json(job, this)

@@ -178,7 +178,8 @@ def detect_dataset(
     ray = _ray()
     out = Path(out)
     version = model_version(model)
-    check_job(out, model, version)
+    masks = None if masks is None else os.path.abspath(masks)
+    check_job(out, model, version, masks)
     units = plan_units(inputs, stride)
     done = done_units(out)
     todo = [u for u in units if u.key not in done]
