@@ -323,3 +323,19 @@ def test_yuv422_grey_stays_grey():
 def test_bad_images_are_refused_with_a_reason(msg, words):
     with pytest.raises(BadMessage, match=words):
         image_to_rgb(msg)
+
+
+def test_the_example_log_goes_the_whole_readme_path(tmp_path, capsys):
+    from glaredet.rosbag import write_example_log
+
+    log, out = tmp_path / "sun.bag", tmp_path / "glare.mcap"
+    topic = write_example_log(log, frames=30, width=160)
+    assert main(["bag", str(log)]) == 0
+    assert capsys.readouterr().out.startswith(f"{topic}\tsensor_msgs/msg/CompressedImage\t30")
+    assert main(["bag", str(log), "--topic", topic, "--out", str(out), "--copy-input"]) == 0
+    got = read_mcap(out)
+    on = [json.loads(m.data)["has_glare"] for _, m in got["/camera/image_raw/glare/status"]]
+    assert on == [
+        12 <= i < 24 for i in range(30)
+    ]  # the sun in 10..19: on at its 3rd, off at the 5th without
+    assert len(got[topic]) == 30

@@ -17,6 +17,7 @@ try:
 except ImportError:  # pragma: no cover - only without the extra
     raise MissingExtraError("reading robot logs (glaredet.rosbag)", "ros") from None
 
+from glaredet.rosbag.example import write_example_log
 from glaredet.rosbag.images import BadMessage
 from glaredet.rosbag.reader import LogError, LogReader, image_topics
 from glaredet.rosbag.run import BagFrame, BagProblem, BagSummary, iter_frames, run_bag
@@ -35,4 +36,5 @@ __all__ = [
     "image_topics",
     "iter_frames",
     "run_bag",
+    "write_example_log",
 ]

@@ -121,6 +121,17 @@ class LogWriter:
         )
         self._write(topic, "sensor_msgs/msg/Image", log_ns, msg)
 
+    def compressed(
+        self, topic: str, log_ns: int, stamp_ns: int, frame_id: str, data: bytes, fmt: str = "jpeg"
+    ) -> None:
+        """A ``sensor_msgs/CompressedImage`` of encoded bytes (``fmt``: jpeg, png)."""
+        msg = self.store.types["sensor_msgs/msg/CompressedImage"](
+            header=self._header(topic, stamp_ns, frame_id),
+            format=fmt,
+            data=np.frombuffer(data, np.uint8),
+        )
+        self._write(topic, "sensor_msgs/msg/CompressedImage", log_ns, msg)
+
     def copy(self, topic: str, msgtype: str, log_ns: int, stamp_ns: int, msg: Any) -> None:
         """An input image message written as it came (its fields, in this log's ROS)."""
         header = self._header(topic, stamp_ns, str(msg.header.frame_id))
