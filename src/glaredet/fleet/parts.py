@@ -111,7 +111,9 @@ def check_job(out: Path, model: str, version: str, masks: str | None = None) -> 
         try:
             was = json.loads(job.read_text(encoding="utf-8"))
         except (OSError, json.JSONDecodeError) as exc:
-            raise FleetOutputError(f"{job}: unreadable ({exc}); remove it or use another --out") from None
+            raise FleetOutputError(
+                f"{job}: unreadable ({exc}); remove it or use another --out"
+            ) from None
         for left in out.glob(".part-*.tmp"):  # a killed run's unfinished part
             left.unlink(missing_ok=True)
         differs = [k for k in this if was.get(k) != this[k]]
