@@ -7,10 +7,11 @@ IMAGE  ?=
 OUT    ?= demo_out
 # Local wheel folders (this machine's torch 2.13.0+cpu among them). With them, uv installs
 # the whole set in seconds; without them uv would fetch a multi-GB CUDA torch, so pip does.
-# --compile-bytecode writes the .pyc files at install (30 s here): where
-# PYTHONDONTWRITEBYTECODE is set, as on this machine, every process (test workers, CLI
-# subprocesses, Ray's workers) would otherwise compile torch, Ray and pandas from source
-# again, 7 s a process for torch alone.
+# Python's .pyc cache stays on for everything make runs: where PYTHONDONTWRITEBYTECODE
+# is set, as on this machine, every process (test workers, CLI subprocesses, Ray's
+# workers) would compile torch, Ray and pandas from source again, 7 s a process for torch
+# alone (pytest: 345 s with it set, 247 s with the cache).
+unexport PYTHONDONTWRITEBYTECODE
 FIND_LINKS ?= $(PIP_FIND_LINKS)
 EXTRAS := .[train,onnx,export,dev,ros,fleet]
 # two workers on a 2-core machine, one thread each (torch and onnxruntime would otherwise
@@ -26,7 +27,7 @@ $(STAMP): pyproject.toml constraints.txt
 ifneq ($(strip $(FIND_LINKS)),)
 	$(BIN)/pip install -q -c constraints.txt uv
 	$(BIN)/uv pip install -q --python $(BIN)/python $(foreach d,$(FIND_LINKS),--find-links $(d)) \
-		--compile-bytecode -c constraints.txt -e '$(EXTRAS)'
+		-c constraints.txt -e '$(EXTRAS)'
 else
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -c constraints.txt uv -e '$(EXTRAS)'

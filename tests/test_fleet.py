@@ -225,6 +225,22 @@ def test_a_killed_job_resumes_without_redoing_finished_inputs(job, inputs):
     assert main(["fleet", str(inputs), "--out", str(out)]) == 1  # masks no longer written
 
 
+@pytestmark_ray
+def test_ctrl_c_stops_the_job_and_keeps_what_is_done(
+    local_ray, inputs, tmp_path, monkeypatch, capsys
+):
+    import glaredet.fleet.pipeline as pipeline
+
+    out = tmp_path / "out.parquet"
+    # SIGINT asks for a stop once the first input is done
+    monkeypatch.setattr(pipeline, "requested", lambda: 2 if list(out.glob("part-*")) else None)
+    files = [str(inputs / f"img{i:02d}.png") for i in range(4)]
+    assert main(["fleet", *files, "--out", str(out), "--actors", "1"]) == 130
+    assert "stopped by the user" in capsys.readouterr().err
+    done = len(list(out.glob("part-*.parquet")))
+    assert 1 <= done <= 4
+
+
 def test_an_out_that_is_not_a_fleet_folder_is_refused(inputs, tmp_path, capsys):
     other = tmp_path / "other"
     other.mkdir()

@@ -13,7 +13,7 @@ __all__ = ["add_fleet", "add_fleet_summary"]
 
 def _cmd_fleet(args: argparse.Namespace) -> int:
     from glaredet.fleet import detect_dataset
-    from glaredet.stopping import graceful
+    from glaredet.stopping import exit_code, graceful, requested
 
     for flag in ("stride", "actors", "threads", "cpus", "batch_size"):
         value = getattr(args, flag)
@@ -37,8 +37,9 @@ def _cmd_fleet(args: argparse.Namespace) -> int:
             max_pixels=args.max_pixels,
             progress=sys.stderr.isatty(),
         )
+        stopped = requested()
     print(f"{args.out}: {s.to_text()}", file=sys.stderr)
-    return 0
+    return exit_code(stopped) if stopped is not None else 0
 
 
 def _cmd_summary(args: argparse.Namespace) -> int:

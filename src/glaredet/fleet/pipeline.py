@@ -30,6 +30,7 @@ from glaredet.fleet.decode import decode_unit
 from glaredet.fleet.detect import RESULT_COLUMNS, FrameDetector
 from glaredet.fleet.parts import check_job, done_units, write_part
 from glaredet.fleet.units import Unit, plan_units
+from glaredet.stopping import requested
 
 __all__ = ["FleetSummary", "detect_dataset", "model_version"]
 
@@ -53,6 +54,7 @@ class FleetSummary:
     first_part_s: float = 0.0
     seconds: float = 0.0
     frames_after_first: int = 0
+    interrupted: bool = False
 
     @property
     def steady_fps(self) -> float:
@@ -62,11 +64,12 @@ class FleetSummary:
         return self.frames_after_first / span if span > 0 else 0.0
 
     def to_text(self) -> str:
-        return (
+        text = (
             f"{self.units} input unit(s): {self.skipped} done before, {self.written} now "
             f"({self.frames} frame(s), {self.errors} error row(s)) on {self.actors} actor(s) "
             f"x {self.threads} thread(s)"
         )
+        return text + ("; stopped by the user (run it again to resume)" if self.interrupted else "")
 
 
 def model_version(model: str) -> str:
@@ -131,8 +134,8 @@ def _blocks(todo: list[Unit], ray: Any) -> int:
 
 def _decode_rows(item: dict[str, Any], max_pixels: int | None) -> Any:
     """The unit's rows with each image as bytes and its shape (``pixels``, ``rows``,
-    ``cols``): Ray moves a bytes column as it is, where an array column of varying shapes
-    costs it a conversion per frame (measured: 3x the frames/s at the same batch size)."""
+    ``cols``): Ray moves a bytes column as it is, with no conversion of arrays of varying
+    shapes to Arrow's tensor type."""
     for row in decode_unit(Unit(**item), max_pixels):
         image = row.pop("image")
         row["rows"], row["cols"] = image.shape[:2]
@@ -233,6 +236,9 @@ def detect_dataset(
                 summary.frames += good
                 summary.errors += sum(1 for r in rows if r["error"])
                 bar.update(1)
+        if requested() is not None:  # Ctrl-C, SIGTERM: the parts written stay; a rerun resumes
+            summary.interrupted = True
+            break
     bar.close()
     summary.seconds = time.perf_counter() - t0
     return summary

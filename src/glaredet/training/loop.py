@@ -327,7 +327,7 @@ def _network(
         if pretrained:
             say(f"the RGB encoder starts from ImageNet weights ({pretrained} tensors)")
     if train.channels_last:
-        network = network.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+        network = network.to(memory_format=torch.channels_last)
     optimizer = optimizer_for(network, train)
     average = WeightAverage(network, train.ema) if train.ema > 0 else None
     return network, optimizer, average
