@@ -39,7 +39,9 @@ def _cmd_fleet(args: argparse.Namespace) -> int:
         )
         stopped = requested()
     print(f"{args.out}: {s.to_text()}", file=sys.stderr)
-    return exit_code(stopped) if stopped is not None else 0
+    if stopped is not None:
+        return exit_code(stopped)
+    return 130 if s.interrupted else 0
 
 
 def _cmd_summary(args: argparse.Namespace) -> int:
