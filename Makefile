@@ -13,14 +13,14 @@ OUT    ?= demo_out
 # alone (pytest: 345 s with it set, 247 s with the cache).
 unexport PYTHONDONTWRITEBYTECODE
 FIND_LINKS ?= $(PIP_FIND_LINKS)
-EXTRAS := .[train,onnx,export,dev,ros,fleet]
+EXTRAS := .[train,onnx,export,dev,ros,fleet,serve]
 # two workers on a 2-core machine, one thread each (torch and onnxruntime would otherwise
 # start two threads per worker and share the cores four ways)
 PYTEST := OMP_NUM_THREADS=1 $(BIN)/pytest -n 2 --dist loadgroup --durations=15
 # every folder of Python the checks read
 CODE   := src lab tests benchmarks fuzz conftest.py
 
-.PHONY: demo test test-fast lint typecheck pytest pytest-fast fuzz bench lab-report clean
+.PHONY: demo test test-fast lint typecheck browser pytest pytest-fast fuzz bench lab-report clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -52,7 +52,14 @@ pytest: $(STAMP)
 pytest-fast: $(STAMP)
 	$(PYTEST) -m "not slow"
 
-test: lint typecheck pytest
+test: lint typecheck browser pytest
+
+# the browser test's Chromium: Debian's package, installed where apt can (as root, as in CI);
+# elsewhere the test is skipped and says why
+browser:
+	@command -v chromium >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; } || \
+	    echo "no Chromium here: the browser test of glaredet serve will be skipped"
 
 test-fast: lint typecheck pytest-fast
 
@@ -81,6 +88,7 @@ bench: $(STAMP)
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_memory.py
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_bag.py
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_fleet.py
+	PYTHONPATH=. $(BIN)/python benchmarks/bench_serve.py
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache .ruff_cache .mypy_cache

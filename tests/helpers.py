@@ -89,3 +89,11 @@ def header_only_png(path: Path, w: int, h: int) -> Path:
     ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
     path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b""))
     return path
+
+
+# Chromium's flags for the browser tests: as root, on a machine with no network (no
+# sandbox, and none of Chromium's own calls out)
+BROWSER_FLAGS = [
+    "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+]  # fmt: skip

@@ -18,6 +18,7 @@ from glaredet.cli.evaluation import add_eval
 from glaredet.cli.fleet import add_fleet, add_fleet_summary
 from glaredet.cli.images import add_data, add_demo, add_detect, add_represent
 from glaredet.cli.models import add_ensemble, add_export, add_train
+from glaredet.cli.serve import add_serve
 from glaredet.cli.video import add_video
 
 __all__ = ["build_parser", "main"]
@@ -31,6 +32,7 @@ SUBCOMMANDS = (
     add_bag,
     add_fleet,
     add_fleet_summary,
+    add_serve,
     add_eval,
     add_export,
     add_ensemble,
