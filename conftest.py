@@ -10,7 +10,7 @@ import pytest
 # the optional extras' modules are not collected (as doctests) where the extra is absent
 collect_ignore_glob = [
     f"src/glaredet/{module}/*"
-    for module, needs in (("rosbag", "rosbags"),)
+    for module, needs in (("rosbag", "rosbags"), ("serve", "fastapi"))
     if importlib.util.find_spec(needs) is None
 ]
 
