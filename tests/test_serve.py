@@ -221,3 +221,13 @@ def test_the_command_serves_the_models_it_is_given(monkeypatch, capsys):
     assert list(seen["app"].state.models.detectors) == ["fast"]
     assert "http://127.0.0.1:8123/" in capsys.readouterr().err
     assert main(["serve", "--model", "no/such/model"]) == 2
+    seen.clear()
+    monkeypatch.setenv("GLAREDET_SERVE", "")  # the command sets it; the test puts it back
+    assert main(["serve", "--model", "fast", "--workers", "2", "--max-mb", "1"]) == 0
+    assert seen["app"] == "glaredet.serve.app:from_environment" and seen["workers"] == 2
+    from glaredet.serve.app import from_environment
+
+    worker = from_environment()  # what each worker process makes
+    assert list(worker.state.models.detectors) == ["fast"]
+    with TestClient(worker) as c:
+        assert c.post("/v1/detect", content=b"\0" * (2 * 2**20)).status_code == 413

@@ -42,7 +42,10 @@ try:
 except ImportError:  # pragma: no cover - only without the extra
     raise MissingExtraError("glaredet serve", "serve") from None
 
-__all__ = ["Limits", "create_app"]
+__all__ = ["ENVIRONMENT", "Limits", "create_app", "from_environment"]
+
+# the settings a worker process of ``glaredet serve --workers N`` makes its app from
+ENVIRONMENT = "GLAREDET_SERVE"
 
 PAGE = Path(__file__).with_name("page.html")
 
@@ -219,6 +222,16 @@ def create_app(
         return await guarded(_video, det, lock, info, data, limits.max_frames)
 
     return app
+
+
+def from_environment() -> FastAPI:
+    """The app of one worker process of ``glaredet serve --workers N`` (uvicorn starts each
+    with this factory), from the JSON in :data:`ENVIRONMENT`: ``models``, ``default``,
+    ``limits`` and ``threads`` as :func:`create_app` takes them."""
+    import json
+
+    cfg = json.loads(os.environ[ENVIRONMENT])
+    return create_app(cfg["models"], cfg["default"], Limits(**cfg["limits"]), cfg["threads"])
 
 
 def _package_version() -> str:
