@@ -1,0 +1,51 @@
+"""What a network costs and what the CPU can do, for the efficiency benchmark.
+
+- :func:`count_flops`: floating-point operations of one forward pass, counted by torch's
+  ``FlopCounterMode`` (a multiply-add is 2; convolutions and matrix products are counted,
+  elementwise operations are not, the usual convention);
+- :func:`matmul_gflops`: this machine's single-precision matrix-multiply rate on the
+  given threads, the ceiling a network's achieved rate is put against.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from typing import Any
+
+__all__ = ["count_flops", "matmul_gflops"]
+
+
+def count_flops(network: Any, x: Any) -> int:
+    """Operations of ``network(x)`` (``x``: a tensor of the network's input shape).
+
+    >>> import torch
+    >>> count_flops(torch.nn.Conv2d(3, 8, 3, padding=1, bias=False), torch.zeros(1, 3, 16, 16))
+    110592
+    """
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    counter = FlopCounterMode(display=False)
+    with torch.no_grad(), counter:
+        network(x)
+    return int(counter.get_total_flops())
+
+
+def matmul_gflops(threads: int, n: int = 1024, repeats: int = 7) -> float:
+    """Median GFLOP/s of an ``n x n`` float32 matrix product on ``threads`` threads."""
+    import torch
+
+    kept = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        a, b = torch.randn(n, n), torch.randn(n, n)
+        torch.mm(a, b)  # warm up
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            torch.mm(a, b)
+            times.append(time.perf_counter() - t0)
+    finally:
+        torch.set_num_threads(kept)
+    return 2 * n**3 / statistics.median(times) / 1e9
