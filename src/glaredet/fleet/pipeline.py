@@ -175,8 +175,6 @@ def detect_dataset(
     """
     import time
 
-    from tqdm import tqdm
-
     t0 = time.perf_counter()
     ray = _ray()
     out = Path(out)
@@ -192,6 +190,24 @@ def detect_dataset(
     _start(ray, address, cpus)
     n, t, share = _plan_workers(ray, actors, threads)
     summary.actors, summary.threads = n, t
+    ds = _pipeline(ray, todo, model, backend, masks, max_pixels, batch_size, (n, t, share))
+    _gather(ds, out, model, version, summary, t0, len(todo), progress)
+    summary.seconds = time.perf_counter() - t0
+    return summary
+
+
+def _pipeline(
+    ray: Any,
+    todo: list[Unit],
+    model: str,
+    backend: str,
+    masks: str | None,
+    max_pixels: int | None,
+    batch_size: int,
+    workers: tuple[int, int, float],
+) -> Any:
+    """The Ray Data pipeline: decoding tasks, then the actor pool of detectors."""
+    n, t, share = workers
     for name in ("ray", "ray.data"):  # Ray Data's progress lines and notes: ours instead
         logging.getLogger(name).setLevel(logging.ERROR)
     ctx = ray.data.DataContext.get_current()
@@ -199,49 +215,63 @@ def detect_dataset(
     ctx.print_on_execution_start = False
     ds = ray.data.from_items([u.to_dict() for u in todo], override_num_blocks=_blocks(todo, ray))
     ds = ds.flat_map(_decode_rows, fn_kwargs={"max_pixels": max_pixels}, num_cpus=DECODE_CPUS)
-    ds = ds.map_batches(
+    return ds.map_batches(
         FrameDetector,
-        fn_constructor_kwargs={
-            "model": model,
-            "backend": backend,
-            "threads": t,
-            "masks": str(masks) if masks else None,
-        },
+        fn_constructor_kwargs={"model": model, "backend": backend, "threads": t, "masks": masks},
         compute=ray.data.ActorPoolStrategy(size=n),
         num_cpus=share,
         batch_size=batch_size,
         batch_format="numpy",
     )
+
+
+def _gather(
+    ds: Any,
+    out: Path,
+    model: str,
+    version: str,
+    summary: FleetSummary,
+    t0: float,
+    total: int,
+    progress: bool,
+) -> None:
+    """Collect the result rows by unit and write each unit's part once all its rows are
+    in (its end marker says how many); stop between batches when asked."""
+    import time
+
+    from tqdm import tqdm
+
     pending: dict[str, list[dict[str, Any]]] = {}
     expected: dict[str, int] = {}
-    bar = tqdm(total=len(todo), unit="input", disable=not progress)
-    for batch in ds.iter_batches(batch_size=None, batch_format="numpy"):
-        for i in range(len(batch["unit"])):
-            row = {c: _plain(batch[c][i]) for c in RESULT_COLUMNS}
-            key = row["unit"]
-            if row["end"] >= 0:
-                expected[key] = row["end"]
-            else:
-                pending.setdefault(key, []).append(row)
-            if key in expected and len(pending.get(key, [])) == expected[key]:
-                rows = pending.pop(key, [])
-                expected.pop(key)
-                summary.parts.append(str(write_part(out, key, rows, model, version)))
-                summary.written += 1
-                good = sum(1 for r in rows if not r["error"])
-                if summary.written == 1:
-                    summary.first_part_s = time.perf_counter() - t0
+    with tqdm(total=total, unit="input", disable=not progress) as bar:
+        for batch in ds.iter_batches(batch_size=None, batch_format="numpy"):
+            for i in range(len(batch["unit"])):
+                row = {c: _plain(batch[c][i]) for c in RESULT_COLUMNS}
+                key = row["unit"]
+                if row["end"] >= 0:
+                    expected[key] = row["end"]
                 else:
-                    summary.frames_after_first += good
-                summary.frames += good
-                summary.errors += sum(1 for r in rows if r["error"])
-                bar.update(1)
-        if requested() is not None:  # Ctrl-C, SIGTERM: the parts written stay; a rerun resumes
-            summary.interrupted = True
-            break
-    bar.close()
-    summary.seconds = time.perf_counter() - t0
-    return summary
+                    pending.setdefault(key, []).append(row)
+                if key in expected and len(pending.get(key, [])) == expected[key]:
+                    rows = pending.pop(key, [])
+                    del expected[key]
+                    summary.parts.append(str(write_part(out, key, rows, model, version)))
+                    _count(summary, rows, time.perf_counter() - t0)
+                    bar.update(1)
+            if requested() is not None:  # Ctrl-C, SIGTERM: the parts stay; a rerun resumes
+                summary.interrupted = True
+                return
+
+
+def _count(summary: FleetSummary, rows: list[dict[str, Any]], elapsed: float) -> None:
+    good = sum(1 for r in rows if not r["error"])
+    summary.written += 1
+    if summary.written == 1:
+        summary.first_part_s = elapsed
+    else:
+        summary.frames_after_first += good
+    summary.frames += good
+    summary.errors += len(rows) - good
 
 
 def _plain(v: Any) -> Any:
