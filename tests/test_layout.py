@@ -73,6 +73,7 @@ def test_the_wheel_holds_the_product_alone(tmp_path):
     assert tops <= {"glaredet", f"glaredet-{wheel.name.split('-')[1]}.dist-info"}, tops
     names = [i.filename for i in infos]
     assert "glaredet/recipes/default.json" in names and "glaredet/cli/__init__.py" in names
+    assert "glaredet/serve/page.html" in names  # the page glaredet serve serves
     assert not [n for n in names if "experiments" in n or "studies" in n or "/tests/" in n]
     weights = sum(i.file_size for i in infos if i.filename.startswith("glaredet/weights/"))
     assert 0 < weights <= 12_000_000
