@@ -43,6 +43,7 @@ __all__ = [
     "MAX_PIXELS",
     "atomic_open",
     "decode_image",
+    "encode_image",
     "output_lock",
     "read_image",
     "to_rgb8",
@@ -377,20 +378,36 @@ def write_json(path: str | os.PathLike[str], doc: Any) -> None:
         fh.write("\n")
 
 
-def write_image(path: str | os.PathLike[str], image: np.ndarray, quality: int = 92) -> None:
-    """Write an ``(H, W)`` or ``(H, W, 3)`` uint8 RGB array atomically (format from suffix)."""
-    target = Path(path)
+def encode_image(image: np.ndarray, ext: str = ".png", quality: int = 92) -> bytes:
+    """An ``(H, W)`` or ``(H, W, 3)`` uint8 RGB array encoded as ``ext`` (``.png``,
+    ``.jpg`` at ``quality``, anything OpenCV writes): the bytes of a file, a message, a
+    response."""
     arr = np.asarray(image)
     if arr.dtype != np.uint8:
-        raise InvalidImageError(f"write_image expects uint8, got {arr.dtype}")
+        raise InvalidImageError(f"encode_image expects uint8, got {arr.dtype}")
     if arr.ndim == 3:
         arr = arr[..., ::-1]  # RGB -> BGR for OpenCV
-    ext = target.suffix.lower() or ".png"
+    ext = ext.lower()
     params: list[int] = []
     if ext in (".jpg", ".jpeg"):
         params = [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
     ok, enc = cv2.imencode(ext, np.ascontiguousarray(arr), params)
     if not ok:
-        raise OSError(f"{target}: could not encode image as {ext}")
+        raise OSError(f"could not encode image as {ext}")
+    return bytes(enc.tobytes())
+
+
+def write_image(path: str | os.PathLike[str], image: np.ndarray, quality: int = 92) -> None:
+    """Write an ``(H, W)`` or ``(H, W, 3)`` uint8 RGB array atomically (format from suffix)."""
+    target = Path(path)
+    ext = target.suffix.lower() or ".png"
+    try:
+        data = encode_image(image, ext, quality)
+    except InvalidImageError:
+        raise InvalidImageError(
+            f"write_image expects uint8, got {np.asarray(image).dtype}"
+        ) from None
+    except OSError:
+        raise OSError(f"{target}: could not encode image as {ext}") from None
     with atomic_open(target, "wb") as fh:
-        fh.write(enc.tobytes())
+        fh.write(data)

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import os
 
-import cv2
-import numpy as np
-
+from glaredet.io import encode_image
 from glaredet.rosbag.writer import LogWriter
 from glaredet.synthetic import sun_video
 
@@ -31,10 +29,8 @@ def write_example_log(
     writer = LogWriter(path)
     try:
         for i, rgb in enumerate(sun_video(frames, sun, width=width, height=width * 3 // 4)):
-            ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]))
-            assert ok
             ns = 1_700_000_000 * 10**9 + int(i * 1e9 / hz)
-            writer.compressed(EXAMPLE_TOPIC, ns, ns, "camera", buf.tobytes())
+            writer.compressed(EXAMPLE_TOPIC, ns, ns, "camera", encode_image(rgb, ".jpg", 95))
     except BaseException:
         writer.close(keep=False)
         raise

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from glaredet.errors import ImageReadError, MissingExtraError
+from glaredet.io import encode_image
 
 try:
     from fastapi import FastAPI, Request
@@ -145,24 +146,6 @@ def _decode(data: bytes, max_pixels: int) -> np.ndarray:
         raise _Refused(status, f"the upload: {exc.reason}") from None
 
 
-def _png(a: np.ndarray) -> bytes:
-    import cv2
-
-    ok, buf = cv2.imencode(".png", a)
-    assert ok
-    return bytes(buf.tobytes())
-
-
-def _jpg(rgb: np.ndarray) -> bytes:
-    import cv2
-
-    ok, buf = cv2.imencode(
-        ".jpg", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, 90]
-    )
-    assert ok
-    return bytes(buf.tobytes())
-
-
 def create_app(
     models: Mapping[str, str | os.PathLike[str]] | None = None,
     default: str | None = None,
@@ -248,11 +231,13 @@ def _detect(det: Any, lock: threading.Lock, info: dict[str, Any], data: bytes,
         r = det.detect(image)
     latency = (time.perf_counter() - t0) * 1000
     if mask == "png":
-        return Response(_png(np.where(r.mask, 255, 0).astype(np.uint8)), media_type="image/png")
+        return Response(
+            encode_image(np.where(r.mask, 255, 0).astype(np.uint8)), media_type="image/png"
+        )
     if overlay == "jpg":
         from glaredet.visualize import overlay as tint
 
-        return Response(_jpg(tint(image, r.mask)), media_type="image/jpeg")
+        return Response(encode_image(tint(image, r.mask), ".jpg", 90), media_type="image/jpeg")
     doc = r.to_dict() | {
         "model": {"name": info["name"], "version": info["version"]},
         "latency_ms": round(latency, 2),
