@@ -24,7 +24,7 @@ from glaredet.smoothing import Hysteresis, HysteresisConfig
 if TYPE_CHECKING:
     from glaredet.detector import GlareDetector
 
-__all__ = ["FrameResult", "StatusTracker", "stream"]
+__all__ = ["FrameResult", "GlareRuns", "StatusTracker", "stream"]
 
 
 @dataclass
@@ -78,6 +78,59 @@ class FrameResult:
             "regions": [r.to_dict() for r in self.regions],
             "latency_ms": round(self.latency_ms, 2),
         }
+
+
+class GlareRuns:
+    """The runs of consecutive frames with glare in a sequence, fed frame by frame.
+
+    A run spans from its first frame's time to the next clear frame's, or to the last
+    frame's when the sequence ends in it; times are in any unit (seconds, ns), or None
+    where a frame has none (its spans are then None).
+
+    Attributes:
+        longest_frames: the most frames of one run (the first such run).
+        longest_frames_span: that run's span (None: a time was missing).
+        longest_span: the longest span of any run (0 without one).
+
+    >>> runs = GlareRuns()
+    >>> for on, t in [(0, 0.0), (1, 0.1), (1, 0.2), (0, 0.3), (1, 0.4)]:
+    ...     runs.add(bool(on), t)
+    >>> runs.finish()
+    >>> runs.longest_frames, round(runs.longest_frames_span, 2), round(runs.longest_span, 2)
+    (2, 0.2, 0.2)
+    """
+
+    def __init__(self) -> None:
+        self.longest_frames = 0
+        self.longest_frames_span: float | None = None
+        self.longest_span: float = 0
+        self._open = False
+        self._frames = 0
+        self._start: float | None = None
+        self._last: float | None = None
+
+    def add(self, has_glare: bool, time: float | None) -> None:
+        """One more frame: whether it has glare, and its time."""
+        if has_glare and not self._open:
+            self._open, self._frames, self._start = True, 0, time
+        if has_glare:
+            self._frames += 1
+        elif self._open:
+            self._close(time)
+        self._last = time
+
+    def finish(self) -> None:
+        """The sequence has ended: a run still open ends at the last frame."""
+        if self._open:
+            self._close(self._last)
+
+    def _close(self, end: float | None) -> None:
+        span = None if end is None or self._start is None else end - self._start
+        if self._frames > self.longest_frames:
+            self.longest_frames, self.longest_frames_span = self._frames, span
+        if span is not None:
+            self.longest_span = max(self.longest_span, span)
+        self._open = False
 
 
 class StatusTracker:

@@ -13,6 +13,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from glaredet.stream import GlareRuns
+
 __all__ = ["SourceSummary", "plot_glare", "read_table", "summarize"]
 
 
@@ -66,23 +68,6 @@ def _source(row: Any) -> tuple[str, str]:
     return str(Path(row.path).parent), "images"
 
 
-def _longest(flags: list[bool], times: list[float | None]) -> tuple[int, float | None]:
-    """The longest run of True in ``flags``: its length, and its span in seconds (from
-    its first frame to the frame after it, or its last frame) when times are known."""
-    best, best_s, start = 0, None, None
-    for i, on in enumerate([*flags, False]):
-        if on and start is None:
-            start = i
-        elif not on and start is not None:
-            if i - start > best:
-                best = i - start
-                end = times[min(i, len(times) - 1)]
-                first = times[start]
-                best_s = None if end is None or first is None else float(end - first)
-            start = None
-    return best, best_s
-
-
 def summarize(table: Any) -> list[SourceSummary]:
     """Per source, in name order (``table``: a fleet table as pandas)."""
     import pandas as pd
@@ -96,7 +81,10 @@ def summarize(table: Any) -> list[SourceSummary]:
         good = [r for r in rows if r.error is None or pd.isna(r.error)]
         flags = [bool(r.has_glare) for r in good]
         times = [None if pd.isna(r.time_s) else float(r.time_s) for r in good]
-        n_run, s_run = _longest(flags, times)
+        runs = GlareRuns()
+        for on, t in zip(flags, times, strict=True):
+            runs.add(on, t)
+        runs.finish()
         out.append(
             SourceSummary(
                 source=source,
@@ -104,8 +92,8 @@ def summarize(table: Any) -> list[SourceSummary]:
                 frames=len(good),
                 errors=len(rows) - len(good),
                 glare_share=sum(flags) / len(flags) if flags else 0.0,
-                longest_run_frames=n_run,
-                longest_run_s=None if kind == "images" else s_run,
+                longest_run_frames=runs.longest_frames,
+                longest_run_s=None if kind == "images" else runs.longest_frames_span,
             )
         )
     return out

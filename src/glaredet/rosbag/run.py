@@ -32,7 +32,7 @@ from glaredet.rosbag.images import BadMessage, message_to_rgb
 from glaredet.rosbag.reader import LogMessage, LogReader, stamp_ns
 from glaredet.rosbag.writer import LogWriter
 from glaredet.stopping import requested
-from glaredet.stream import FrameResult, StatusTracker
+from glaredet.stream import FrameResult, GlareRuns, StatusTracker
 
 if TYPE_CHECKING:
     from glaredet.detector import GlareDetector
@@ -129,27 +129,19 @@ class TopicSummary:
     frames: int = 0
     bad: int = 0
     glare_frames: int = 0
-    longest_glare_s: float = 0.0
-    _run_start: int | None = None
-    _last: int = 0
+    runs: GlareRuns = field(default_factory=GlareRuns, repr=False)
+
+    @property
+    def longest_glare_s(self) -> float:
+        return self.runs.longest_span / 1e9  # the runs are fed stamps in ns
 
     def add(self, stamp: int, has_glare: bool) -> None:
         self.frames += 1
         self.glare_frames += int(has_glare)
-        if has_glare and self._run_start is None:
-            self._run_start = stamp
-        elif not has_glare and self._run_start is not None:
-            self._close(stamp)
-        self._last = stamp
-
-    def _close(self, end: int) -> None:
-        assert self._run_start is not None
-        self.longest_glare_s = max(self.longest_glare_s, (end - self._run_start) / 1e9)
-        self._run_start = None
+        self.runs.add(has_glare, stamp)
 
     def finish(self) -> None:
-        if self._run_start is not None:
-            self._close(self._last)
+        self.runs.finish()
 
     def to_text(self) -> str:
         share = self.glare_frames / self.frames if self.frames else 0.0
