@@ -25,6 +25,7 @@ __all__ = [
     "WEIGHTS_NAME",
     "ModelFiles",
     "load_network",
+    "model_version",
     "parse_config",
     "read_model_files",
     "save_model",
@@ -164,3 +165,20 @@ def load_network(files: ModelFiles) -> Any:
         )
     net.load_state_dict(state, strict=True)
     return net.eval()
+
+
+def model_version(path: str | os.PathLike[str]) -> str:
+    """``glaredet <version>+<first 12 hex of the weights' SHA-256>`` of a model folder (its
+    ``model.safetensors``) or ``.onnx`` file: results of two models, or of one model
+    retrained, never pass for one another."""
+    import hashlib
+
+    from glaredet import __version__
+
+    where = Path(path)
+    weights = where / WEIGHTS_NAME if where.is_dir() else where
+    h = hashlib.sha256()
+    with open(weights, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return f"glaredet {__version__}+{h.hexdigest()[:12]}"

@@ -17,7 +17,6 @@ this machine (``ray.init()``); ``"auto"`` or ``ray://...`` joins a cluster.
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import os
 from collections.abc import Sequence
@@ -25,14 +24,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from glaredet.cli.common import model_location
 from glaredet.errors import MissingExtraError
 from glaredet.fleet.decode import decode_unit
 from glaredet.fleet.detect import RESULT_COLUMNS, FrameDetector
 from glaredet.fleet.parts import check_job, done_units, write_part
 from glaredet.fleet.units import Unit, plan_units
+from glaredet.modelio import model_version
 from glaredet.stopping import requested
 
-__all__ = ["FleetSummary", "detect_dataset", "model_version"]
+__all__ = ["FleetSummary", "detect_dataset"]
 
 DECODE_CPUS = 0.5
 IMAGES_PER_TASK = 64
@@ -70,21 +71,6 @@ class FleetSummary:
             f"x {self.threads} thread(s)"
         )
         return text + ("; stopped by the user (run it again to resume)" if self.interrupted else "")
-
-
-def model_version(model: str) -> str:
-    """``glaredet <version>+<first 12 hex of the weights' SHA-256>``: rows of two models,
-    or of one model retrained, never pass for one another."""
-    from glaredet import __version__
-    from glaredet.cli.common import model_location
-
-    where = model_location(model)
-    weights = where / "model.safetensors" if where.is_dir() else where
-    h = hashlib.sha256()
-    with open(weights, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return f"glaredet {__version__}+{h.hexdigest()[:12]}"
 
 
 def _ray() -> Any:
@@ -178,7 +164,7 @@ def detect_dataset(
     t0 = time.perf_counter()
     ray = _ray()
     out = Path(out)
-    version = model_version(model)
+    version = model_version(model_location(model))
     masks = None if masks is None else os.path.abspath(masks)
     check_job(out, model, version, masks)
     units = plan_units(inputs, stride)

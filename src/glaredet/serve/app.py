@@ -23,6 +23,7 @@ never a queue without bound. Models are loaded once, when the app is made.
 from __future__ import annotations
 
 import asyncio
+import itertools
 import os
 import tempfile
 import threading
@@ -34,8 +35,10 @@ from typing import Any
 
 import numpy as np
 
+from glaredet import __version__
 from glaredet.errors import ImageReadError, MissingExtraError
 from glaredet.io import encode_image
+from glaredet.modelio import model_version
 
 try:
     from fastapi import FastAPI, Request
@@ -69,12 +72,6 @@ class _Refused(Exception):
         self.message = message
 
 
-def _version(path: Path) -> str:
-    from glaredet.fleet.pipeline import model_version
-
-    return model_version(str(path))
-
-
 class _Models:
     """The loaded detectors by name; each used by one request at a time."""
 
@@ -92,7 +89,7 @@ class _Models:
             self.locks[name] = threading.Lock()
             self.info[name] = {
                 "name": name,
-                "version": _version(path),
+                "version": model_version(path),
                 "backend": det.backend_name,
                 "model": det.config.to_dict(),
                 "decision": det.decision.to_dict(),
@@ -161,7 +158,7 @@ def create_app(
     limits = limits or Limits()
     loaded = _Models(models, threads)
     slots = threading.BoundedSemaphore(limits.slots)
-    app = FastAPI(title="glaredet", version=_package_version())
+    app = FastAPI(title="glaredet", version=__version__)
     app.state.slots = slots
     app.state.models = loaded
 
@@ -217,12 +214,6 @@ def from_environment() -> FastAPI:
     return create_app(cfg["models"], cfg["default"], Limits(**cfg["limits"]), cfg["threads"])
 
 
-def _package_version() -> str:
-    from glaredet import __version__
-
-    return __version__
-
-
 def _detect(det: Any, lock: threading.Lock, info: dict[str, Any], data: bytes,
             mask: str | None, overlay: str | None, max_pixels: int) -> Response:  # fmt: skip
     image = _decode(data, max_pixels)
@@ -260,7 +251,7 @@ def _video(det: Any, lock: threading.Lock, info: dict[str, Any], data: bytes,
         frames = []
         try:
             with lock:
-                for r in det.stream(_first(reader, max_frames), fps=reader.fps):
+                for r in det.stream(itertools.islice(reader, max_frames), fps=reader.fps):
                     frames.append({k: v for k, v in r.to_dict().items() if k != "regions"})
         finally:
             cap.release()
@@ -272,10 +263,3 @@ def _video(det: Any, lock: threading.Lock, info: dict[str, Any], data: bytes,
         "model": {"name": info["name"], "version": info["version"]},
     }
     return JSONResponse(doc)
-
-
-def _first(frames: Any, n: int) -> Any:
-    for i, f in enumerate(frames):
-        if i >= n:
-            return
-        yield f
