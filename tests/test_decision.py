@@ -333,3 +333,61 @@ def test_growth_is_at_the_output_size():
     assert r.mask.shape == (40, 40)
     want = grow_regions(r.probability >= r.threshold, r.probability, 0.3)
     np.testing.assert_array_equal(r.mask, want)
+
+
+# maps on a 1/64 grid: no value sits within rounding of an Otsu edge (multiples of 1/256)
+COARSE_MAPS = arrays(
+    np.float32,
+    st.tuples(st.integers(1, 24), st.integers(1, 24)),
+    elements=st.integers(0, 64).map(lambda k: k / 64),
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(COARSE_MAPS, st.integers(1, 80), st.integers(1, 80), st.sampled_from(["otsu+floor", "otsu", "fixed"]))
+def test_network_scale_mask_is_the_cut_of_the_resized_map(prob, out_w, out_h, method):
+    """Without checks or growth, the mask decided at network scale and brought to any
+    output size is exactly the cut of the bilinearly resized map (the decision's
+    threshold applied at the output), whenever the frame has glare: nothing lost at the
+    edges, nothing added."""
+    from glaredet.decision import cut, threshold_for, upsample
+
+    d = DecisionConfig(method=method, p_min=0.5, min_area=0.0, min_saturated=0)
+    r = decide(prob, d, out_size=(out_w, out_h), with_regions=False)
+    assert r.mask.shape == (out_h, out_w) and r.probability.shape == (out_h, out_w)
+    if r.has_glare:
+        t, t_otsu = threshold_for(prob, d)
+        want = cut(upsample(prob, (out_w, out_h)), t, t_otsu, method)
+        assert np.array_equal(r.mask, want)
+    else:
+        assert not r.mask.any()
+
+
+def test_network_scale_regions_are_scaled_to_the_output():
+    """Regions are found on the network's map and scaled: a 4x5 px block at network scale
+    is a 16x20 px box at 4x, of 16x its area, centred where the block is."""
+    prob = np.zeros((20, 30), np.float32)
+    prob[4:9, 10:14] = 1.0
+    d = DecisionConfig(method="fixed", p_min=0.5, min_area=0.0, min_saturated=0)
+    small = decide(prob, d)
+    big = decide(prob, d, out_size=(120, 80))
+    assert [r.bbox for r in small.regions] == [(10, 4, 4, 5)]
+    (r,) = big.regions
+    assert r.bbox == (40, 16, 16, 20) and r.area == 16 * 20
+    assert r.centroid == (47.5, 25.5)  # the centre of x 40..55, y 16..35
+    ys, xs = np.nonzero(big.mask)
+    assert xs.min() >= 40 - 2 and xs.max() <= 40 + 16 + 1  # the smooth edge stays within a pixel
+
+
+def test_a_region_the_checks_removed_stays_out_at_the_output_size():
+    """A region removed at network scale (not washed out) does not come back through the
+    resized map's cut, even right beside a kept one."""
+    prob = np.zeros((24, 32), np.float32)
+    prob[5:12, 4:10] = 0.95  # washed out below: kept
+    prob[5:12, 12:18] = 0.95  # two pixels apart, grey below: removed
+    image = np.full((24, 32, 3), 90, np.uint8)
+    image[5:12, 4:10] = 255
+    d = DecisionConfig(p_min=0.5, min_area=0.0, min_saturated=0.5)
+    r = decide(prob, d, out_size=(128, 96), image=image)
+    assert r.has_glare and len(r.regions) == 1
+    assert not r.mask[:, 12 * 4 + 4 :].any() and r.mask[30, 25]

@@ -21,6 +21,10 @@ level: the mask then covers more of the glare (recall) at some cost in precision
 whether a frame has glare, and which regions are found, is decided before the growth —
 growing adds no region and flags no frame.
 
+Every step runs at the network's scale, on the map as the network gives it; only the
+final mask is brought to the frame (:func:`to_output_size`), and the regions scaled
+(:func:`scale_regions`): the decision costs the same for any frame size.
+
 Both checks assume that the camera clips at 255. One that clips lower — limited-range
 video (white at 235), highlights tinted by white balance, a scaled output — has no pixel
 that counts as washed out, so nothing would ever be reported; ``white_level`` says where
@@ -54,7 +58,9 @@ __all__ = [
     "regions",
     "rescale_white",
     "saturated_regions",
+    "scale_regions",
     "standout_regions",
+    "to_output_size",
     "upsample",
     "washed_out_map",
 ]
@@ -102,7 +108,7 @@ class DecisionConfig:
         white_level: the level the camera clips at (128..255; 235 for limited-range video):
             the checks read the image rescaled so that it becomes 255.
         grow_to: probability level in [0, 1] that the kept regions are grown to (the
-            connected pixels reaching it, 8-connected, at the output size); at or above
+            connected pixels reaching it, 8-connected, at network scale); at or above
             the applied threshold nothing grows (the default 1.0: off). ``has_glare`` and
             the regions found are decided before the growth.
     """
@@ -313,7 +319,8 @@ def threshold_for(prob: np.ndarray, config: DecisionConfig) -> tuple[float, floa
 
 def upsample(prob: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """``prob (h, w)`` resized bilinearly to ``size`` = ``(W, H)`` and clipped to [0, 1]:
-    the map :func:`decide` thresholds at the output size. ``-> (H, W) float32``."""
+    the result's probabilities, cut again by :func:`decide` for the output's edges.
+    ``-> (H, W) float32``."""
     p = np.asarray(
         cv2.resize(np.asarray(prob, np.float32), tuple(size), interpolation=cv2.INTER_LINEAR),
         np.float32,
@@ -428,46 +435,50 @@ def decide(
 ) -> GlareResult:
     """Turn a probability map into a :class:`GlareResult`.
 
+    Everything is decided at the map's own (network) scale: the threshold, the
+    white-clipping checks, the minimum area, the growth, the frame score and the regions.
+    Only the final mask is brought to ``out_size`` (:func:`to_output_size`), and the
+    regions' boxes, areas and centroids are scaled to it.
+
     Args:
         prob: ``(h, w) float32`` in [0, 1] (at network resolution).
         config: the decision rule; default :class:`DecisionConfig`.
-        out_size: ``(width, height)`` to upsample the probabilities to (bilinear) before
-            thresholding; the threshold is computed at network resolution.
+        out_size: ``(width, height)`` of the result's mask and probabilities (None: the
+            map's own size).
         with_regions: compute connected regions (skip for speed in evaluation loops).
         image: ``(h, w, 3) uint8`` RGB image at network resolution, for the washed-out
-            check of ``otsu+floor`` (skipped when None).
+            checks of ``otsu+floor`` and the frame score (skipped when None).
     """
     config = config or DecisionConfig()
     p = np.asarray(prob, np.float32)
-    if config.frame_score is not None:
-        return _decide_by_score(p, config, config.frame_score, out_size, with_regions, image)
     t, t_otsu = threshold_for(p, config)
-    keep = None
-    checks = config.min_saturated > 0 or config.max_surround < 256
-    if config.method == "otsu+floor" and image is not None and checks:
-        small = (p >= t) & (p > t_otsu)
-        kept = small
-        image = rescale_white(image, config.white_level)
-        if config.min_saturated > 0:
-            value = washed_out_map(image, config.saturation_channel)
-            kept = saturated_regions(kept, value, config.saturation_level, config.min_saturated)
-        if config.max_surround < 256:
-            kept = standout_regions(kept, washed_out_map(image, "min"), config.max_surround)
-        if not np.array_equal(kept, small):
-            # grow by 2 px so that upsampled edges of kept regions are not cut
-            keep = cv2.dilate(kept.astype(np.uint8), np.ones((5, 5), np.uint8))
-    if out_size is not None and (p.shape[1], p.shape[0]) != tuple(out_size):
-        p = upsample(p, out_size)
-        if keep is not None:
-            keep = cv2.resize(keep, tuple(out_size), interpolation=cv2.INTER_NEAREST)
-    mask = cut(p, t, t_otsu, config.method)
-    if keep is not None:
-        mask &= keep > 0
-    fraction = np.count_nonzero(mask) / mask.size if mask.size else 0.0
-    has = fraction > 0 if config.method == "otsu" else fraction >= max(config.min_area, 1e-12)
-    if not has and config.method != "otsu":
-        mask[:] = False
-    return _result(mask, p, bool(has), (t, t_otsu), config.grow_to, with_regions)
+    score = None
+    if config.frame_score is not None:
+        seen = rescale_white(image, config.white_level) if image is not None else None
+        score = config.frame_score.score(frame_features(p, seen))
+        has = score >= config.frame_score.threshold
+        mask = cut(p, t, t_otsu, config.method) if has else np.zeros(p.shape, bool)
+    else:
+        mask = _checked(cut(p, t, t_otsu, config.method), config, image)
+        fraction = np.count_nonzero(mask) / mask.size if mask.size else 0.0
+        has = fraction > 0 if config.method == "otsu" else fraction >= max(config.min_area, 1e-12)
+        if not has and config.method != "otsu":
+            mask[:] = False
+    return _result(mask, p, bool(has), (t, t_otsu), config, out_size, with_regions, score)
+
+
+def _checked(mask: np.ndarray, config: DecisionConfig, image: np.ndarray | None) -> np.ndarray:
+    """``mask (h, w) bool`` without the regions that the white-clipping checks of
+    ``otsu+floor`` remove (``image (h, w, 3) uint8``: the frame at the map's scale)."""
+    if config.method != "otsu+floor" or image is None:
+        return mask
+    image = rescale_white(image, config.white_level)
+    if config.min_saturated > 0:
+        value = washed_out_map(image, config.saturation_channel)
+        mask = saturated_regions(mask, value, config.saturation_level, config.min_saturated)
+    if config.max_surround < 256:
+        mask = standout_regions(mask, washed_out_map(image, "min"), config.max_surround)
+    return mask
 
 
 def _result(
@@ -475,19 +486,32 @@ def _result(
     p: np.ndarray,
     has: bool,
     thresholds: tuple[float, float],
-    grow_to: float,
+    config: DecisionConfig,
+    out_size: tuple[int, int] | None,
     with_regions: bool,
-    score: float | None = None,
+    score: float | None,
 ) -> GlareResult:
-    """The :class:`GlareResult` of a decided ``mask`` on ``p`` (both at the output size):
-    a frame with glare has its regions grown to ``grow_to`` first (below the threshold)."""
+    """The :class:`GlareResult` of a ``mask`` decided on ``p`` (both ``(h, w)``, network
+    scale): a frame with glare has its regions grown to ``grow_to`` first (below the
+    threshold), then the mask and the map are brought to ``out_size``."""
     t, t_otsu = thresholds
-    fraction = np.count_nonzero(mask) / mask.size if mask.size else 0.0
     found = None
-    if has and grow_to < t:
-        found = fraction
-        mask = grow_regions(mask, p, grow_to)
-        fraction = np.count_nonzero(mask) / mask.size
+    level: float | None = None  # the level the output mask is cut at (None: the thresholds)
+    if has and config.grow_to < t:
+        found = np.count_nonzero(mask) / mask.size
+        mask = grow_regions(mask, p, config.grow_to)
+        level = config.grow_to
+    size = (p.shape[1], p.shape[0]) if out_size is None else (int(out_size[0]), int(out_size[1]))
+    found_regions = regions(mask) if with_regions else []
+    if size != (p.shape[1], p.shape[0]):
+        prob_out = upsample(p, size)
+        if level is None:
+            cut_out = cut(prob_out, t, t_otsu, config.method)
+        else:
+            cut_out = prob_out >= level
+        found_regions = scale_regions(found_regions, (p.shape[1], p.shape[0]), size)
+        mask, p = to_output_size(mask, cut_out), prob_out
+    fraction = np.count_nonzero(mask) / mask.size if mask.size else 0.0
     return GlareResult(
         mask=mask,
         probability=p,
@@ -495,27 +519,48 @@ def _result(
         glare_fraction=fraction,
         threshold=float(t),
         otsu_threshold=float(t_otsu),
-        regions=regions(mask) if with_regions else [],
+        regions=found_regions,
         found_fraction=found,
         score=score,
     )
 
 
-def _decide_by_score(
-    p: np.ndarray,
-    config: DecisionConfig,
-    score_of: FrameScore,
-    out_size: tuple[int, int] | None,
-    with_regions: bool,
-    image: np.ndarray | None,
-) -> GlareResult:
-    """:func:`decide` for a decision with a frame score: the score says whether the frame
-    has glare; the mask of one that has is the cut at the threshold (then grown)."""
-    t, t_otsu = threshold_for(p, config)
-    seen = rescale_white(image, config.white_level) if image is not None else None
-    score = score_of.score(frame_features(p, seen))
-    has = score >= score_of.threshold
-    if out_size is not None and (p.shape[1], p.shape[0]) != tuple(out_size):
-        p = upsample(p, out_size)
-    mask = cut(p, t, t_otsu, config.method) if has else np.zeros(p.shape, bool)
-    return _result(mask, p, bool(has), (t, t_otsu), config.grow_to, with_regions, score)
+def to_output_size(mask: np.ndarray, cut_out: np.ndarray) -> np.ndarray:
+    """The mask decided at network scale, ``mask (h, w) bool``, at the output's size:
+    ``-> (H, W) bool`` where ``cut_out (H, W) bool`` is the map resized bilinearly to
+    the output (:func:`upsample`) and cut at the decision's level.
+
+    An output pixel is glare where that map reaches the level within one network pixel
+    of the mask: the smooth edges of a cut of the resized map, and nothing the decision
+    left out. (Where the bilinear map reaches a level, one of the four network pixels it
+    interpolates does, and the nearest network pixel is one of them; so the mask dilated
+    by one pixel covers every such edge.)
+    """
+    big_h, big_w = cut_out.shape
+    near = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8))
+    inside = cv2.resize(near, (big_w, big_h), interpolation=cv2.INTER_NEAREST_EXACT)
+    return np.asarray(cut_out & (inside > 0))
+
+
+def scale_regions(
+    found: list[Region], size: tuple[int, int], out_size: tuple[int, int]
+) -> list[Region]:
+    """Regions found on a ``size`` = ``(w, h)`` mask in the coordinates of ``out_size`` =
+    ``(W, H)``: boxes cover the network pixels they scale to (clipped to the frame), areas
+    scale by ``(W * H) / (w * h)``, centroids map pixel centre to pixel centre."""
+    sx, sy = out_size[0] / size[0], out_size[1] / size[1]
+    out = []
+    for r in found:
+        x, y, bw, bh = r.bbox
+        x0, y0 = int(np.floor(x * sx)), int(np.floor(y * sy))
+        x1 = min(out_size[0], int(np.ceil((x + bw) * sx)))
+        y1 = min(out_size[1], int(np.ceil((y + bh) * sy)))
+        cx, cy = r.centroid
+        out.append(
+            Region(
+                bbox=(x0, y0, max(1, x1 - x0), max(1, y1 - y0)),
+                area=max(1, round(r.area * sx * sy)),
+                centroid=(round((cx + 0.5) * sx - 0.5, 2), round((cy + 0.5) * sy - 0.5, 2)),
+            )
+        )
+    return out

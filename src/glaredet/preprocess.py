@@ -3,8 +3,9 @@
 An image of any size is resized so that its **long side** equals the model's
 ``input_size`` (area interpolation when shrinking, bilinear when enlarging; the short side
 is rounded and at least 1 px). The representations are computed on the resized image,
-the network pads it to a multiple of ``2 ** depth`` internally, and the probabilities are
-upsampled bilinearly back to the input's size before thresholding. Working at a fixed
+the network pads it to a multiple of ``2 ** depth`` internally, the decision runs on the
+network's map, and only its final mask and the probabilities are brought back to the
+input's size (:mod:`glaredet.decision`). Working at a fixed
 scale keeps the cost per frame constant (a 5184x3456 photo costs what a 640x480 frame
 does, plus decoding and the final upsampling) and matches how the network was trained.
 """
