@@ -344,7 +344,12 @@ COARSE_MAPS = arrays(
 
 
 @settings(max_examples=150, deadline=None)
-@given(COARSE_MAPS, st.integers(1, 80), st.integers(1, 80), st.sampled_from(["otsu+floor", "otsu", "fixed"]))
+@given(
+    COARSE_MAPS,
+    st.integers(1, 80),
+    st.integers(1, 80),
+    st.sampled_from(["otsu+floor", "otsu", "fixed"]),
+)
 def test_network_scale_mask_is_the_cut_of_the_resized_map(prob, out_w, out_h, method):
     """Without checks or growth, the mask decided at network scale and brought to any
     output size is exactly the cut of the bilinearly resized map (the decision's
@@ -375,7 +380,7 @@ def test_network_scale_regions_are_scaled_to_the_output():
     (r,) = big.regions
     assert r.bbox == (40, 16, 16, 20) and r.area == 16 * 20
     assert r.centroid == (47.5, 25.5)  # the centre of x 40..55, y 16..35
-    ys, xs = np.nonzero(big.mask)
+    _, xs = np.nonzero(big.mask)
     assert xs.min() >= 40 - 2 and xs.max() <= 40 + 16 + 1  # the smooth edge stays within a pixel
 
 

@@ -155,7 +155,7 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "iou_p5": round(float(np.percentile(ious, 5)), 4) if ious.size else None,
         "iou_min": round(float(ious.min()), 4) if ious.size else None,
         "pixels_differ_mean": round(float(np.mean([r["differ"] for r in rows])), 6),
-        "same_region_count": round(float(np.mean([a == b for a, b in (r["regions"] for r in rows)])), 4),
+        "same_region_count": round(float(np.mean([len(set(r["regions"])) == 1 for r in rows])), 4),
     }
 
 
