@@ -27,7 +27,6 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from glaredet import GlareDetector
 from glaredet.decision import (
     DecisionConfig,
     GlareResult,
@@ -41,7 +40,7 @@ from glaredet.decision import (
     upsample,
     washed_out_map,
 )
-from glaredet.detector import PRETRAINED
+from glaredet.detector import PRETRAINED, GlareDetector
 from glaredet.io import read_image, write_json
 from glaredet.preprocess import resize_long_side
 from glaredet.sources.manifest import read_manifest, read_source
@@ -177,7 +176,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             size = (image.shape[1], image.shape[0])
             ref = decide_at_output_size(prob, det.decision, size, small)
             done.append(compare(det.detect(image), ref))
-    res = {
+    res: dict[str, Any] = {
         "reference": "the decision upsampled to the frame before the cut (until 2026-12-21)",
         "video_stride": VIDEO_STRIDE,
         "models": {n: {s: summarise(r) for s, r in by.items()} for n, by in rows.items()},
