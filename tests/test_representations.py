@@ -141,3 +141,32 @@ def test_channels_first_is_the_transposed_stack(names):
     chw = reps.compute(img, names, channels_first=True)
     assert chw.flags.c_contiguous and chw.dtype == np.float32
     assert np.array_equal(chw, hwc.transpose(2, 0, 1))
+
+
+IMAGES_ANY = arrays(
+    np.uint8,
+    st.tuples(st.integers(1, 30), st.integers(1, 30), st.just(3)),
+    elements=st.integers(0, 255),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(IMAGES_ANY)
+def test_saturation_alone_is_the_s_of_the_reference_hsv(img):
+    assert np.allclose(reps.saturation(img), ref_hsv(img)[..., 1], atol=1e-6, rtol=0)
+
+
+@settings(max_examples=40, deadline=None)
+@given(IMAGES_ANY)
+def test_photometric_is_the_same_alone_and_in_any_stack(img):
+    """The stack shares its maps with photometric (S, contrast, RGB computed once); the
+    result is the one photometric gives alone, and the reference's."""
+    alone = reps.photometric(img)
+    for names in (
+        "photometric",
+        "rgb,photometric",
+        "hsv,photometric",
+        "rgb,hsv,contrast,photometric",
+    ):
+        assert np.allclose(reps.compute(img, names)[..., -3:], alone, atol=1e-6, rtol=0)
+    assert np.allclose(alone, ref_photometric(img), atol=1e-5, rtol=0)

@@ -32,6 +32,7 @@ __all__ = [
     "luminance",
     "photometric",
     "rgb",
+    "saturation",
     "value_channel",
 ]
 
@@ -81,6 +82,17 @@ def hsv(image: np.ndarray) -> np.ndarray:
     np.clip(out, 0.0, 1.0, out=out)
     out[out[..., 0] >= 1.0, 0] = 0.0  # 360 degrees is hue 0
     return out
+
+
+def saturation(image: np.ndarray) -> np.ndarray:
+    """S of :func:`hsv` alone: ``(H, W, 3) uint8 -> (H, W) float32`` in [0, 1],
+    ``(max - min) / max`` over R, G, B (0 where max = 0), without the hue's work."""
+    image = check_rgb_image(image)
+    r, g, b = image[..., 0], image[..., 1], image[..., 2]
+    hi = cv2.max(cv2.max(r, g), b).astype(np.float32)
+    lo = cv2.min(cv2.min(r, g), b).astype(np.float32)
+    spread = np.subtract(hi, lo, out=lo)
+    return np.divide(spread, hi, out=np.zeros_like(hi), where=hi > 0)
 
 
 def value_channel(image: np.ndarray) -> np.ndarray:
@@ -193,21 +205,21 @@ def photometric(
     window: int = DEFAULT_WINDOW,
     stride: int = 1,
     *,
-    _hsv: np.ndarray | None = None,
     _contrast: np.ndarray | None = None,
+    _rgb: np.ndarray | None = None,
 ) -> np.ndarray:
     """Photometric map I_G (paper eq. 3): ``(H, W, 3) uint8 -> (H, W, 3) float32`` in [0, 1].
 
     ``I_G = rescaled(RGB/255 * (1 - S) * (1 - clip(I_C, 0, 1)))`` per RGB channel, where
     ``rescaled`` is a min-max over the whole image (all three channels together) to [0, 1];
-    a constant product gives 0 everywhere.
+    a constant product gives 0 everywhere. S is :func:`saturation` (exact; :func:`hsv`'s
+    S from OpenCV carries a 1e-7 guard in its denominator).
     """
     image = check_rgb_image(image)
-    s = (hsv(image) if _hsv is None else _hsv)[..., 1]
+    s = saturation(image)
     c = (contrast(image, window, stride) if _contrast is None else _contrast)[..., 0]
     weight = (1.0 - s) * (1.0 - c)  # (H, W), one multiply instead of three
-    prod = rgb(image)
-    prod *= weight[..., None]
+    prod = (rgb(image) if _rgb is None else _rgb) * weight[..., None]
     lo, hi, _, _ = cv2.minMaxLoc(prod.reshape(prod.shape[0], -1))
     if hi - lo <= 1e-12:
         return np.zeros_like(prod, dtype=np.float32)
@@ -249,8 +261,8 @@ def compute(
     """
     order = canonical(names)
     image = check_rgb_image(image)
-    cache: dict[str, np.ndarray] = {}
-    if "hsv" in order or "photometric" in order:
+    cache: dict[str, np.ndarray] = {}  # each map computed once, shared by photometric
+    if "hsv" in order:
         cache["hsv"] = hsv(image)
     if "contrast" in order or "photometric" in order:
         cache["contrast"] = contrast(image, window, stride)
@@ -258,7 +270,11 @@ def compute(
         cache["rgb"] = rgb(image)
     if "photometric" in order:
         cache["photometric"] = photometric(
-            image, window, stride, _hsv=cache["hsv"], _contrast=cache["contrast"]
+            image,
+            window,
+            stride,
+            _contrast=cache["contrast"],
+            _rgb=cache.get("rgb"),
         )
     if not channels_first:
         return np.ascontiguousarray(np.concatenate([cache[n] for n in order], axis=2))
