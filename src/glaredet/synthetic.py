@@ -10,6 +10,8 @@
   delivers (limited-range video, white-balance gains applied after clipping).
 - :func:`jpeg`, :func:`blur`, :func:`noise`: other cameras' renderings of an image (strong
   compression, soft optics, sensor noise).
+- :func:`veiling_glare`: scattered light of a sun just outside the view or behind the
+  scene, over any image, with the mask of where it washes the image out.
 
 All return ``(H, W, 3) uint8`` RGB and are deterministic in ``seed``.
 """
@@ -31,6 +33,7 @@ __all__ = [
     "overexposed",
     "sun_video",
     "tinted_highlights",
+    "veiling_glare",
 ]
 
 GLARE_FREE_KINDS: tuple[str, ...] = ("overcast", "clouds", "white_car", "snow")
@@ -298,3 +301,51 @@ def sun_video(
         noise = np.random.default_rng(seed * 100_003 + i).normal(0, 2.0, img.shape)
         frames.append(np.clip(img + noise, 0, 255).astype(np.uint8))
     return frames
+
+
+# scattered light at or above this share of a pixel washes it out: the veiling glare mask
+VEIL_WASH = 0.6
+
+
+def veiling_glare(
+    image: np.ndarray, rng: np.random.Generator, strength: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Veiling glare of a low sun just outside the frame (above or beside it) or behind
+    the scene: ``(H, W, 3) uint8 -> ((H, W, 3) uint8, (H, W) bool)``.
+
+    Scattered light mixes into every pixel, ``I' = (1 - a) I + a L`` (clipped at 255).
+    The share ``a`` falls off with the distance ``d`` from the sun as ``1 / (1 + (d /
+    r0)^2)`` (scattering in the lens and windshield falls off about as the square of the
+    angle), scaled so that it is ``strength`` at the frame's pixel nearest the sun (drawn
+    in [0.75, 0.95] when None), and the image also carries faint rays around the sun.
+    ``L`` is a warm white at or above the clipping level, so the side toward the sun
+    washes out to white while contrast drops everywhere. The mask is the smooth halo's
+    ``a >= VEIL_WASH``: where the scattered light dominates what the scene shows. The
+    sun's place, fall-off, rays and tint are drawn from ``rng``.
+    """
+    h, w = image.shape[:2]
+    peak = float(rng.uniform(0.75, 0.95)) if strength is None else float(strength)
+    where = rng.integers(4)
+    if where == 0:  # above the frame
+        sx, sy = rng.uniform(0, w), -rng.uniform(0.02, 0.3) * h
+    elif where in (1, 2):  # beside it, left or right
+        sx = -rng.uniform(0.02, 0.3) * w if where == 1 else w + rng.uniform(0.02, 0.3) * w
+        sy = rng.uniform(-0.2, 0.5) * h
+    else:  # behind the scene's upper part (trees, a building): no disc in view
+        sx, sy = rng.uniform(0.1, 0.9) * w, rng.uniform(0.05, 0.35) * h
+    diag = np.float32(np.hypot(h, w))
+    y, x = np.mgrid[0:h, 0:w].astype(np.float32)
+    dx, dy = x - np.float32(sx), y - np.float32(sy)
+    d = np.sqrt(dx * dx + dy * dy) / diag
+    near = np.hypot(sx - np.clip(sx, 0, w - 1), sy - np.clip(sy, 0, h - 1)) / diag
+    r0 = np.float32(rng.uniform(0.25, 0.6))
+    halo = np.float32(peak * (1 + (near / r0) ** 2)) / (1 + (d / r0) ** 2)
+    np.clip(halo, 0, 1, out=halo)
+    rays, amp = int(rng.integers(6, 16)), np.float32(rng.uniform(0.0, 0.25))
+    ray = 1 + amp * (np.cos(rays * np.arctan2(dy, dx) + np.float32(rng.uniform(0, 6.3))) - 1) / 2
+    a = (halo * ray)[..., None]
+    tint = np.array([1.0, rng.uniform(0.9, 1.0), rng.uniform(0.75, 0.95)], np.float32)
+    light = np.float32(255 * rng.uniform(1.0, 1.3)) * tint
+    out = (1 - a) * image.astype(np.float32) + a * light
+    veiled = np.asarray(np.clip(out, 0, 255).round(), np.uint8)
+    return veiled, np.asarray(halo >= VEIL_WASH)
