@@ -15,7 +15,7 @@ from glaredet.cli import main
 from glaredet.errors import DatasetError
 from glaredet.losses import box_peak_loss, weighted_bce
 from glaredet.sources import Box, read_manifest, read_source
-from glaredet.training import RECIPES, train
+from glaredet.training import RECIPES, TrainConfig, train
 from glaredet.training.augment import augmenter, make_batch
 from glaredet.training.frames import box_maps, prepare_sources, training_reports
 from tests.helpers import mixed_sources, train_stopped_after_first_epoch
@@ -123,6 +123,30 @@ def test_a_batch_carries_the_boxes_and_leaves_their_surround_out(tmp_path):
     # a batch of mask frames only is what it always was
     plain = make_batch([items["masks/a"]] * 2, model, cfg, augmenter(cfg), np.random.default_rng(0))
     assert plain.box_ids is None and plain.known is None
+
+
+def test_veiling_glare_is_taught_on_clear_crops_only(tmp_path):
+    """veiling=1: every clear crop (a glare-free frame) carries veiling glare and its mask;
+    box frames and crops with glare stay as they were; veiling=0 draws nothing, so older
+    recipes' batches are unchanged."""
+    model, tc = _tiny(1)
+    reports = training_reports(mixed_sources(tmp_path))
+    items = {p.id: p for p in prepare_sources(reports, 64, progress=False)}
+    free = next(v for k, v in items.items() if k.startswith("free/"))
+    pick = [free, items["boxes/sun"], items["masks/a"]]
+    cfg = replace(tc, crop=64, negative_crops=0.0, scale_min=1.0, scale_max=1.0)
+
+    def batch(veiling):
+        c = replace(cfg, veiling=veiling)
+        return make_batch(pick, model, c, augmenter(c), np.random.default_rng(0))
+
+    plain, zero, veiled = batch(0.0), batch(0.0), batch(1.0)
+    assert np.array_equal(plain.x, zero.x) and np.array_equal(plain.y, zero.y)
+    assert not plain.y[0].any() and veiled.y[0].any()  # the clear frame now has glare
+    assert veiled.x[0, :3].mean() > plain.x[0, :3].mean()  # washed out toward white
+    assert np.array_equal(veiled.y[1:], plain.y[1:])  # the box frame and the mask frame
+    with pytest.raises(ValueError, match="veiling"):
+        TrainConfig(veiling=1.5)
 
 
 # ------------------------------------------------------------------ training

@@ -216,6 +216,7 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
         "scale_max",
         "color_jitter",
         "train_share",
+        "veiling",
     )
     old = {k: v for k, v in TrainConfig(threads=2).to_dict().items() if k not in new_fields}
     assert recipe_identity(old) == TrainConfig().identity()  # stored before the field existed
@@ -229,6 +230,7 @@ def test_recipe_identity_ignores_threads_and_neutral_new_fields(tiny_data, tmp_p
     assert TrainConfig(scale_max=2.0).identity() != TrainConfig().identity()
     assert TrainConfig(color_jitter=2.0).identity() != TrainConfig().identity()
     assert TrainConfig(train_share=0.5).identity() != TrainConfig().identity()
+    assert TrainConfig(veiling=0.3).identity() != TrainConfig().identity()
     distilled = TrainConfig(distill_weight=1.0, teachers="a+b")
     assert distilled.identity() != TrainConfig().identity()
     assert distilled.teacher_recipes == ["a", "b"] and TrainConfig().teacher_recipes == []
@@ -255,6 +257,26 @@ def test_overexposed_clips_whites_and_keeps_darks_in_order():
     assert out.dtype == np.uint8 and out.shape == img.shape
     assert out.tolist() == [[[0, 120, 240], [255, 255, 255]]]
     assert np.array_equal(overexposed(img, 1.0), img)
+
+
+def test_veiling_glare_washes_out_toward_the_sun_and_lowers_contrast():
+    from glaredet.synthetic import VEIL_WASH, example_scene, veiling_glare
+
+    img = example_scene(160, 120, seed=4)[0]
+    for seed in range(8):
+        out, mask = veiling_glare(img, np.random.default_rng(seed))
+        again, mask2 = veiling_glare(img, np.random.default_rng(seed))
+        assert out.dtype == np.uint8 and out.shape == img.shape and mask.shape == (120, 160)
+        assert np.array_equal(out, again) and np.array_equal(mask, mask2)  # seeded
+        assert mask.any() and not mask.all()  # a halo, not the whole frame
+        luma = out.astype(float).mean(axis=2)
+        assert luma[mask].mean() > luma[~mask].mean() + 20  # the side toward the sun is bright
+        assert out.astype(float).std() < img.astype(float).std()  # contrast drops
+        assert (out.astype(int) >= img.astype(int) - 1).mean() > 0.95  # light is only added
+    weak, none = veiling_glare(img, np.random.default_rng(0), strength=VEIL_WASH - 0.1)
+    assert not none.any() and weak.mean() > img.mean()  # haze everywhere, nothing washed out
+    tiny, tiny_mask = veiling_glare(np.zeros((1, 1, 3), np.uint8), np.random.default_rng(0))
+    assert tiny.shape == (1, 1, 3) and tiny_mask.shape == (1, 1)
 
 
 def test_overexpose_draws_only_when_enabled(tiny_data, tmp_path):

@@ -101,7 +101,7 @@ def decide_at_output_size(
         fraction = np.count_nonzero(mask) / mask.size
     return GlareResult(
         mask=mask,
-        probability=p,
+        network_probability=p,
         has_glare=bool(has),
         glare_fraction=fraction,
         threshold=float(t),

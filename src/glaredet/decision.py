@@ -36,6 +36,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
+from functools import cached_property
 from typing import Any
 
 import cv2
@@ -256,7 +257,8 @@ class GlareResult:
 
     Attributes:
         mask: ``(H, W) bool``, glare pixels at the input's size.
-        probability: ``(H, W) float32`` in [0, 1], glare probability per pixel.
+        network_probability: ``(h, w) float32`` in [0, 1], the network's map at its own
+            scale, on which everything was decided.
         has_glare: whether the frame has glare (area >= the decision's ``min_area``).
         glare_fraction: fraction of pixels in ``mask``.
         threshold: the probability threshold applied (Otsu, floored by ``p_min``).
@@ -267,10 +269,13 @@ class GlareResult:
             None: the same as ``glare_fraction`` (nothing grown).
         score: the learned frame score in [0, 1] (``DecisionConfig.frame_score``), which
             then decides ``has_glare`` and a stream's status; None for a model without one.
+
+    ``probability`` is the map at the input's size, ``(H, W) float32`` in [0, 1]
+    (bilinear), made when first read: a frame without glare never needs it.
     """
 
     mask: np.ndarray
-    probability: np.ndarray
+    network_probability: np.ndarray
     has_glare: bool
     glare_fraction: float
     threshold: float
@@ -278,6 +283,13 @@ class GlareResult:
     regions: list[Region] = field(default_factory=list)
     found_fraction: float | None = None
     score: float | None = None
+
+    @cached_property
+    def probability(self) -> np.ndarray:
+        """``(H, W) float32`` in [0, 1]: the glare probability per pixel of the input."""
+        h, w = self.mask.shape
+        small = self.network_probability
+        return small if small.shape == (h, w) else upsample(small, (w, h))
 
     def feature_mask(self, margin: int = 8) -> np.ndarray:
         """255 where features may be extracted, 0 on glare and ``margin`` px around it."""
@@ -503,18 +515,21 @@ def _result(
         level = config.grow_to
     size = (p.shape[1], p.shape[0]) if out_size is None else (int(out_size[0]), int(out_size[1]))
     found_regions = regions(mask) if with_regions else []
+    prob_out = None
     if size != (p.shape[1], p.shape[0]):
-        prob_out = upsample(p, size)
-        if level is None:
-            cut_out = cut(prob_out, t, t_otsu, config.method)
-        else:
-            cut_out = prob_out >= level
         found_regions = scale_regions(found_regions, (p.shape[1], p.shape[0]), size)
-        mask, p = to_output_size(mask, cut_out), prob_out
+        if mask.any():
+            prob_out = upsample(p, size)
+            cut_out = (
+                prob_out >= level if level is not None else cut(prob_out, t, t_otsu, config.method)
+            )
+            mask = to_output_size(mask, cut_out)
+        else:  # nothing to bring to the frame: no map resized
+            mask = np.zeros((size[1], size[0]), bool)
     fraction = np.count_nonzero(mask) / mask.size if mask.size else 0.0
-    return GlareResult(
+    result = GlareResult(
         mask=mask,
-        probability=p,
+        network_probability=p,
         has_glare=has,
         glare_fraction=fraction,
         threshold=float(t),
@@ -523,6 +538,9 @@ def _result(
         found_fraction=found,
         score=score,
     )
+    if prob_out is not None:
+        result.__dict__["probability"] = prob_out  # the cached property, already made
+    return result
 
 
 def to_output_size(mask: np.ndarray, cut_out: np.ndarray) -> np.ndarray:

@@ -13,7 +13,7 @@ from glaredet.copypaste import paste_glare
 from glaredet.decision import washed_out_map
 from glaredet.model import ModelConfig
 from glaredet.preprocess import network_input
-from glaredet.synthetic import overexposed
+from glaredet.synthetic import overexposed, veiling_glare
 from glaredet.training.config import HARD_NEGATIVE_LEVEL, OVEREXPOSE_GAIN, TrainConfig
 from glaredet.training.data import Prepared
 
@@ -196,6 +196,11 @@ def make_batch(
             donor = others[int(rng.integers(len(others)))]
             pasted, pmask = paste_glare(out["image"], out["mask"] > 0, donor.image, donor.mask, rng)
             out["image"], out["mask"] = pasted, pmask.astype(np.uint8)
+            own = False
+        clear = not boxed and not out["mask"].any()
+        if clear and train.veiling > 0 and rng.random() < train.veiling:
+            out["image"], veil = veiling_glare(out["image"], rng)
+            out["mask"] = veil.astype(np.uint8)
             own = False
         if train.lookalikes > 0 and rng.random() < train.lookalikes:
             out["image"] = with_lookalike(out["image"], near | (out["mask"] > 0), rng)

@@ -77,6 +77,10 @@ class TrainConfig:
             glare region of another image of the batch is pasted, screen-blended, its mask
             added to the crop's (:func:`glaredet.copypaste.paste_glare`): the same kinds
             of light over other scenes.
+        veiling: share of the crops without glare (glare-free frames and glare-free
+            windows; not box frames) given the veiling glare of a sun just outside the
+            view (:func:`glaredet.synthetic.veiling_glare`), its wash-out mask their mask:
+            glare with no disc to segment.
         ema: decay per step of an exponential moving average of the weights (and batch-norm
             statistics); 0 turns it off. When on, validation, checkpoint selection and the
             saved model use the averaged weights, which vary less from epoch to epoch than
@@ -151,6 +155,7 @@ class TrainConfig:
     overexpose: float = 0.0
     lookalikes: float = 0.0
     paste_glare: float = 0.0
+    veiling: float = 0.0
     ema: float = 0.0
     val_fraction: float = 0.1
     channels_last: bool = False
@@ -178,11 +183,12 @@ class TrainConfig:
             self.overexpose,
             self.lookalikes,
             self.paste_glare,
+            self.veiling,
         )
         if not all(0.0 <= x <= 1.0 for x in shares):
             raise ValueError(
-                "negative_crops, hard_negatives, overexpose, lookalikes and paste_glare must "
-                "be in [0, 1]"
+                "negative_crops, hard_negatives, overexpose, lookalikes, paste_glare and "
+                "veiling must be in [0, 1]"
             )
         if not 0.0 < self.scale_min <= self.scale_max:
             raise ValueError(
@@ -246,6 +252,7 @@ _NEUTRAL = {
     "overexpose": 0.0,
     "lookalikes": 0.0,
     "paste_glare": 0.0,
+    "veiling": 0.0,
     "ema": 0.0,
     "channels_last": False,
     "thin_weight": 0.0,
