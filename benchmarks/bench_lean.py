@@ -4,7 +4,8 @@
 For each shipped model, on 640x480 frames (generated scenes; no dataset needed):
 
 - **onnxruntime session options**: the shipped ones (``glaredet.backends.OnnxBackend``:
-  all graph optimizations, the memory arena and pattern on, spinning threads, 2 threads)
+  all graph optimizations, the memory arena and pattern on, idle threads sleeping instead
+  of spinning, 2 threads)
   against one change at a time (1 thread, no arena, no spinning, "extended" instead of
   all optimizations), and an **int8** copy of the network (static QDQ quantization,
   calibrated on generated scenes) for its speed and its masks' IoU against float.
@@ -46,13 +47,13 @@ OPTION_VARIANTS: dict[str, dict[str, Any]] = {
     "shipped": {},
     "1 thread": {"threads": 1},
     "no memory arena": {"arena": False},
-    "no spinning": {"spin": "0"},
+    "spinning": {"spin": "1"},
     "extended optimization": {"level": "extended"},
 }
 
 
 def session(
-    path: Path, threads: int = 2, arena: bool = True, spin: str = "1", level: str = "all"
+    path: Path, threads: int = 2, arena: bool = True, spin: str = "0", level: str = "all"
 ) -> Any:
     import onnxruntime as ort
 
