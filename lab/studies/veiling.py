@@ -6,7 +6,8 @@ the veiling glare of a sun just outside the view (``glaredet.synthetic.veiling_g
 seeded by the frame's index, so every model sees the same veils): a frame with veiling
 glare found is one whose ``has_glare`` is true; the veil's wash-out pixels covered by the
 mask are its pixel recall. The models should not have trained on the source (e.g. a
-``glaredet eval --leave-source-out`` work folder's ``without-<source>``).
+``glaredet eval --leave-source-out`` work folder's ``without-<source>``). A model with a
+learned frame score is scored with it and, as ``"<model> (checks)"``, with the checks.
 
 Run: ``python -m lab.studies.veiling --model default --model runs/.../without-glare-free``
 (a minute per model). Writes ``results/study_veiling.json``.
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -37,12 +39,13 @@ def load(model: str) -> GlareDetector:
     return GlareDetector.load(model)
 
 
-def source_frames(manifest: Path, source: str) -> list[Path]:
-    """The image files of ``source`` in ``manifest``."""
-    specs = [s for s in read_manifest(manifest) if s.name == source]
-    if not specs:
-        raise SystemExit(f"{manifest}: no source named {source!r}")
-    return [f.path for f in read_source(specs[0]).frames]
+def source_frames(manifest: Path, sources: Sequence[str]) -> list[Path]:
+    """The image files of the named ``sources`` of ``manifest``."""
+    specs = {s.name: s for s in read_manifest(manifest)}
+    missing = [n for n in sources if n not in specs]
+    if missing:
+        raise SystemExit(f"{manifest}: no source named {missing[0]!r}")
+    return [f.path for n in sources for f in read_source(specs[n]).frames]
 
 
 def score(det: GlareDetector, paths: Sequence[Path], seed: int) -> dict[str, Any]:
@@ -70,15 +73,23 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--model", action="append", required=True, help="a shipped name or folder")
     ap.add_argument("--data", default=str(ROOT / "data" / "shared.toml"), help="a manifest")
-    ap.add_argument("--source", default="glare-free", help="the glare-free source")
+    ap.add_argument(
+        "--source", action="append", help="a glare-free source (repeat; default: glare-free)"
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(ROOT / "results" / "study_veiling.json"))
     args = ap.parse_args(argv)
-    paths = source_frames(Path(args.data), args.source)
-    res: dict[str, Any] = {"source": args.source, "seed": args.seed, "models": {}}
+    sources = args.source or ["glare-free"]
+    paths = source_frames(Path(args.data), sources)
+    res: dict[str, Any] = {"sources": sources, "seed": args.seed, "models": {}}
     for model in args.model:
-        res["models"][model] = row = score(load(model), paths, args.seed)
+        det = load(model)
+        res["models"][model] = row = score(det, paths, args.seed)
         print(f"{model}: {row}")
+        if det.decision.frame_score is not None:  # and decided by the checks instead
+            det.decision = replace(det.decision, frame_score=None)
+            res["models"][f"{model} (checks)"] = row = score(det, paths, args.seed)
+            print(f"{model} (checks): {row}")
     write_json(args.out, res)
     return res
 

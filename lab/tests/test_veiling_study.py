@@ -31,7 +31,7 @@ def test_the_study_scores_clear_and_veiled_frames_with_the_same_veils(tmp_path):
     for key in ("clear_flagged", "veiled_found", "veil_pixels_covered"):
         assert 0.0 <= row[key] <= 1.0
     assert json.loads(out.read_text()) == res
-    again = veiling.score(veiling.load("fast"), veiling.source_frames(manifest, "free"), 0)
+    again = veiling.score(veiling.load("fast"), veiling.source_frames(manifest, ["free"]), 0)
     assert again == row  # seeded by the frame's index: every model sees the same veils
 
 
@@ -39,4 +39,4 @@ def test_a_missing_source_is_named(tmp_path):
     import pytest
 
     with pytest.raises(SystemExit, match="no source named 'nope'"):
-        veiling.source_frames(_frames(tmp_path), "nope")
+        veiling.source_frames(_frames(tmp_path), ["free", "nope"])
