@@ -90,6 +90,7 @@ bench: $(STAMP)
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_fleet.py
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_serve.py
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_efficiency.py
+	PYTHONPATH=. $(BIN)/python benchmarks/bench_lean.py
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache .ruff_cache .mypy_cache

@@ -8,8 +8,11 @@ For each shipped model, on 640x480 frames (generated scenes; no dataset needed):
   of spinning, 2 threads)
   against one change at a time (1 thread, no arena, no spinning, "extended" instead of
   all optimizations), and an **int8** copy of the network (static QDQ quantization,
-  calibrated on generated scenes) for its speed and its masks' IoU against float.
-  Each call alternates between the variants, so a slow phase of the host slows all.
+  calibrated on generated scenes) for its speed and its masks' IoU against float:
+  the network alone and whole frames (resize, representations, network, decision), each
+  variant timed in blocks of consecutive calls, the variants taking turns block by block
+  (:func:`in_blocks`: a spinning session would slow whichever ran after it), so a slow
+  phase of the host slows all.
 - **the decision** at network scale (``glaredet.decision.decide``) against the earlier
   path at the frame's size (``lab.studies.network_scale.decide_at_output_size``), at
   640x480 and 1920x1080, with the whole frame's time (``detect``) beside it.
@@ -120,6 +123,46 @@ def interleaved(
     return {k: statistics.median(v) for k, v in seen.items()}
 
 
+# the pause before each block, so that the threads of the block before have gone to sleep
+BLOCK_PAUSE_S = 0.05
+
+
+def in_blocks(
+    calls: dict[str, Callable[[], object]], rounds: int, repeats: int
+) -> dict[str, float]:
+    """Median ms of each call, run ``repeats`` times in a row per round, the calls taking
+    turns round by round. Sessions whose idle threads spin must not be timed one call
+    each in turn: their spinning slows whichever session runs next; in a block, each runs
+    as a detector alone in its process would, one frame after another."""
+    for fn in calls.values():
+        fn()
+    seen: dict[str, list[float]] = {k: [] for k in calls}
+    for _ in range(rounds):
+        for k, fn in calls.items():
+            time.sleep(BLOCK_PAUSE_S)
+            for _ in range(repeats):
+                t = time.perf_counter()
+                fn()
+                seen[k].append((time.perf_counter() - t) * 1000)
+    return {k: statistics.median(v) for k, v in seen.items()}
+
+
+def frame_with(
+    sess: Any, input_name: str, det: GlareDetector, frame: np.ndarray
+) -> Callable[[], object]:
+    """One whole 640x480 frame on ``sess``: resize, representations, network, decision."""
+    cfg = det.config
+    h, w = frame.shape[:2]
+
+    def run() -> object:
+        small = resize_long_side(frame, cfg.input_size)
+        x = pad_to_multiple(network_input(small, cfg, resize=False), 2**cfg.depth)[None]
+        prob = sess.run(None, {input_name: x})[0][0, 0, : small.shape[0], : small.shape[1]]
+        return decide(prob, det.decision, (w, h), image=small)
+
+    return run
+
+
 def iou(a: np.ndarray, b: np.ndarray) -> float | None:
     union = np.count_nonzero(a | b)
     return None if union == 0 else np.count_nonzero(a & b) / union
@@ -140,8 +183,12 @@ def bench_sessions(name: str, tmp: Path, a: argparse.Namespace) -> dict[str, Any
     input_name = sessions["shipped"].get_inputs()[0].name
     sessions["int8"] = session(int8_copy(onnx, tmp / f"{name}.int8.onnx", xs, input_name))
     x = xs[0]
-    ms = interleaved(
+    ms = in_blocks(
         {k: (lambda s=s: s.run(None, {input_name: x})) for k, s in sessions.items()},
+        a.rounds, a.repeats,
+    )  # fmt: skip
+    frame_ms = in_blocks(
+        {k: frame_with(s, input_name, det, frames[0]) for k, s in sessions.items()},
         a.rounds, a.repeats,
     )  # fmt: skip
     ious = []
@@ -156,6 +203,10 @@ def bench_sessions(name: str, tmp: Path, a: argparse.Namespace) -> dict[str, Any
     return {
         "network_ms": {k: round(v, 2) for k, v in ms.items()},
         "speed_vs_shipped": {k: round(ms["shipped"] / v, 3) for k, v in ms.items()},
+        "frame_ms": {k: round(v, 2) for k, v in frame_ms.items()},
+        "frame_speed_vs_shipped": {
+            k: round(frame_ms["shipped"] / v, 3) for k, v in frame_ms.items()
+        },
         "int8_mask_iou": {
             "frames_with_glare_in_either": len(kept),
             "mean": round(float(np.mean(kept)), 4) if kept else None,
@@ -196,7 +247,7 @@ def bench_decision(name: str, a: argparse.Namespace) -> dict[str, Any]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--rounds", type=int, default=8)
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--out", default=str(ROOT / "results" / "bench_lean.json"))
     a = ap.parse_args()
@@ -208,6 +259,8 @@ def main() -> None:
             res["models"][name] = r
             print(f"{name}: network ms {r['network_ms']}")
             print(f"{name}: speed against the shipped options {r['speed_vs_shipped']}")
+            print(f"{name}: whole frames, ms {r['frame_ms']}")
+            print(f"{name}: whole frames against the shipped options {r['frame_speed_vs_shipped']}")
             print(f"{name}: int8 masks against float, IoU {r['int8_mask_iou']}")
             for size, d in r["decision"].items():
                 print(f"{name} {size}: decision {d}")

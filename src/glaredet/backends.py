@@ -168,8 +168,9 @@ class OnnxBackend:
         opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         opts.inter_op_num_threads = 1
         opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-        # idle threads sleep instead of spinning: faster in every run of
-        # benchmarks/bench_lean.py here (1.3-1.9x), and no core burnt beside odometry
+        # idle threads sleep instead of spinning: whole frames no slower either way in
+        # benchmarks/bench_lean.py (within 10%, either sign), and the cores between
+        # frames stay free for the work beside the detector (odometry, decoding)
         opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
         if threads is not None:
             opts.intra_op_num_threads = max(1, int(threads))
