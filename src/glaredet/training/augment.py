@@ -183,8 +183,8 @@ def make_batch(
 ) -> Batch:
     """The crops of ``items`` as one :class:`Batch`. With ``soft`` (the teachers' maps by
     image id, :mod:`glaredet.distill`) its soft targets are the teachers' map warped and
-    cropped with the mask, or the mask itself on glare-free, pasted, painted and brightened
-    crops (the teachers saw none of those). Box frames' crops carry their boxes; glare is
+    cropped with the mask, or the mask itself on glare-free, pasted, painted, brightened and
+    veiled crops (the teachers saw none of those). Box frames' crops carry their boxes; glare is
     pasted only from mask frames."""
     xs, ys, qs, known, ids, dense = [], [], [], [], [], []
     for i, s in enumerate(items):
