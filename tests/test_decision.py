@@ -396,3 +396,57 @@ def test_a_region_the_checks_removed_stays_out_at_the_output_size():
     r = decide(prob, d, out_size=(128, 96), image=image)
     assert r.has_glare and len(r.regions) == 1
     assert not r.mask[:, 12 * 4 + 4 :].any() and r.mask[30, 25]
+
+
+def _standout_by_full_map(mask, white, max_surround):
+    """standout_regions as first written: each ring drawn over the whole map."""
+    from glaredet.decision import SURROUND_RING
+
+    n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    inner, outer = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in SURROUND_RING)
+    keep = np.zeros(n, bool)
+    for i in range(1, n):
+        region = (labels == i).astype(np.uint8)
+        ring = (cv2.dilate(region, outer) > 0) & ~(cv2.dilate(region, inner) > 0)
+        keep[i] = not ring.any() or float(np.median(white[ring])) < max_surround
+    return keep[labels]
+
+
+MASKS_AND_WHITES = st.tuples(st.integers(1, 40), st.integers(1, 40)).flatmap(
+    lambda hw: st.tuples(
+        arrays(np.bool_, hw, elements=st.booleans()),
+        arrays(np.uint8, (*hw, 3), elements=st.sampled_from([0, 120, 200, 240, 250, 255])),
+    )
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(MASKS_AND_WHITES, st.sampled_from([200, 240, 250]))
+def test_standout_rings_drawn_in_each_box_are_the_full_map_rings(mask_image, level):
+    mask, image = mask_image
+    white = image.min(axis=2)
+    assert np.array_equal(
+        standout_regions(mask, white, level), _standout_by_full_map(mask, white, level)
+    )
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    MASKS_AND_WHITES,
+    st.sampled_from(["min", "max"]),
+    st.sampled_from([0.0, 0.005, 0.5]),
+    st.sampled_from([240, 256]),
+)
+def test_both_checks_on_one_labelling_are_the_checks_in_turn(mask_image, channel, share, surround):
+    """The decision labels the mask once for both checks; what it keeps is what the two
+    public checks keep one after the other."""
+    from glaredet.decision import _checked, saturated_regions, washed_out_map
+
+    mask, image = mask_image
+    d = DecisionConfig(saturation_channel=channel, min_saturated=share, max_surround=surround)
+    want = mask
+    if share > 0:
+        want = saturated_regions(want, washed_out_map(image, channel), d.saturation_level, share)
+    if surround < 256:
+        want = standout_regions(want, washed_out_map(image, "min"), surround)
+    assert np.array_equal(_checked(mask.copy(), d, image), want)

@@ -408,6 +408,45 @@ def rescale_white(image: np.ndarray, level: int) -> np.ndarray:
 SURROUND_RING = (2, 6)
 
 
+def _components(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(labels (h, w) int32, stats (n, 5))`` of the 8-connected regions of ``mask``
+    (label 0: the background)."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    return labels, stats[:n]
+
+
+def _saturated_keep(
+    labels: np.ndarray, n: int, value: np.ndarray, level: int, share: float
+) -> np.ndarray:
+    """``(n,) bool``: the labels in which at least ``share`` of the pixels have ``value >=
+    level`` (never the background)."""
+    area = np.bincount(labels.ravel(), minlength=n)
+    sat = np.bincount(labels[value >= level], minlength=n)
+    keep = sat >= share * area
+    keep[0] = False
+    return keep
+
+
+def _standout_keep(
+    labels: np.ndarray, stats: np.ndarray, white: np.ndarray, max_surround: int, keep: np.ndarray
+) -> np.ndarray:
+    """``keep (n,) bool`` less the labels whose surround (``SURROUND_RING``) has a median
+    ``white`` of ``max_surround`` or more. Each ring is drawn in its region's box grown by
+    the ring's outer radius, not over the whole map."""
+    outer_r = SURROUND_RING[1]
+    inner, outer = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in SURROUND_RING)
+    h, w = labels.shape
+    out = keep.copy()
+    for i in np.flatnonzero(keep):
+        x, y, bw, bh = (int(v) for v in stats[i, :4])
+        y0, y1 = max(0, y - outer_r), min(h, y + bh + outer_r)
+        x0, x1 = max(0, x - outer_r), min(w, x + bw + outer_r)
+        region = (labels[y0:y1, x0:x1] == i).astype(np.uint8)
+        ring = (cv2.dilate(region, outer) > 0) & ~(cv2.dilate(region, inner) > 0)
+        out[i] = not ring.any() or float(np.median(white[y0:y1, x0:x1][ring])) < max_surround
+    return out
+
+
 def standout_regions(mask: np.ndarray, white: np.ndarray, max_surround: int) -> np.ndarray:
     """Keep the connected regions of ``mask`` whose surround — the pixels between
     ``SURROUND_RING`` px outside the region — has a median ``white`` below ``max_surround``
@@ -415,27 +454,19 @@ def standout_regions(mask: np.ndarray, white: np.ndarray, max_surround: int) -> 
     ``(h, w) bool, (h, w) uint8 min(R, G, B) -> (h, w) bool``."""
     if max_surround >= 256:
         return mask
-    n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
-    inner, outer = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in SURROUND_RING)
-    keep = np.zeros(n, bool)
-    for i in range(1, n):
-        region = (labels == i).astype(np.uint8)
-        ring = (cv2.dilate(region, outer) > 0) & ~(cv2.dilate(region, inner) > 0)
-        keep[i] = not ring.any() or float(np.median(white[ring])) < max_surround
-    return np.asarray(keep[labels])
+    labels, stats = _components(mask)
+    keep = np.ones(len(stats), bool)
+    keep[0] = False
+    return np.asarray(_standout_keep(labels, stats, white, max_surround, keep)[labels])
 
 
 def saturated_regions(mask: np.ndarray, value: np.ndarray, level: int, share: float) -> np.ndarray:
     """Keep the connected regions of ``mask`` in which at least ``share`` of the pixels have
     ``value >= level``: ``(h, w) bool, (h, w) uint8 -> (h, w) bool``."""
-    n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
-    if n <= 1:
+    labels, stats = _components(mask)
+    if len(stats) <= 1:
         return mask
-    area = np.bincount(labels.ravel(), minlength=n)
-    sat = np.bincount(labels[value >= level], minlength=n)
-    keep = sat >= share * area
-    keep[0] = False
-    return np.asarray(keep[labels])
+    return np.asarray(_saturated_keep(labels, len(stats), value, level, share)[labels])
 
 
 def decide(
@@ -482,15 +513,21 @@ def decide(
 def _checked(mask: np.ndarray, config: DecisionConfig, image: np.ndarray | None) -> np.ndarray:
     """``mask (h, w) bool`` without the regions that the white-clipping checks of
     ``otsu+floor`` remove (``image (h, w, 3) uint8``: the frame at the map's scale)."""
-    if config.method != "otsu+floor" or image is None:
+    checks = config.min_saturated > 0 or config.max_surround < 256
+    if config.method != "otsu+floor" or image is None or not checks or not mask.any():
         return mask
     image = rescale_white(image, config.white_level)
+    labels, stats = _components(mask)  # labelled once for both checks
+    keep = np.ones(len(stats), bool)
+    keep[0] = False
+    white = washed_out_map(image, "min")
     if config.min_saturated > 0:
-        value = washed_out_map(image, config.saturation_channel)
-        mask = saturated_regions(mask, value, config.saturation_level, config.min_saturated)
+        value = white if config.saturation_channel == "min" else washed_out_map(image, "max")
+        level, share = config.saturation_level, config.min_saturated
+        keep &= _saturated_keep(labels, len(stats), value, level, share)
     if config.max_surround < 256:
-        mask = standout_regions(mask, washed_out_map(image, "min"), config.max_surround)
-    return mask
+        keep = _standout_keep(labels, stats, white, config.max_surround, keep)
+    return np.asarray(keep[labels])
 
 
 def _result(
