@@ -589,12 +589,12 @@ def to_output_size(mask: np.ndarray, cut_out: np.ndarray) -> np.ndarray:
     of the mask: the smooth edges of a cut of the resized map, and nothing the decision
     left out. (Where the bilinear map reaches a level, one of the four network pixels it
     interpolates does, and the nearest network pixel is one of them; so the mask dilated
-    by one pixel covers every such edge.)
+    by one pixel covers every such edge.) ``cut_out`` is reused for the result.
     """
     big_h, big_w = cut_out.shape
-    near = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8))
+    near = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8))  # 0 / 1
     inside = cv2.resize(near, (big_w, big_h), interpolation=cv2.INTER_NEAREST_EXACT)
-    return np.asarray(cut_out & (inside > 0))
+    return np.logical_and(cut_out, inside, out=cut_out)  # no temporary at the output size
 
 
 def scale_regions(
