@@ -426,3 +426,14 @@ def test_a_bomb_between_two_good_images_under_a_4_gb_address_limit(model_dir, tm
     recs = [json.loads(line) for line in jsonl.read_text().splitlines()]
     assert ["error" in r for r in recs] == [False, True, False]
     assert "over the limit" in recs[1]["error"]
+
+
+def test_a_run_that_stops_exits_with_the_signal_then_ctrl_c_then_its_own_status():
+    import signal
+
+    from glaredet.stopping import run_status
+
+    assert run_status(signal.SIGTERM, True, otherwise=1) == 143  # the signal asked first
+    assert run_status(signal.SIGINT, False) == 130
+    assert run_status(None, True, otherwise=1) == 130
+    assert run_status(None, False) == 0 and run_status(None, False, otherwise=1) == 1

@@ -24,7 +24,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from glaredet.detector import PRETRAINED, GlareDetector
+from glaredet.cli.common import model_location
+from glaredet.detector import GlareDetector
 from glaredet.io import read_image, write_json
 from glaredet.sources.manifest import read_manifest, read_source
 from glaredet.synthetic import veiling_glare
@@ -33,10 +34,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def load(model: str) -> GlareDetector:
-    """A shipped model by name, or a model folder."""
-    if model in PRETRAINED:
-        return GlareDetector.from_pretrained(model)
-    return GlareDetector.load(model)
+    """A shipped model by name, or a model folder (as ``glaredet --model`` resolves it)."""
+    return GlareDetector.load(model_location(model))
 
 
 def source_frames(manifest: Path, sources: Sequence[str]) -> list[Path]:

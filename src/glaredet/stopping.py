@@ -16,7 +16,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
 
-__all__ = ["exit_code", "graceful", "requested"]
+__all__ = ["exit_code", "graceful", "requested", "run_status"]
 
 _asked: list[int] = []
 
@@ -29,6 +29,15 @@ def requested() -> int | None:
 def exit_code(signum: int) -> int:
     """The shell's exit status of a process stopped by ``signum``: 128 + its number."""
     return 128 + int(signum)
+
+
+def run_status(stopped: int | None, interrupted: bool, otherwise: int = 0) -> int:
+    """The exit status of a run that finishes on a stop: :func:`exit_code` of the signal
+    that asked for it (``stopped``, from :func:`requested`), 130 when Ctrl-C cut it short
+    (``interrupted``), else ``otherwise``."""
+    if stopped is not None:
+        return exit_code(stopped)
+    return 130 if interrupted else otherwise
 
 
 def _ask(signum: int, frame: FrameType | None) -> None:

@@ -35,7 +35,7 @@ def _cmd_bag(args: argparse.Namespace) -> int:
 
     from glaredet.io import output_lock
     from glaredet.smoothing import HysteresisConfig
-    from glaredet.stopping import exit_code, graceful, requested
+    from glaredet.stopping import graceful, requested, run_status
 
     if not args.topic:
         if args.out:
@@ -82,11 +82,7 @@ def _cmd_bag(args: argparse.Namespace) -> int:
     print(
         f"wrote {out} ({s.written} message(s))" if s.written else "wrote nothing", file=sys.stderr
     )
-    if stopped is not None:
-        return exit_code(stopped)
-    if s.interrupted:
-        return 130
-    return 0 if s.written else 1
+    return run_status(stopped, s.interrupted, otherwise=0 if s.written else 1)
 
 
 def add_bag(sub: Subparsers) -> None:

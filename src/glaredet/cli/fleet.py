@@ -13,7 +13,7 @@ __all__ = ["add_fleet", "add_fleet_summary"]
 
 def _cmd_fleet(args: argparse.Namespace) -> int:
     from glaredet.fleet import detect_dataset
-    from glaredet.stopping import exit_code, graceful, requested
+    from glaredet.stopping import graceful, requested, run_status
 
     for flag in ("stride", "actors", "threads", "cpus", "batch_size"):
         value = getattr(args, flag)
@@ -39,9 +39,7 @@ def _cmd_fleet(args: argparse.Namespace) -> int:
         )
         stopped = requested()
     print(f"{args.out}: {s.to_text()}", file=sys.stderr)
-    if stopped is not None:
-        return exit_code(stopped)
-    return 130 if s.interrupted else 0
+    return run_status(stopped, s.interrupted)
 
 
 def _cmd_summary(args: argparse.Namespace) -> int:

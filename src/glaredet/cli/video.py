@@ -38,7 +38,7 @@ def _cmd_video(args: argparse.Namespace) -> int:
 
     from glaredet.io import output_lock
     from glaredet.smoothing import HysteresisConfig
-    from glaredet.stopping import exit_code, graceful, requested
+    from glaredet.stopping import graceful, requested, run_status
     from glaredet.video import run_video
 
     if not (args.out or args.jsonl or args.feature_mask):
@@ -75,9 +75,7 @@ def _cmd_video(args: argparse.Namespace) -> int:
         )
         stopped = requested()
     print(f"{args.input}: {s.to_text()}; wrote {', '.join(s.outputs)}", file=sys.stderr)
-    if stopped is not None:
-        return exit_code(stopped)
-    return 130 if s.interrupted else 0
+    return run_status(stopped, s.interrupted)
 
 
 def add_video(sub: Subparsers) -> None:
