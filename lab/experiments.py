@@ -210,6 +210,13 @@ def run_cv(
         assert not set(test_ids) & set(train_ids), "a test image is in the training set"
         say(f"{combo} fold {k}: train {len(train_ids)}, test {len(test_ids)}")
         teachers = fold_teachers(tcfg, work_dir, combo, k, test_ids)
+
+        def at_size(size: int, ids: list[str] = train_ids) -> list[Prepared]:
+            """The fold's training samples at a teacher's input size (a smaller student)."""
+            sized = replace(model, input_size=size)
+            own = prepare([samples[i] for i in ids], size, progress=progress)
+            return own + _extra_samples(extra_sources, sized, tcfg, progress)[0]
+
         res = train_prepared(
             [by_id[i] for i in train_ids] + extras,
             model,
@@ -219,6 +226,7 @@ def run_cv(
             progress=progress,
             log=say,
             teacher_dirs=teachers,
+            teacher_data=at_size,
         )
         files = read_model_files(res.out_dir)
         val_ids = set(files.training.get("val_ids", []))

@@ -12,7 +12,7 @@ import torch
 from safetensors.numpy import load_file
 
 from glaredet.cli import main
-from glaredet.errors import DatasetError
+from glaredet.errors import DatasetError, GlareDetError
 from glaredet.losses import box_peak_loss, weighted_bce
 from glaredet.sources import Box, read_manifest, read_source
 from glaredet.training import RECIPES, TrainConfig, train
@@ -251,6 +251,44 @@ def test_eval_leave_source_out_trains_once_and_reuses_its_models(tmp_path, capsy
     assert main(other) != 0
     assert "another recipe or other sources" in capsys.readouterr().err
     assert main([*args, "--force", "--model", "fast"]) != 0
+
+
+def test_leave_source_out_students_learn_from_the_teacher_that_left_out_the_same(tmp_path, capsys):
+    """--teacher-work: each held-out student (32 px) distils from the teacher's model of
+    the same name (48 px), which left out the same source; a teacher that saw the source,
+    or none at all, is refused."""
+    import shutil
+
+    from glaredet.training import write_recipe
+    from glaredet.training.leaveout import HeldOut, held_out_teachers
+
+    manifest = mixed_sources(tmp_path / "src")
+    teachers, students, out = tmp_path / "t", tmp_path / "s", tmp_path / "out"
+    common = ["eval", str(manifest), "--leave-source-out", "--out", str(out), "--threads", "1"]
+    assert main([*common, "--recipe", "tiny", "--work", str(teachers)]) == 0
+    m, t = RECIPES["tiny"]
+    recipe = write_recipe(
+        tmp_path / "student.json",
+        "student",
+        replace(m, input_size=32),
+        replace(t, crop=24, distill_weight=1.0, teachers="tiny"),
+    )
+    args = [*common, "--recipe", str(recipe), "--work", str(students)]
+    assert main([*args, "--teacher-work", str(teachers)]) == 0
+    for name in ("boxes", "free", "masks"):
+        info = json.loads((students / f"without-{name}" / "config.json").read_text())
+        assert info["training"]["teacher_dirs"] == [str(teachers / f"without-{name}")]
+        assert info["model"]["input_size"] == 32
+    shutil.copytree(teachers / "without-boxes", tmp_path / "x" / "without-free")
+    held = HeldOut("free", students / "without-free", ("free",))
+    with pytest.raises(GlareDetError, match=r"left out \['boxes'\], its student \['free'\]"):
+        held_out_teachers(held, [tmp_path / "x"])
+    with pytest.raises(GlareDetError, match="no teacher model at"):
+        held_out_teachers(held, [tmp_path / "nowhere"])
+    capsys.readouterr()
+    fresh = [*common, "--recipe", str(recipe), "--work", str(tmp_path / "s2"), "--force"]
+    assert main([*fresh, "--teacher-work", str(tmp_path / "nowhere")]) != 0
+    assert "no teacher model at" in capsys.readouterr().err
 
 
 def test_fine_tuning_starts_from_a_shipped_models_weights(tmp_path, capsys):

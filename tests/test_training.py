@@ -692,10 +692,80 @@ def test_teacher_maps_average_the_teachers_and_check_their_input(tiny_data, tmp_
         assert maps[d.id].shape == d.mask.shape and maps[d.id].dtype == np.float32
         np.testing.assert_allclose(maps[d.id], (each[0][i] + each[1][i]) / 2, atol=1e-6)
     other = replace(model, input_size=40)
-    with pytest.raises(GlareDetError, match="input_size is 48, the student's 40"):
+    with pytest.raises(GlareDetError, match="input_size is 48, the student's 40, and this"):
         teacher_maps(data, other, [tmp_path / "t1"], progress=False)
     with pytest.raises(GlareDetError, match="at least one teacher"):
         teacher_maps(data, model, [], progress=False)
+
+
+def test_a_teacher_of_another_size_reads_its_own_images_and_maps_to_the_students(
+    tiny_data, tmp_path
+):
+    """A 48-px teacher of a 32-px student predicts on the samples prepared at 48 px, and
+    its map is area-averaged to the student's image size; a loader that misses a training
+    image is refused."""
+    import cv2
+
+    from glaredet.distill import teacher_maps
+    from glaredet.modelio import load_network, read_model_files
+    from glaredet.training import predict_probabilities
+
+    model, tc = _tiny(1)
+    train(tiny_data, model, tc, tmp_path / "t", progress=False)
+    samples = [s for s in find_samples(tiny_data) if s.complete]
+    student = replace(model, input_size=32, representations=("rgb", "photometric"))
+    small = prepare(samples, 32, False)
+    asked = []
+
+    def load_at(size):
+        asked.append(size)
+        return prepare(samples, size, False)
+
+    maps = teacher_maps(small, student, [tmp_path / "t"], progress=False, load_at=load_at)
+    assert asked == [48]
+    big = prepare(samples, 48, False)
+    files = read_model_files(tmp_path / "t")
+    own = predict_probabilities(load_network(files), [d.image for d in big], files.model)
+    for d, p in zip(small, own, strict=True):
+        h, w = d.image.shape[:2]
+        assert p.shape != (h, w) and maps[d.id].shape == (h, w)
+        want = cv2.resize(p, (w, h), interpolation=cv2.INTER_AREA)
+        np.testing.assert_allclose(maps[d.id], np.clip(want, 0, 1), atol=1e-6)
+    with pytest.raises(GlareDetError, match="were not prepared at its input size"):
+        teacher_maps(small, student, [tmp_path / "t"], False, lambda size: big[1:])
+
+
+def test_at_student_scale_averages_blocks_and_grows_bilinearly():
+    from glaredet.distill import at_student_scale
+
+    p = np.arange(16, dtype=np.float32).reshape(4, 4) / 15
+    got = at_student_scale(p, (2, 2, 3))
+    want = p.reshape(2, 2, 2, 2).mean(axis=(1, 3))  # the mean of each 2x2 block
+    np.testing.assert_allclose(got, want, atol=1e-6)
+    assert np.array_equal(at_student_scale(p, (4, 4)), p)
+    grown = at_student_scale(np.array([[0.0, 1.0]], np.float32), (1, 4))
+    assert grown.shape == (1, 4) and grown.dtype == np.float32
+    np.testing.assert_allclose(grown[0], [0.0, 0.25, 0.75, 1.0], atol=1e-6)
+    assert at_student_scale(np.full((2, 2), 1.5, np.float32), (1, 1))[0, 0] == 1.0
+
+
+def test_train_distils_a_smaller_student_from_a_larger_teacher(tiny_data, tmp_path):
+    """glaredet.training.train prepares the training images again at the teacher's size:
+    a 32-px student of a 48-px teacher trains, records its teacher, and learns otherwise
+    than without it."""
+    model, tc = _tiny(1)
+    train(tiny_data, model, tc, tmp_path / "t", progress=False)
+    small = replace(model, input_size=32)
+    student = replace(tc, distill_weight=1.0, teachers="tiny", crop=24)
+    res = train(
+        tiny_data, small, student, tmp_path / "s", progress=False, teacher_dirs=[tmp_path / "t"]
+    )
+    info = json.loads((res.out_dir / "config.json").read_text())
+    assert info["training"]["teacher_dirs"] == [str(tmp_path / "t")]
+    assert info["model"]["input_size"] == 32
+    plain = train(tiny_data, small, replace(tc, crop=24), tmp_path / "p", progress=False)
+    a, b = _weights(res.out_dir), _weights(plain.out_dir)
+    assert not all(np.array_equal(a[k], b[k]) for k in a)
 
 
 def test_distilled_training_needs_its_teachers_and_records_them(tiny_data, tmp_path):
@@ -756,7 +826,12 @@ def test_train_cli_teacher(tiny_data, tmp_path, monkeypatch):
             "b",
         ]
     )
-    assert rc != 0 and seen["teacher_dirs"] == ["a", "b"]
+    assert rc != 0 and seen["teacher_dirs"] == [Path("a"), Path("b")]
+    shipped = ["--recipe", str(distilling), "--teacher", "default", "--teacher", "fast"]
+    rc = cli.main(["train", "--data", str(tiny_data), "--out", str(tmp_path / "m"), *shipped])
+    from glaredet.detector import pretrained_dir
+
+    assert rc != 0 and seen["teacher_dirs"] == [pretrained_dir("default"), pretrained_dir("fast")]
 
 
 def test_paste_glare_draws_only_when_enabled_and_adds_glare(tiny_data):

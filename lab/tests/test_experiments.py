@@ -458,6 +458,15 @@ def test_cv_distils_from_the_teachers_models_of_the_same_fold(setup, tmp_path, m
     for k in range(2):
         info = read_model_files(work / "tiny-student" / "rgb" / f"fold_{k}").training
         assert info["teacher_dirs"] == [str(work / "tiny" / "rgb" / f"fold_{k}")]
+    # a smaller student (32 px) of the 48-px teacher: its fold's images prepared again
+    small = replace(RECIPES["tiny"][0], input_size=32)
+    monkeypatch.setitem(RECIPES, "tiny-small", (small, replace(student, crop=24)))
+    doc = cv("tiny-small")
+    assert doc is not None and len(doc["images"]) == 6
+    for k in range(2):
+        files = read_model_files(work / "tiny-small" / "rgb" / f"fold_{k}")
+        assert files.model.input_size == 32
+        assert files.training["teacher_dirs"] == [str(work / "tiny" / "rgb" / f"fold_{k}")]
 
 
 def test_cv_with_extra_sources_adds_them_to_every_fold_and_records_them(setup, tmp_path):

@@ -70,7 +70,15 @@ def _held_out_detectors(
     for held in plan(args.manifest, args.work):
         if held.source not in names:
             continue
-        d = ensure_trained(args.manifest, held, model, tcfg, args.recipe or "default", log=log)
+        d = ensure_trained(
+            args.manifest,
+            held,
+            model,
+            tcfg,
+            args.recipe or "default",
+            log=log,
+            teacher_work=args.teacher_work or (),
+        )
         if d not in loaded:
             loaded[d] = GlareDetector.load(d, backend="torch", threads=args.threads)
         out[held.source], by[held.source] = loaded[d], d.name
@@ -192,6 +200,14 @@ def add_eval(sub: Subparsers) -> None:
     )
     lso.add_argument("--recipe", default=None, help="the recipe those models are trained with")
     lso.add_argument("--work", default=None, help="folder for the held-out models")
+    lso.add_argument(
+        "--teacher-work",
+        action="append",
+        default=None,
+        metavar="WORK",
+        help="for a recipe that distils: a teacher's --work folder (one per teacher); each "
+        "held-out model learns from the teacher's model that left out the same sources",
+    )
     lso.add_argument("--epochs", type=int, default=None, help="override the recipe's epochs")
     lso.add_argument("--log", default=None, help="append training progress to this file")
     ev.set_defaults(func=_cmd_eval)

@@ -93,7 +93,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         log=log,
         extra=extra,
         val_ids=val_ids,
-        teacher_dirs=args.teacher,
+        teacher_dirs=[model_location(t) for t in args.teacher] if args.teacher else None,
         leave_out=leave_out,
         init=init,
     )
@@ -194,9 +194,10 @@ def add_train(sub: Subparsers) -> None:
         "--teacher",
         action="append",
         default=None,
-        metavar="MODEL_DIR",
-        help="a trained model whose maps the recipe distils (repeat, one per recipe of the "
-        "recipe's teachers; trained on the same images, e.g. by glaredet train --recipe NAME)",
+        metavar="MODEL",
+        help="a trained model whose maps the recipe distils: a shipped name (default) or a "
+        "model folder, of any input size (repeat, one per recipe of the recipe's teachers; "
+        "trained on the same images, e.g. by glaredet train --recipe NAME)",
     )
     tr.add_argument("--log", default=None, help="append progress lines to this file")
     tr.set_defaults(func=_cmd_train)

@@ -11,12 +11,17 @@ that ``glaredet eval --leave-source-out`` scores (role ``eval`` or ``both``):
 The models are trained with one recipe, each at most once: a finished model under
 ``WORK`` is reused, an interrupted one resumed, and one made with another recipe or from
 other sources refused (:func:`plan`, :func:`ensure_trained`).
+
+A recipe that distils (a smaller student of a larger teacher) learns, for each held-out
+model, from the teachers' models of the same name under their own work folders
+(:func:`held_out_teachers`): each left out the same sources, so no teacher saw the source
+its student is scored on.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,7 +31,7 @@ from glaredet.modelio import CONFIG_NAME, read_model_files
 from glaredet.sources.manifest import read_manifest
 from glaredet.training.config import TrainConfig, recipe_identity
 
-__all__ = ["HeldOut", "ensure_trained", "plan"]
+__all__ = ["HeldOut", "ensure_trained", "held_out_teachers", "plan"]
 
 
 @dataclass(frozen=True)
@@ -70,6 +75,28 @@ def _refuse_foreign(held: HeldOut, model: ModelConfig, train: TrainConfig) -> No
         )
 
 
+def held_out_teachers(held: HeldOut, teacher_work: Sequence[str | os.PathLike[str]]) -> list[Path]:
+    """The teachers of ``held``'s model: ``WORK/<its folder name>`` for each teacher work
+    folder, each a finished model that left out exactly ``held.left_out``. Raises
+    :class:`GlareDetError` for a missing one, or one that saw the held-out sources."""
+    out = []
+    for work in teacher_work:
+        d = Path(work) / held.model_dir.name
+        if not (d / CONFIG_NAME).is_file():
+            raise GlareDetError(
+                f"no teacher model at {d}: train the teachers first (glaredet eval "
+                f"--leave-source-out --recipe TEACHER --work {work})"
+            )
+        left = read_model_files(d).training.get("left_out")
+        if left != sorted(held.left_out):
+            raise GlareDetError(
+                f"teacher {d} left out {left}, its student {sorted(held.left_out)}: a teacher "
+                "must not have seen the source its student is scored on"
+            )
+        out.append(d)
+    return out
+
+
 def ensure_trained(
     manifest: str | os.PathLike[str],
     held: HeldOut,
@@ -78,10 +105,12 @@ def ensure_trained(
     recipe_name: str,
     progress: bool = True,
     log: Callable[[str], None] | None = None,
+    teacher_work: Sequence[str | os.PathLike[str]] = (),
 ) -> Path:
     """``held.model_dir``, trained there first unless its finished model is already there
     (an interrupted training is resumed; a finished one only has its frame score fitted
-    again, which gives the same score)."""
+    again, which gives the same score). ``teacher_work``: one folder per teacher of a
+    distilling recipe (:func:`held_out_teachers`)."""
     from glaredet.training.loop import train as train_model
 
     _refuse_foreign(held, model, train)
@@ -95,5 +124,6 @@ def ensure_trained(
         log=log,
         extra={"recipe_name": recipe_name},
         leave_out=held.left_out,
+        teacher_dirs=held_out_teachers(held, teacher_work) if teacher_work else None,
     )
     return held.model_dir

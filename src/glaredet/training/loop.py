@@ -14,7 +14,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +24,7 @@ import numpy as np
 from glaredet.backbone import LiteEncoder, load_imagenet_weights
 from glaredet.dataset import find_samples, mask_style
 from glaredet.decision import DecisionConfig
-from glaredet.distill import teacher_maps
+from glaredet.distill import LoadAt, teacher_maps
 from glaredet.errors import DatasetError, GlareDetError
 from glaredet.losses import box_peak_loss, overlap_loss, soft_bce, training_loss, weighted_bce
 from glaredet.model import ModelConfig, build_model
@@ -238,9 +238,12 @@ def _teachers(
     train: TrainConfig,
     teacher_dirs: Sequence[str | os.PathLike[str]] | None,
     progress: bool,
+    load_at: LoadAt | None = None,
 ) -> dict[str, np.ndarray] | None:
     """The teachers' maps of the training images when the recipe distils, else None;
-    refuses teachers the recipe does not ask for, and a wrong number of them."""
+    refuses teachers the recipe does not ask for, and a wrong number of them.
+    ``load_at``: the training's samples at another input size, for teachers of another
+    size (:func:`glaredet.distill.teacher_maps`)."""
     if train.distill_weight <= 0:
         if teacher_dirs:
             raise GlareDetError(
@@ -259,7 +262,7 @@ def _teachers(
             f"the recipe learns from {len(train.teacher_recipes)} teachers ({names}) but "
             f"{len(teacher_dirs)} were given; give one trained model per teacher"
         )
-    return teacher_maps(tr, model, teacher_dirs, progress=progress)
+    return teacher_maps(tr, model, teacher_dirs, progress=progress, load_at=load_at)
 
 
 def _fresh_state(model: ModelConfig, train: TrainConfig, val_ids: list[str]) -> dict[str, Any]:
@@ -424,6 +427,7 @@ def train_prepared(
     val_ids: Sequence[str] | None = None,
     teacher_dirs: Sequence[str | os.PathLike[str]] | None = None,
     init: str | os.PathLike[str] | None = None,
+    teacher_data: LoadAt | None = None,
 ) -> TrainResult:
     """Train on prepared samples; write the best model (by validation F1) to ``out_dir``.
 
@@ -438,6 +442,8 @@ def train_prepared(
     ``teacher_dirs``: the trained models that teach when ``train.distill_weight > 0`` (one
     per recipe of ``train.teachers``, trained without this training's test images); their
     maps of the training images are computed once, before the first epoch.
+    ``teacher_data(size)``: the same samples prepared at long side ``size``, for teachers
+    whose input size is not the student's (a smaller student of a larger teacher).
 
     ``init``: a model directory whose weights the training starts from (fine-tuning a
     trained model on new sources; its network must be the recipe's).
@@ -457,7 +463,7 @@ def train_prepared(
         torch.set_num_threads(train.threads)
         cv2.setNumThreads(train.threads)
     tr, va, held = _split_validation(data, train, val_ids)
-    soft = _teachers(tr, model, train, teacher_dirs, progress)
+    soft = _teachers(tr, model, train, teacher_dirs, progress, teacher_data)
     if soft is not None:
         n = len(teacher_dirs or [])
         say(f"distillation: {n} teachers' maps of {len(tr)} training images")
@@ -573,6 +579,11 @@ def train(
     ``val_ids`` when given, distilling from ``teacher_dirs`` when the recipe does, starting
     from the weights of ``init`` when given (see :func:`train_prepared`)."""
     data, info = _load_data(data_dir, model, train_config, leave_out, ids, progress)
+
+    def at_size(size: int) -> list[Prepared]:  # the same samples for a teacher of another size
+        sized = replace(model, input_size=size)
+        return _load_data(data_dir, sized, train_config, leave_out, ids, progress)[0]
+
     return train_prepared(
         data,
         model,
@@ -590,4 +601,5 @@ def train(
         val_ids=val_ids,
         teacher_dirs=teacher_dirs,
         init=init,
+        teacher_data=at_size,
     )
