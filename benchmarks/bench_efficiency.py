@@ -12,6 +12,12 @@ RGB branch, random weights, the default's input size):
 - frames/s end to end (``detect``), as ratios to the paper-sized U-Net and to the
   learning-free V >= 240 threshold.
 
+``--candidate RECIPE`` (repeatable) adds the network of a recipe that is not shipped, with
+random weights (what a network of that shape costs: the same operations and network time
+as trained; e.g. a student before it is trained), named ``RECIPE (untrained)``. Its random
+map finds no glare, so its decision is the cheap one of a frame without glare: its
+frames/s is an upper bound, and ``network_vs_paper_unet`` compares the networks alone.
+
 Each round measures the matrix rate and every model one after the other, so a slow phase
 of the host slows all of them. Writes ``results/bench_efficiency.json``.
 """
@@ -38,6 +44,7 @@ from glaredet.representations import value_channel  # noqa: E402
 from glaredet.synthetic import example_scene  # noqa: E402
 
 PAPER = "paper-sized U-Net"
+UNTRAINED = " (untrained)"  # the name's suffix of a --candidate
 
 
 def flops_per_frame(folder: Path, frame: object) -> int:
@@ -49,12 +56,37 @@ def flops_per_frame(folder: Path, frame: object) -> int:
     return count_flops(net, torch.from_numpy(x)[None])  # (1, C, h, w)
 
 
+def untrained_model(tmp: Path, name: str) -> Path:
+    """A recipe's network (a shipped or lab recipe) with seeded random weights, saved and
+    exported to ONNX under ``tmp``."""
+    import torch
+
+    from glaredet.decision import DecisionConfig
+    from glaredet.model import build_model
+    from glaredet.modelio import save_model
+    from glaredet.onnxexport import export_onnx
+    from lab.recipes import recipe
+
+    torch.manual_seed(0)
+    out = tmp / f"candidate-{Path(name).stem}"
+    save_model(out, build_model(recipe(name)[0]), DecisionConfig())
+    export_onnx(out)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", default=str(ROOT / "results" / "bench_efficiency.json"))
+    ap.add_argument(
+        "--candidate",
+        action="append",
+        default=[],
+        metavar="RECIPE",
+        help="also a recipe's network with random weights (repeatable)",
+    )
     a = ap.parse_args()
     frame = example_scene(640, 480)[0]
     with tempfile.TemporaryDirectory() as tmp:
@@ -64,6 +96,8 @@ def main() -> None:
         folders[PAPER] = paper_sized_model(
             Path(tmp), GlareDetector.from_pretrained().config.input_size
         )
+        for c in a.candidate:
+            folders[Path(c).stem + UNTRAINED] = untrained_model(Path(tmp), c)
         dets = {n: GlareDetector.load(f, "onnxruntime", a.threads) for n, f in folders.items()}
         flops = {n: flops_per_frame(f, frame) for n, f in folders.items()}
         rate: list[float] = []
@@ -92,6 +126,8 @@ def main() -> None:
             "fps": round(1000 / m["frame"], 2),
             "fps_vs_paper_unet": round(med[PAPER]["frame"] / m["frame"], 2),
             "fps_vs_v240": round(v240_ms / m["frame"], 4),
+            "network_vs_paper_unet": round(med[PAPER]["network"] / m["network"], 2),
+            "untrained": name.endswith(UNTRAINED),
         }
     print(f"matrix multiply, {a.threads} thread(s): {ceiling:.1f} GFLOP/s (median of {a.rounds})")
     print(f"V >= 240 threshold: {v240_ms:.2f} ms a frame")
@@ -104,7 +140,8 @@ def main() -> None:
             f"+ network {ms['network']} + decision {ms['decision']} ms "
             f"(decision {100 * r['decision_share_of_frame']:.0f}% of {ms['frame']} ms); "
             f"{r['fps']} frames/s = {r['fps_vs_paper_unet']}x the paper U-Net, "
-            f"{r['fps_vs_v240']}x V >= 240"
+            f"{r['fps_vs_v240']}x V >= 240; network alone {r['network_vs_paper_unet']}x"
+            + (" (untrained: no glare found, frames/s an upper bound)" if r["untrained"] else "")
         )
     write_json(a.out, {
         "frame": [640, 480], "threads": a.threads, "backend": "onnxruntime",
