@@ -59,7 +59,10 @@ def _image(unit: Unit, key: str, max_pixels: int | None) -> Iterator[dict[str, A
 
 
 def _video(unit: Unit, key: str) -> Iterator[dict[str, Any]]:
-    from glaredet.video import VideoError, open_source
+    """The rows of a video unit's frames ``start <= i < stop`` (all from ``start`` when
+    ``stop`` < 0) every ``stride``-th, read by :class:`glaredet.video.FrameReader` (bad
+    frames skipped, a run of ``MAX_FAILURES`` failed reads ends it)."""
+    from glaredet.video import FrameReader, VideoError, open_source
 
     try:
         cap = open_source(unit.path)
@@ -69,23 +72,14 @@ def _video(unit: Unit, key: str) -> Iterator[dict[str, Any]]:
     import cv2
 
     try:
-        fps = cap.get(cv2.CAP_PROP_FPS)
-        fps = float(fps) if fps and 0 < fps < 1000 else 30.0
+        reader = FrameReader(cap, MAX_FAILURES)
         if unit.start:
             cap.set(cv2.CAP_PROP_POS_FRAMES, unit.start)
-        i, failures = unit.start, 0
-        while unit.stop < 0 or i < unit.stop:
-            ok, frame = cap.read()
-            if not ok or frame is None or frame.ndim != 3:
-                failures += 1
-                if failures >= MAX_FAILURES:
-                    return
-                continue
-            failures = 0
+        for i, rgb in enumerate(reader, start=unit.start):
+            if 0 <= unit.stop <= i:
+                return
             if i % unit.stride == 0:
-                rgb = np.ascontiguousarray(frame[..., ::-1])
-                yield _row(unit, key, frame=i, time_s=i / fps, image=rgb)
-            i += 1
+                yield _row(unit, key, frame=i, time_s=i / reader.fps, image=rgb)
     finally:
         cap.release()
 
