@@ -107,6 +107,31 @@ def test_the_score_decides_the_frame_and_empties_the_mask_of_a_clear_one():
     assert not decide(prob, _by_peak(threshold=0.9999), image=small).has_glare
 
 
+def test_score_checks_require_the_score_and_a_checked_region():
+    """score_checks: the score must pass *and* a region must survive the white-clipping
+    checks with the minimum area; a region that is not washed out is dropped."""
+    prob = np.full((8, 8), 0.05, np.float32)
+    prob[:2, :2] = 0.9
+    grey = np.zeros((8, 8, 3), np.uint8)  # nothing washed out
+    white = grey.copy()
+    white[:2, :2] = 255  # the found region is clipped white
+    both = replace(_by_peak(), score_checks=True)
+    assert decide(prob, _by_peak(), image=grey).has_glare  # the score alone
+    dropped = decide(prob, both, image=grey, out_size=(16, 16))
+    assert not dropped.has_glare and not dropped.mask.any()
+    assert dropped.score == pytest.approx(decide(prob, _by_peak(), image=grey).score)
+    kept = decide(prob, both, image=white, out_size=(16, 16))
+    assert kept.has_glare and kept.mask[:4, :4].all() and not kept.mask[8:].any()
+    assert not decide(prob, replace(both, min_area=0.1), image=white).has_glare  # 6% < 10%
+    faint = np.full((8, 8), 0.3, np.float32)  # the score says clear: the checks add nothing
+    assert not decide(faint, both, image=white).has_glare
+    assert "score_checks" not in _by_peak().to_dict()  # older readers never see it
+    back = DecisionConfig.from_dict(json.loads(json.dumps(both.to_dict())))
+    assert back == both and back.score_checks
+    with pytest.raises(ValueError, match="score_checks"):
+        DecisionConfig(score_checks="yes")  # type: ignore[arg-type]
+
+
 def test_a_status_smoothed_on_the_score():
     h = Hysteresis(HysteresisConfig(min_on_frames=2, min_off_frames=2), threshold=0.6)
     assert (h.config.on_score, h.config.off_score) == (0.6, 0.3)
@@ -165,6 +190,13 @@ def test_a_mixed_training_fits_a_frame_score_that_the_detector_and_stream_use(tm
     assert r.has_glare == (r.score >= res.decision.frame_score.threshold)
     got = list(det.stream([frame] * 4))
     assert all(f.raw_has_glare == f.result.has_glare for f in got)
+    from glaredet.cli import main
+
+    out = tmp_path / "eval"
+    args = ["eval", str(manifest), "--model", str(tmp_path / "m"), "--out", str(out)]
+    assert main([*args, "--backend", "torch", "--score-checks"]) == 0
+    doc = json.loads((out / "m-score-checks.json").read_text())
+    assert sum(r["frames"] for r in doc["sources"]) == 12
 
 
 def test_a_model_without_a_score_behaves_as_before():

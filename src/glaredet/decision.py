@@ -82,6 +82,7 @@ _DECISION_RULES = {
     "max_surround": Field("int", 0, 256),
     "white_level": Field("int", 128, 255, note="the level the camera clips at"),
     "grow_to": Field("number", 0, 1),
+    "score_checks": Field("bool"),
 }
 
 
@@ -112,6 +113,13 @@ class DecisionConfig:
             connected pixels reaching it, 8-connected, at network scale); at or above
             the applied threshold nothing grows (the default 1.0: off). ``has_glare`` and
             the regions found are decided before the growth.
+        frame_score: a learned frame score (:mod:`glaredet.framescore`): where set, the
+            frame has glare when its score reaches the score's threshold, and the
+            hand-set checks above (white clipping, surround, minimum area) are not applied.
+        score_checks: with a frame score, apply the hand-set checks as well: the frame has
+            glare when the score reaches its threshold *and* the checked mask still
+            covers ``min_area`` (what the checks add on top of the score,
+            ``glaredet eval --score-checks``). No effect without a frame score.
     """
 
     method: str = "otsu+floor"
@@ -124,6 +132,7 @@ class DecisionConfig:
     white_level: int = 255
     grow_to: float = 1.0
     frame_score: FrameScore | None = None
+    score_checks: bool = False
 
     def __post_init__(self) -> None:
         check_fields(self, _DECISION_RULES)
@@ -139,9 +148,12 @@ class DecisionConfig:
             )
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready; ``frame_score`` appears only when set (older readers never see it)."""
+        """JSON-ready; ``frame_score`` and ``score_checks`` appear only when set (older
+        readers never see them)."""
         d = asdict(self)
         d.pop("frame_score")
+        if not self.score_checks:
+            d.pop("score_checks")
         if self.frame_score is not None:
             d["frame_score"] = self.frame_score.to_dict()
         return d
@@ -501,13 +513,22 @@ def decide(
         score = config.frame_score.score(frame_features(p, seen))
         has = score >= config.frame_score.threshold
         mask = cut(p, t, t_otsu, config.method) if has else np.zeros(p.shape, bool)
+        if has and config.score_checks:
+            mask, has = _checked_area(_checked(mask, config, image), config)
     else:
-        mask = _checked(cut(p, t, t_otsu, config.method), config, image)
-        fraction = np.count_nonzero(mask) / mask.size if mask.size else 0.0
-        has = fraction > 0 if config.method == "otsu" else fraction >= max(config.min_area, 1e-12)
-        if not has and config.method != "otsu":
-            mask[:] = False
+        mask, has = _checked_area(_checked(cut(p, t, t_otsu, config.method), config, image), config)
     return _result(mask, p, bool(has), (t, t_otsu), config, out_size, with_regions, score)
+
+
+def _checked_area(mask: np.ndarray, config: DecisionConfig) -> tuple[np.ndarray, bool]:
+    """``(mask, has_glare)`` under the minimum area: ``has_glare`` when the mask covers
+    ``min_area`` of the map (any pixel for ``otsu``); otherwise the mask is emptied (not
+    for ``otsu``, whose mask has no minimum)."""
+    fraction = np.count_nonzero(mask) / mask.size if mask.size else 0.0
+    has = fraction > 0 if config.method == "otsu" else fraction >= max(config.min_area, 1e-12)
+    if not has and config.method != "otsu":
+        mask[:] = False
+    return mask, bool(has)
 
 
 def _checked(mask: np.ndarray, config: DecisionConfig, image: np.ndarray | None) -> np.ndarray:

@@ -30,7 +30,11 @@ def _model_name(args: argparse.Namespace) -> str:
         name = f"{Path(args.fold_models[0]).resolve().parent.name}-out-of-fold"
     else:
         name = Path(args.model).name if args.model else "default"
-    return name + ("-no-score" if args.no_frame_score else "")
+    return (
+        name
+        + ("-no-score" if args.no_frame_score else "")
+        + ("-score-checks" if args.score_checks else "")
+    )
 
 
 def _chosen_specs(args: argparse.Namespace) -> list[Any]:
@@ -120,8 +124,10 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     if args.max_frames is not None and args.max_frames < 1:
         raise Usage(f"--max-frames must be >= 1, got {args.max_frames}")
-    if args.no_frame_score and args.baseline:
-        raise Usage("--no-frame-score applies to a model, not to --baseline")
+    if (args.no_frame_score or args.score_checks) and args.baseline:
+        raise Usage("--no-frame-score and --score-checks apply to a model, not to --baseline")
+    if args.no_frame_score and args.score_checks:
+        raise Usage("give one of --no-frame-score (the checks alone) and --score-checks (both)")
     chosen = [args.leave_source_out, bool(args.fold_models), args.baseline, bool(args.model)]
     if sum(chosen) > 1:
         raise Usage("give one of --model, --baseline, --fold-models and --leave-source-out")
@@ -145,6 +151,14 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     if args.no_frame_score:  # the hand-set checks decide, as for a model without a score
         for det in _models_of(detectors.values()):
             det.decision = replace(det.decision, frame_score=None)
+    if args.score_checks:  # the score and the hand-set checks together
+        for det in _models_of(detectors.values()):
+            if det.decision.frame_score is None:
+                raise Usage(
+                    "--score-checks: a model has no learned frame score; give models "
+                    "trained with frame_score (or use --no-frame-score)"
+                )
+            det.decision = replace(det.decision, score_checks=True)
     progress = sys.stderr.isatty()
     rows = []
     for report in reports:
@@ -181,6 +195,12 @@ def add_eval(sub: Subparsers) -> None:
         action="store_true",
         help="decide with the hand-set checks even where the model has a learned frame "
         "score (writes <model>-no-score; what the score adds over them)",
+    )
+    ev.add_argument(
+        "--score-checks",
+        action="store_true",
+        help="decide with the learned frame score and the hand-set checks together "
+        "(writes <model>-score-checks; what the checks add on top of the score)",
     )
     ev.add_argument("--force", action="store_true", help="replace existing outputs")
     ev.add_argument(
