@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from glaredet.errors import UnknownNameError
@@ -32,3 +33,51 @@ def test_former_names_resolve_to_the_renamed_files():
 def test_an_unknown_recipe_lists_the_known_ones():
     with pytest.raises(UnknownNameError, match="sep256"):
         recipe("nope")
+
+
+STUDENTS = ("student-w12", "student-in128", "student-lite0-128")
+
+
+def _untrained(name, where):
+    """The recipe's network with seeded random weights, saved under ``where``."""
+    import torch
+
+    from glaredet.decision import DecisionConfig
+    from glaredet.model import build_model
+    from glaredet.modelio import save_model
+
+    torch.manual_seed(0)
+    save_model(where, build_model(recipe(name)[0]), DecisionConfig())
+    return where
+
+
+@pytest.mark.parametrize("name", STUDENTS)
+def test_each_student_costs_at_most_0_4_gflop_and_learns_from_a_larger_teacher(name, tmp_path):
+    """Issue 51's students: at most 0.4 GFLOP for a 640x480 frame (counted by the
+    benchmarks' FLOP counter), taught by a recipe of a larger input size."""
+    import torch
+
+    from benchmarks.efficiency import count_flops
+    from glaredet.modelio import load_network, read_model_files
+    from glaredet.preprocess import network_input, resize_long_side
+    from glaredet.synthetic import example_scene
+
+    model, tc = recipe(name)
+    teacher, _ = recipe(tc.teachers)
+    assert tc.distill_weight > 0 and teacher.input_size > model.input_size
+    network = load_network(read_model_files(_untrained(name, tmp_path / "m"))).eval()
+    frame = resize_long_side(example_scene(640, 480)[0], model.input_size)
+    x = torch.from_numpy(network_input(frame, model, resize=False))[None]
+    assert count_flops(network, x) <= 0.4e9
+
+
+def test_the_fastest_students_config_loads_and_exports_to_onnx(tmp_path):
+    from glaredet.detector import GlareDetector
+    from glaredet.onnxexport import export_onnx
+
+    folder = _untrained("student-in128", tmp_path / "m")
+    assert export_onnx(folder).max_abs_diff <= 1e-4
+    det = GlareDetector.load(folder, backend="onnxruntime")
+    assert det.config.input_size == 128 and det.detect(
+        np.zeros((48, 64, 3), np.uint8)
+    ).mask.shape == (48, 64)
