@@ -79,8 +79,7 @@ def test_data_check_real(dataset_dir, capsys):
     assert "usable pairs: 199" in text and "try_102" in text and "try_017" in text
 
 
-def test_console_script_usage_error_exit_2():
-    r = subprocess.run(
-        [sys.executable, "-m", "glaredet.cli", "represent"], capture_output=True, text=True
-    )
+@pytest.mark.parametrize("module", ["glaredet", "glaredet.cli"])
+def test_console_script_usage_error_exit_2(module):
+    r = subprocess.run([sys.executable, "-m", module, "represent"], capture_output=True, text=True)
     assert r.returncode == 2 and "usage" in r.stderr
