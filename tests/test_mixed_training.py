@@ -125,6 +125,36 @@ def test_a_batch_carries_the_boxes_and_leaves_their_surround_out(tmp_path):
     assert plain.box_ids is None and plain.known is None
 
 
+def test_a_box_frames_soft_target_is_the_teachers_map_not_its_empty_mask(tmp_path):
+    """Distilling on box frames: their mask is empty (nothing said inside the boxes), so the
+    soft target is the teachers' map carried with the crop, also on a brightened crop, and
+    the boxes still come along; a mask frame's is its teachers' map as before."""
+    model, tc = _tiny(1)
+    reports = training_reports(mixed_sources(tmp_path))
+    items = {p.id: p for p in prepare_sources(reports, 64, progress=False)}
+    pick = [items["boxes/sun"], items["masks/a"]]
+    teacher = {}
+    for p in pick:
+        m = np.zeros(p.image.shape[:2], np.float32)
+        m[8:24, 8:24] = 0.9  # where the sun is
+        teacher[p.id] = m
+    for overexpose in (0.0, 1.0):
+        cfg = replace(
+            tc, crop=64, negative_crops=0.0, scale_min=1.0, scale_max=1.0, overexpose=overexpose
+        )
+        b = make_batch(pick, model, cfg, augmenter(cfg), np.random.default_rng(0), teacher)
+        assert b.soft is not None and b.box_ids is not None and b.box_ids[0].max() >= 1
+        assert not b.y[0].any()  # the box frame's mask says nothing
+        assert b.soft[0].max() == pytest.approx(0.9) and b.soft[0].sum() > 100
+        counts = np.bincount(b.box_ids[0].ravel())
+        sun = b.box_ids[0] == int(np.argmax(counts[1:]) + 1)  # the larger box: the sun
+        assert b.soft[0, 0][sun].mean() > 0.5  # the teacher's map lies on the sun's box
+        if overexpose == 0.0:
+            assert b.soft[1].max() == pytest.approx(0.9)  # the mask frame's: the map
+        else:
+            assert np.array_equal(b.soft[1], b.y[1])  # brightened: its own mask
+
+
 def test_veiling_glare_is_taught_on_clear_crops_only(tmp_path):
     """veiling=1: every clear crop (a glare-free frame) carries veiling glare and its mask;
     box frames and crops with glare stay as they were; veiling=0 draws nothing, so older

@@ -156,7 +156,8 @@ def _crop_of(
 ) -> tuple[dict[str, Any], bool, bool]:
     """``(augmented crop, own, boxed)``: the crop of ``s`` (a glare-free window of it
     ``negative_crops`` of the time), whether it is the image as the teachers saw it, and
-    whether it carries ``s``'s boxes (``out["masks"]``: ids then ignore)."""
+    whether it carries ``s``'s boxes. ``out["masks"]``: the box ids and the ignored
+    surround of a boxed crop, then the teachers' map of a crop of the image itself."""
     image, mask = s.image, s.mask
     own = True
     if rng.random() < train.negative_crops:
@@ -165,12 +166,15 @@ def _crop_of(
         if neg is not None:
             image, mask = neg
             own = False
+    extra: list[np.ndarray] = []
     if own and s.boxes is not None and s.ignore is not None:
-        extra = [s.boxes, s.ignore.astype(np.uint8)]
-        return aug(image=image, mask=mask.astype(np.uint8), masks=extra), False, True
+        extra += [s.boxes, s.ignore.astype(np.uint8)]
+    boxed = bool(extra)
     if soft is not None and own:
-        return aug(image=image, mask=mask.astype(np.uint8), masks=[soft[s.id]]), own, False
-    return aug(image=image, mask=mask.astype(np.uint8)), own, False
+        extra.append(soft[s.id])
+    if extra:
+        return aug(image=image, mask=mask.astype(np.uint8), masks=extra), own, boxed
+    return aug(image=image, mask=mask.astype(np.uint8)), own, boxed
 
 
 def make_batch(
@@ -184,14 +188,16 @@ def make_batch(
     """The crops of ``items`` as one :class:`Batch`. With ``soft`` (the teachers' maps by
     image id, :mod:`glaredet.distill`) its soft targets are the teachers' map warped and
     cropped with the mask, or the mask itself on glare-free, pasted, painted, brightened and
-    veiled crops (the teachers saw none of those). Box frames' crops carry their boxes; glare is
-    pasted only from mask frames."""
+    veiled crops (the teachers saw none of those). A box frame's crop always takes the
+    teachers' map (its mask says nothing inside the boxes; painted shapes and brightening
+    leave what is glare as it was). Box frames' crops carry their boxes; glare is pasted
+    only from mask frames, onto crops of mask and clear frames."""
     xs, ys, qs, known, ids, dense = [], [], [], [], [], []
     for i, s in enumerate(items):
         out, own, boxed = _crop_of(s, train, aug, rng, soft)
         box_ids = out["masks"][0].astype(np.int64) if boxed else None
         near = out["mask"] > 0 if box_ids is None else (out["masks"][1] > 0)
-        if own and train.paste_glare > 0 and rng.random() < train.paste_glare:
+        if own and not boxed and train.paste_glare > 0 and rng.random() < train.paste_glare:
             others = [d for j, d in enumerate(items) if j != i and d.kind == "mask"] or [s]
             donor = others[int(rng.integers(len(others)))]
             pasted, pmask = paste_glare(out["image"], out["mask"] > 0, donor.image, donor.mask, rng)
@@ -211,7 +217,7 @@ def make_batch(
         xs.append(network_input(out["image"], model, resize=False))
         ys.append(out["mask"][None].astype(np.float32))
         if soft is not None:
-            q = out["masks"][0] if own else out["mask"]
+            q = out["masks"][-1] if own or boxed else out["mask"]
             qs.append(np.asarray(q, np.float32)[None])
         crop = out["mask"].shape
         ids.append(box_ids if box_ids is not None else np.zeros(crop, np.int64))
