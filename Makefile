@@ -90,7 +90,7 @@ bench: $(STAMP)
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_fleet.py
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_serve.py
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_efficiency.py --candidate student-w12 \
-		--candidate student-in128 --candidate student-lite0-128
+		--candidate student-in128 --candidate student-lite0-128 --candidate default-mixed-192
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_lean.py
 
 clean:
