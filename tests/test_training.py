@@ -723,6 +723,9 @@ def test_a_teacher_of_another_size_reads_its_own_images_and_maps_to_the_students
 
     maps = teacher_maps(small, student, [tmp_path / "t"], progress=False, load_at=load_at)
     assert asked == [48]
+    twice = teacher_maps(small, student, [tmp_path / "t"] * 2, False, load_at)
+    assert asked == [48, 48]  # prepared once for both teachers of that size
+    assert all(np.allclose(twice[k], maps[k], atol=1e-6) for k in maps)
     big = prepare(samples, 48, False)
     files = read_model_files(tmp_path / "t")
     own = predict_probabilities(load_network(files), [d.image for d in big], files.model)

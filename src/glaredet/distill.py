@@ -18,6 +18,7 @@ images: the cross-validation takes the fold models of the same fold (the lab's
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -105,6 +106,7 @@ def teacher_maps(
     if not teacher_dirs:
         raise GlareDetError("distillation needs at least one teacher model (--teacher DIR)")
     sums: dict[str, np.ndarray] = {}
+    load_at = functools.cache(load_at) if load_at is not None else None  # once per size
     for path in teacher_dirs:
         files = read_model_files(path)
         network = load_network(files)
