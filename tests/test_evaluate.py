@@ -23,8 +23,15 @@ def test_hand_counted_numbers(tmp_path):
     boxes = evaluate_source(base, read_source(specs["boxes"]))
     assert (boxes.frames, boxes.glare_frames, boxes.clear_frames) == (2, 1, 1)
     assert (boxes.recall, boxes.false_alarms, boxes.accuracy) == (1.0, 0.0, 1.0)
-    assert boxes.boxes["sun"] == {"boxes": 1, "touched": 1.0, "half_covered": 1.0}
-    assert boxes.boxes["headlights"] == {"boxes": 1, "touched": 0.0, "half_covered": 0.0}
+    # one frame holds both boxes: flagged, with the sun found and the headlight not
+    one = {"boxes": 1, "frames": 1}
+    assert boxes.boxes["sun"] == {**one, "touched": 1.0, "half_covered": 1.0, "frames_found": 1.0}
+    assert boxes.boxes["headlights"] == {
+        **one,
+        "touched": 0.0,
+        "half_covered": 0.0,
+        "frames_found": 0.0,
+    }
     free = evaluate_source(base, read_source(specs["free"]))
     assert (free.false_alarms, free.accuracy, free.recall) == (1.0, 0.0, None)
     assert free.worst[0][:2] == ("false alarm", "white_wall")
@@ -33,6 +40,7 @@ def test_hand_counted_numbers(tmp_path):
     assert masks.pixel_f1 == pytest.approx(2 / 3) and masks.recall == 1.0
     table = markdown("baseline-v240", [boxes, free, masks])
     assert "| boxes | boxes | 2 | 100.0% | 0.0% | 100.0% | — | headlights 0.0%, sun 100.0%" in table
+    assert "| headlights 0.0%, sun 100.0% | headlights 0.0%, sun 100.0% | — |" in table
 
 
 def _video(path: Path, frames: int, value: int) -> Path:

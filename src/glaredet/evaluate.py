@@ -6,7 +6,8 @@ Per source (:func:`evaluate_source`):
   (``false_alarms``), and the share of frames decided right (``accuracy``);
 - mask sources: the per-image pixel F1 (the paper's protocol, docs/DESIGN.md, Evaluation);
 - box sources, per glare class: the share of boxes the mask touches and the share at least
-  half covered;
+  half covered, and of the frames holding a box of the class the share flagged with the
+  mask on one of them (``frames_found``: the frame's sun found, not only the frame flagged);
 - videos: the labelled frames (the whole video's label, or a CSV of frame ranges) flagged
   on their own, and the smoothed status's flips per minute (on glare-free footage every
   flip is a false alarm).
@@ -171,6 +172,7 @@ def _score_frames(detector: Detects, report: SourceReport, progress: bool) -> So
     s = SourceScore(report.name, report.kind)
     f1s: list[float] = []
     cover: dict[str, list[float]] = {}
+    found: dict[str, list[bool]] = {}
     worst: list[tuple[float, str, str, str]] = []
     for f in tqdm(report.frames, desc=report.name, unit="frame", disable=not progress):
         image = read_image(f.path)
@@ -181,9 +183,13 @@ def _score_frames(detector: Detects, report: SourceReport, progress: bool) -> So
                 warnings.simplefilter("ignore")  # a mis-sized mask is resized, as reported
                 truth_mask = load_mask(f.mask, (image.shape[1], image.shape[0]))
             f1s.append(scores(counts(r.mask, truth_mask))["f1"])
-        for cls, share in _box_cover(r.mask, f):
+        shares = _box_cover(r.mask, f)
+        for cls, share in shares:
             cover.setdefault(cls, []).append(share)
         glare, flagged = _truth(f, truth_mask), bool(r.has_glare)
+        for cls in {c for c, _ in shares}:  # the frame's boxes of each class: one found?
+            touched = any(share > 0 for c, share in shares if c == cls)
+            found.setdefault(cls, []).append(flagged and touched)
         s.tally(glare, flagged)
         if glare != flagged:
             kind = "miss" if glare else "false alarm"
@@ -191,7 +197,8 @@ def _score_frames(detector: Detects, report: SourceReport, progress: bool) -> So
     s.pixel_f1 = float(np.mean(f1s)) if f1s else None
     s.boxes = {
         c: {"boxes": len(v), "touched": float(np.mean(np.asarray(v) > 0)),
-            "half_covered": float(np.mean(np.asarray(v) >= 0.5))}
+            "half_covered": float(np.mean(np.asarray(v) >= 0.5)),
+            "frames": len(found[c]), "frames_found": float(np.mean(found[c]))}
         for c, v in sorted(cover.items())
     }  # fmt: skip
     worst.sort(key=lambda w: (w[1] != "miss", -w[0]))
@@ -269,26 +276,31 @@ def _num(v: float | None, pct: bool = False) -> str:
     return f"{v:.1%}" if pct else f"{v:.3f}"
 
 
+def _by_class(r: SourceScore, key: str) -> str:
+    """One table cell: ``key`` of each glare class of ``r``'s boxes, as percentages."""
+    return ", ".join(f"{c} {_num(b.get(key), True)}" for c, b in r.boxes.items()) or "—"
+
+
 def markdown(model: str, rows: Sequence[SourceScore]) -> str:
     """The table of one model over the sources."""
     lines = [
         f"Model `{model}`: per source, frames with glare flagged (recall), frames without "
         "glare flagged (false alarms), frames decided right (accuracy), the per-image pixel "
-        "F1 of mask sources, the glare boxes the mask touches / covers at least half, and a "
+        "F1 of mask sources, the glare boxes the mask touches / covers at least half, the "
+        "frames holding a class's box that are flagged with one of those boxes found, and a "
         "video's smoothed-status flips per minute.",
         "",
         "| source | kind | frames | recall | false alarms | accuracy | pixel F1 | boxes touched "
-        "| boxes half covered | flips / min |",
-        "|---|---|---:|---:|---:|---:|---:|---|---|---:|",
+        "| boxes half covered | frames found, by class | flips / min |",
+        "|---|---|---:|---:|---:|---:|---:|---|---|---|---:|",
     ]
     for r in rows:
-        touched = ", ".join(f"{c} {_num(b['touched'], True)}" for c, b in r.boxes.items())
-        half = ", ".join(f"{c} {_num(b['half_covered'], True)}" for c, b in r.boxes.items())
         flips = "—" if r.flips_per_minute is None else f"{r.flips_per_minute:.1f}"
         lines.append(
             f"| {r.name} | {r.kind} | {r.frames} | {_num(r.recall, True)} | "
             f"{_num(r.false_alarms, True)} | {_num(r.accuracy, True)} | {_num(r.pixel_f1)} | "
-            f"{touched or '—'} | {half or '—'} | {flips} |"
+            f"{_by_class(r, 'touched')} | {_by_class(r, 'half_covered')} | "
+            f"{_by_class(r, 'frames_found')} | {flips} |"
         )
     scored = [f"`{r.name}` by `{r.scored_by}`" for r in rows if r.scored_by]
     if scored:
