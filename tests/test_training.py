@@ -800,6 +800,31 @@ def test_distilled_training_needs_its_teachers_and_records_them(tiny_data, tmp_p
     assert not all(np.array_equal(a[k], b[k]) for k in a)
 
 
+def test_a_finished_distilled_training_resumes_without_its_teachers_maps(
+    tiny_data, tmp_path, monkeypatch
+):
+    """Resuming a finished training (as leave-source-out does for every reused model) does
+    not compute the teachers' maps again, but still checks the teachers given."""
+    model, tc = _tiny(1)
+    train(tiny_data, model, tc, tmp_path / "t", progress=False)
+    student = replace(tc, distill_weight=1.0, teachers="tiny")
+    train(tiny_data, model, student, tmp_path / "s", progress=False, teacher_dirs=[tmp_path / "t"])
+    before = _weights(tmp_path / "s")
+
+    def no_maps(*a, **k):
+        raise AssertionError("teacher maps computed for a finished training")
+
+    monkeypatch.setattr("glaredet.training.loop.teacher_maps", no_maps)
+    again = [tmp_path / "t"]
+    train(
+        tiny_data, model, student, tmp_path / "s", resume=True, progress=False, teacher_dirs=again
+    )
+    after = _weights(tmp_path / "s")
+    assert all(np.array_equal(before[k], after[k]) for k in before)
+    with pytest.raises(GlareDetError, match=r"learns from teachers \(tiny\)"):
+        train(tiny_data, model, student, tmp_path / "s", resume=True, progress=False)
+
+
 def test_train_cli_teacher(tiny_data, tmp_path, monkeypatch):
     from glaredet import cli
 

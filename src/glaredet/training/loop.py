@@ -239,11 +239,12 @@ def _teachers(
     teacher_dirs: Sequence[str | os.PathLike[str]] | None,
     progress: bool,
     load_at: LoadAt | None = None,
+    needed: bool = True,
 ) -> dict[str, np.ndarray] | None:
-    """The teachers' maps of the training images when the recipe distils, else None;
-    refuses teachers the recipe does not ask for, and a wrong number of them.
-    ``load_at``: the training's samples at another input size, for teachers of another
-    size (:func:`glaredet.distill.teacher_maps`)."""
+    """The teachers' maps of the training images when the recipe distils (and ``needed``:
+    epochs remain), else None; refuses teachers the recipe does not ask for, and a wrong
+    number of them. ``load_at``: the training's samples at another input size, for
+    teachers of another size (:func:`glaredet.distill.teacher_maps`)."""
     if train.distill_weight <= 0:
         if teacher_dirs:
             raise GlareDetError(
@@ -262,6 +263,8 @@ def _teachers(
             f"the recipe learns from {len(train.teacher_recipes)} teachers ({names}) but "
             f"{len(teacher_dirs)} were given; give one trained model per teacher"
         )
+    if not needed:
+        return None
     return teacher_maps(tr, model, teacher_dirs, progress=progress, load_at=load_at)
 
 
@@ -463,10 +466,6 @@ def train_prepared(
         torch.set_num_threads(train.threads)
         cv2.setNumThreads(train.threads)
     tr, va, held = _split_validation(data, train, val_ids)
-    soft = _teachers(tr, model, train, teacher_dirs, progress, teacher_data)
-    if soft is not None:
-        n = len(teacher_dirs or [])
-        say(f"distillation: {n} teachers' maps of {len(tr)} training images")
     fresh = not (resume and ckpt.exists())
     parts = _network(model, train, fresh, say, init)
     state = (
@@ -474,6 +473,12 @@ def train_prepared(
         if fresh
         else _resumed_state(ckpt, parts, model, train, held)
     )
+    # the teachers are checked always, their maps computed only for epochs still to run
+    remaining = state["epoch"] < train.epochs
+    soft = _teachers(tr, model, train, teacher_dirs, progress, teacher_data, remaining)
+    if soft is not None:
+        n = len(teacher_dirs or [])
+        say(f"distillation: {n} teachers' maps of {len(tr)} training images")
     aug = augmenter(train)
     bar = tqdm(
         total=train.epochs,
