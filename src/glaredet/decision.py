@@ -119,7 +119,9 @@ class DecisionConfig:
         score_checks: with a frame score, apply the hand-set checks as well: the frame has
             glare when the score reaches its threshold *and* the checked mask still
             covers ``min_area`` (what the checks add on top of the score,
-            ``glaredet eval --score-checks``). No effect without a frame score.
+            ``glaredet eval --score-checks``). No effect without a frame score. A
+            stream's raw per-frame status applies the checks; its smoothed status still
+            follows the score alone (:mod:`glaredet.stream`).
     """
 
     method: str = "otsu+floor"
