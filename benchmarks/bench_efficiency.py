@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.bench_speed import median_ms, paper_sized_model, stages  # noqa: E402
-from benchmarks.efficiency import count_flops, matmul_gflops  # noqa: E402
+from benchmarks.efficiency import count_flops, matmul_gflops, random_model  # noqa: E402
 from glaredet import GlareDetector  # noqa: E402
 from glaredet.detector import PRETRAINED  # noqa: E402
 from glaredet.io import write_json  # noqa: E402
@@ -59,19 +59,9 @@ def flops_per_frame(folder: Path, frame: object) -> int:
 def untrained_model(tmp: Path, name: str) -> Path:
     """A recipe's network (a shipped or lab recipe) with seeded random weights, saved and
     exported to ONNX under ``tmp``."""
-    import torch
-
-    from glaredet.decision import DecisionConfig
-    from glaredet.model import build_model
-    from glaredet.modelio import save_model
-    from glaredet.onnxexport import export_onnx
     from lab.recipes import recipe
 
-    torch.manual_seed(0)
-    out = tmp / f"candidate-{Path(name).stem}"
-    save_model(out, build_model(recipe(name)[0]), DecisionConfig())
-    export_onnx(out)
-    return out
+    return random_model(tmp / f"candidate-{Path(name).stem}", recipe(name)[0])
 
 
 def main() -> None:

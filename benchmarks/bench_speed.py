@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # benchmarks.efficiency, whatever the working folder
 
 from glaredet import GlareDetector  # noqa: E402
 from glaredet.decision import decide  # noqa: E402
@@ -73,19 +74,11 @@ def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 3) -> float:
 
 def paper_sized_model(tmp: Path, input_size: int) -> Path:
     """A width-64 single-RGB-branch U-Net (the paper's size) with random weights."""
-    import torch
+    from benchmarks.efficiency import random_model
+    from glaredet.model import ModelConfig
 
-    from glaredet.decision import DecisionConfig
-    from glaredet.model import ModelConfig, build_model
-    from glaredet.modelio import save_model
-    from glaredet.onnxexport import export_onnx
-
-    torch.manual_seed(0)
     cfg = ModelConfig(representations=("rgb",), width=64, depth=4, input_size=input_size)
-    out = tmp / "paper_unet"
-    save_model(out, build_model(cfg), DecisionConfig())
-    export_onnx(out)
-    return out
+    return random_model(tmp / "paper_unet", cfg)
 
 
 def stages(det: GlareDetector, frame: np.ndarray, repeats: int) -> dict[str, float]:

@@ -4,16 +4,37 @@
   ``FlopCounterMode`` (a multiply-add is 2; convolutions and matrix products are counted,
   elementwise operations are not, the usual convention);
 - :func:`matmul_gflops`: this machine's single-precision matrix-multiply rate on the
-  given threads, the ceiling a network's achieved rate is put against.
+  given threads, the ceiling a network's achieved rate is put against;
+- :func:`random_model`: a network of a given config with seeded random weights, saved as a
+  model folder (a network costs the same untrained as trained).
 """
 
 from __future__ import annotations
 
 import statistics
 import time
+from pathlib import Path
 from typing import Any
 
-__all__ = ["count_flops", "matmul_gflops"]
+__all__ = ["count_flops", "matmul_gflops", "random_model"]
+
+
+def random_model(out: Path, config: Any, onnx: bool = True) -> Path:
+    """A :class:`glaredet.model.ModelConfig`'s network with weights seeded at 0, saved to
+    ``out`` with the default decision, and its ONNX graph beside it unless ``onnx`` is
+    False. Returns ``out``."""
+    import torch
+
+    from glaredet.decision import DecisionConfig
+    from glaredet.model import build_model
+    from glaredet.modelio import save_model
+    from glaredet.onnxexport import export_onnx
+
+    torch.manual_seed(0)
+    save_model(out, build_model(config), DecisionConfig())
+    if onnx:
+        export_onnx(out)
+    return out
 
 
 def count_flops(network: Any, x: Any) -> int:

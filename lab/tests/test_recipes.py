@@ -40,15 +40,9 @@ STUDENTS = ("student-w12", "student-in128", "student-lite0-128")
 
 def _untrained(name, where):
     """The recipe's network with seeded random weights, saved under ``where``."""
-    import torch
+    from benchmarks.efficiency import random_model
 
-    from glaredet.decision import DecisionConfig
-    from glaredet.model import build_model
-    from glaredet.modelio import save_model
-
-    torch.manual_seed(0)
-    save_model(where, build_model(recipe(name)[0]), DecisionConfig())
-    return where
+    return random_model(where, recipe(name)[0], onnx=False)
 
 
 @pytest.mark.parametrize("name", STUDENTS)
