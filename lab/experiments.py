@@ -11,6 +11,7 @@ and one record per test image.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import json
 import math
@@ -203,6 +204,16 @@ def run_cv(
             "(a fresh checkout?); retraining it for the out-of-fold scoring, and its record "
             "is rewritten from the new model"
         )
+
+    @functools.cache
+    def at_size(size: int) -> list[Prepared]:
+        """Every sample (the release's and the extra sources') at a teacher's input size,
+        prepared once for all folds: a fold's teachers read its training samples among
+        them (:func:`glaredet.distill.teacher_maps`)."""
+        release = prepare([samples[i] for i in sorted(set().union(*folds))], size, progress)
+        sized = replace(model, input_size=size)
+        return release + _extra_samples(extra_sources, sized, tcfg, progress)[0]
+
     for k in sorted(set(pending) | set(lost)):
         t0 = time.perf_counter()
         test_ids = sorted(folds[k])
@@ -210,13 +221,6 @@ def run_cv(
         assert not set(test_ids) & set(train_ids), "a test image is in the training set"
         say(f"{combo} fold {k}: train {len(train_ids)}, test {len(test_ids)}")
         teachers = fold_teachers(tcfg, work_dir, combo, k, test_ids)
-
-        def at_size(size: int, ids: list[str] = train_ids) -> list[Prepared]:
-            """The fold's training samples at a teacher's input size (a smaller student)."""
-            sized = replace(model, input_size=size)
-            own = prepare([samples[i] for i in ids], size, progress=progress)
-            return own + _extra_samples(extra_sources, sized, tcfg, progress)[0]
-
         res = train_prepared(
             [by_id[i] for i in train_ids] + extras,
             model,

@@ -445,8 +445,9 @@ def train_prepared(
     ``teacher_dirs``: the trained models that teach when ``train.distill_weight > 0`` (one
     per recipe of ``train.teachers``, trained without this training's test images); their
     maps of the training images are computed once, before the first epoch.
-    ``teacher_data(size)``: the same samples prepared at long side ``size``, for teachers
-    whose input size is not the student's (a smaller student of a larger teacher).
+    ``teacher_data(size)``: the same samples prepared at long side ``size`` (or more of
+    them: they are looked up by id), for teachers whose input size is not the student's (a
+    smaller student of a larger teacher).
 
     ``init``: a model directory whose weights the training starts from (fine-tuning a
     trained model on new sources; its network must be the recipe's).
