@@ -88,6 +88,7 @@ def _cmd_cv(args: argparse.Namespace) -> int:
         log=log,
         threads=args.threads,
         extra_sources=args.extra_sources,
+        keep_dir=args.keep,
     )
     print_cv(doc, args.representations)
     return 0
@@ -136,6 +137,7 @@ def _cmd_ablation(args: argparse.Namespace) -> int:
             log=log,
             prepared=prepared,
             threads=args.threads,
+            keep_dir=args.keep,
         )
         print_cv(doc, combo_name(c))
     return 0
@@ -158,6 +160,7 @@ def _cmd_cv_ensemble(args: argparse.Namespace) -> int:
         args.work,
         name=args.name,
         log=logger(args.log, echo=True),
+        keep_dir=args.keep,
     )
     print_cv(doc, doc["combo"])
     return 0
@@ -277,6 +280,13 @@ def _cv_common(sp: argparse.ArgumentParser, out: str) -> None:
     sp.add_argument("--folds-file", default="results/folds.json")
     sp.add_argument("--out", default=out, help="results folder")
     sp.add_argument("--work", default="runs/cv", help="checkpoints of folds in progress")
+    sp.add_argument(
+        "--keep",
+        default=None,
+        metavar="DIR",
+        help="also keep each finished fold's model (config and weights) in this committed "
+        "folder, where a fresh checkout finds it (a CV longer than one session)",
+    )
     sp.add_argument("--log", default=None, help="append progress lines to this file")
     sp.add_argument("--threads", type=int, default=None, help="torch CPU threads")
 
@@ -321,6 +331,9 @@ def add_cv_ensemble(sub: Subparsers) -> None:
     ce.add_argument("--out", default="results/cv_ensemble", help="results folder")
     ce.add_argument(
         "--work", default="runs/cv", help="where `python -m lab cv` left the fold models"
+    )
+    ce.add_argument(
+        "--keep", default=None, metavar="DIR", help="kept fold models (`lab cv --keep`)"
     )
     ce.add_argument("--name", default=None, help="result name (default: from the members)")
     ce.add_argument("--log", default=None, help="append progress lines to this file")

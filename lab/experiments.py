@@ -91,6 +91,40 @@ def fold_dir(work_dir: str | os.PathLike[str], recipe_name: str, combo: str, k: 
     return Path(work_dir) / recipe_name / combo / f"fold_{k}"
 
 
+def kept_dir(keep_dir: str | os.PathLike[str], recipe_name: str, combo: str, k: int) -> Path:
+    """Where :func:`keep_model` keeps fold ``k``'s finished model (laid out as the work
+    folder: ``keep_dir/<recipe>/<combo>/fold_<k>``)."""
+    return fold_dir(keep_dir, recipe_name, combo, k)
+
+
+def keep_model(model_dir: Path, target: Path) -> None:
+    """Copy a finished fold's model (its config and weights, not its checkpoint) to
+    ``target``, a committed folder: a fresh checkout has no ``runs/``, and the out-of-fold
+    scoring and the students' teachers need every fold's model. The files are written
+    atomically, the weights before the config (:func:`has_model` looks for both)."""
+    from glaredet.io import atomic_open
+
+    target.mkdir(parents=True, exist_ok=True)
+    for name in (WEIGHTS_NAME, CONFIG_NAME):
+        with atomic_open(target / name) as f:
+            f.write((model_dir / name).read_bytes())
+
+
+def finished_model(
+    work_dir: str | os.PathLike[str],
+    keep_dir: str | os.PathLike[str] | None,
+    recipe_name: str,
+    combo: str,
+    k: int,
+) -> Path | None:
+    """Fold ``k``'s finished model: in the work folder, else among the kept ones
+    (:func:`keep_model`); None when neither holds it."""
+    dirs = [fold_dir(work_dir, recipe_name, combo, k)]
+    if keep_dir is not None:
+        dirs.append(kept_dir(keep_dir, recipe_name, combo, k))
+    return next((d for d in dirs if has_model(d)), None)
+
+
 def has_model(path: Path) -> bool:
     """Whether a fold's training finished there: its model's config and weights exist,
     and its checkpoint, where there is one, has run all of the recipe's epochs (a training
@@ -146,6 +180,7 @@ def run_cv(
     train_override: TrainConfig | None = None,
     threads: int | None = None,
     extra_sources: str | os.PathLike[str] | None = None,
+    keep_dir: str | os.PathLike[str] | None = None,
 ) -> dict[str, Any] | None:
     """Cross-validate one representation combination; returns the assembled document
     when every fold is done (else None, after finishing the folds asked for).
@@ -154,10 +189,15 @@ def run_cv(
     boxes, glare-free frames, other masks) join every fold's training; the folds and the
     scoring stay the release's.
 
-    The out-of-fold scoring needs every fold's model under ``work_dir``; a fresh checkout
-    holds the fold records (committed) but not the models. Without ``only_folds`` the lost
-    models are retrained (and their records rewritten from them); with it only those of
-    the folds asked for, and the document waits (None) for the others."""
+    ``keep_dir``: a committed folder that keeps each finished fold's model
+    (:func:`keep_model`), so that a CV longer than one session's ``runs/`` survives; the
+    models are looked up under ``work_dir`` first, then there.
+
+    The out-of-fold scoring needs every fold's model under ``work_dir`` or ``keep_dir``; a
+    fresh checkout holds the fold records (committed) but not ``runs/``. Without
+    ``only_folds`` the lost models are retrained (and their records rewritten from them);
+    with it only those of the folds asked for, and the document waits (None) for the
+    others."""
     model, tcfg = recipe(recipe_name, representations)
     model = model_override or model
     tcfg = train_override or tcfg
@@ -186,7 +226,9 @@ def run_cv(
         # every fold will have its record: the out-of-fold scoring needs every fold's model,
         # and a fresh checkout has the records (committed) but not the models (runs/)
         lost = [
-            k for k in sorted(recorded) if not has_model(fold_dir(work_dir, recipe_name, combo, k))
+            k
+            for k in sorted(recorded)
+            if finished_model(work_dir, keep_dir, recipe_name, combo, k) is None
         ]
     else:
         lost = []
@@ -220,7 +262,7 @@ def run_cv(
         train_ids = sorted(i for j, f in enumerate(folds) if j != k for i in f)
         assert not set(test_ids) & set(train_ids), "a test image is in the training set"
         say(f"{combo} fold {k}: train {len(train_ids)}, test {len(test_ids)}")
-        teachers = fold_teachers(tcfg, work_dir, combo, k, test_ids)
+        teachers = fold_teachers(tcfg, work_dir, combo, k, test_ids, keep_dir)
         res = train_prepared(
             [by_id[i] for i in train_ids] + extras,
             model,
@@ -248,21 +290,36 @@ def run_cv(
             "seconds": round(time.perf_counter() - t0, 1),
             "images": images,
         }
+        if keep_dir is not None:
+            keep_model(res.out_dir, kept_dir(keep_dir, recipe_name, combo, k))
         write_json(parts_dir / f"fold_{k}.json", part)
         f1 = float(np.mean([r["f1"] for r in images]))
         say(f"{combo} fold {k} done: mean F1 {f1:.4f}, false alarms {fa}/{n} ({part['seconds']} s)")
     done = sorted(parts_dir.glob("fold_*.json")) if parts_dir.exists() else []
+    if keep_dir is not None:  # folds trained before --keep was given are kept too
+        for k in range(len(folds)):
+            work, kept = (
+                fold_dir(work_dir, recipe_name, combo, k),
+                kept_dir(keep_dir, recipe_name, combo, k),
+            )
+            if (parts_dir / f"fold_{k}.json").exists() and has_model(work) and not has_model(kept):
+                keep_model(work, kept)
     if len(done) < len(folds):
         return None
     if unscored:
         say(
             f"{combo}: every fold has its record, but the models of folds {unscored} are not "
-            f"under {work_dir}; the out-of-fold scoring needs them: rerun without --folds "
-            "(or with them) to retrain them and assemble the file"
+            f"under {work_dir}{'' if keep_dir is None else ' or ' + str(keep_dir)}; the "
+            "out-of-fold scoring needs them: rerun without --folds (or with them) to retrain "
+            "them and assemble the file"
         )
         return None
     parts = [json.loads(p.read_text()) for p in done]
-    fold_dirs = [fold_dir(work_dir, recipe_name, combo, k) for k in range(len(folds))]
+    fold_dirs = [
+        finished_model(work_dir, keep_dir, recipe_name, combo, k)
+        or fold_dir(work_dir, recipe_name, combo, k)
+        for k in range(len(folds))
+    ]
     say(f"{combo}: all folds trained; scoring out of fold and choosing the decision's gate")
     items = selection.collect(samples, folds, fold_dirs, progress=progress)
     meta = {
@@ -305,19 +362,24 @@ def fold_teachers(
     combo: str,
     k: int,
     test_ids: Sequence[str],
+    keep_dir: str | os.PathLike[str] | None = None,
 ) -> list[Path]:
     """The fold-``k`` models of the recipes ``train.teachers`` names (empty without
-    distillation): trained, by :func:`run_cv` with the same ``work_dir``, on the same
-    training folds, so no teacher has seen a test image. Raises :class:`GlareDetError` when
-    one is not there, or when one held out a test image for validation (another fold file)."""
-    dirs = [fold_dir(work_dir, t, combo, k) for t in train.teacher_recipes]
-    for t, d in zip(train.teacher_recipes, dirs, strict=True):
-        if not has_model(d):
+    distillation): trained, by :func:`run_cv` with the same ``work_dir`` (or kept in
+    ``keep_dir``), on the same training folds, so no teacher has seen a test image. Raises
+    :class:`GlareDetError` when one is not there, or when one held out a test image for
+    validation (another fold file)."""
+    dirs = []
+    for t in train.teacher_recipes:
+        d = finished_model(work_dir, keep_dir, t, combo, k)
+        if d is None:
             raise GlareDetError(
-                f"no teacher model at {d}: run `python -m lab cv --recipe {t} --representations "
-                f"{combo.replace('+', ',')} --work {work_dir}` first (its folds teach this "
-                "recipe's)"
+                f"no teacher model at {fold_dir(work_dir, t, combo, k)}: run `python -m lab "
+                f"cv --recipe {t} --representations {combo.replace('+', ',')} --work "
+                f"{work_dir}` first (its folds teach this recipe's)"
             )
+        dirs.append(d)
+    for d in dirs:
         seen = set(read_model_files(d).training.get("val_ids", [])) & set(test_ids)
         assert not seen, f"teacher {d} validated on test images {sorted(seen)[:3]}"
     return dirs
@@ -332,12 +394,13 @@ def run_ensemble_cv(
     name: str | None = None,
     progress: bool = True,
     log: Callable[[str], None] | None = None,
+    keep_dir: str | os.PathLike[str] | None = None,
 ) -> dict[str, Any]:
     """Score an ensemble of cross-validated models without training: each ``(recipe,
     representations)`` member's fold models (``work_dir/<recipe>/<combo>/fold_<k>``, left
-    by :func:`run_cv` with the same ``work_dir``) predict their fold's test images, the
-    probabilities are averaged (:func:`lab.selection.average`) and scored like
-    :func:`run_cv`'s (nested choice of the checks). Writes ``out_dir/<name>.json``."""
+    by :func:`run_cv` with the same ``work_dir``, or kept in ``keep_dir``) predict their
+    fold's test images, the probabilities are averaged (:func:`lab.selection.average`) and
+    scored like :func:`run_cv`'s (nested choice of the checks). Writes ``out_dir/<name>.json``."""
     say = log or (lambda s: None)
     folds = load_folds(folds_path)
     samples = {s.id: s for s in find_samples(data_dir) if s.complete}
@@ -345,8 +408,13 @@ def run_ensemble_cv(
     for recipe_name, representations in members:
         model, _ = recipe(recipe_name, representations)
         combo = combo_name(model.representations)
-        dirs = [fold_dir(work_dir, recipe_name, combo, k) for k in range(len(folds))]
-        absent = [str(d) for d in dirs if not d.is_dir()]
+        kept = [
+            finished_model(work_dir, keep_dir, recipe_name, combo, k) for k in range(len(folds))
+        ]
+        absent = [
+            str(fold_dir(work_dir, recipe_name, combo, k)) for k, d in enumerate(kept) if d is None
+        ]
+        dirs = [d for d in kept if d is not None]
         if absent:
             raise GlareDetError(
                 f"no fold model at {absent[0]}: run `python -m lab cv --recipe {recipe_name} "

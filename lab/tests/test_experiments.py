@@ -267,6 +267,52 @@ def test_cv_retrains_fold_models_lost_with_a_fresh_checkout(setup, tmp_path, mon
     assert run(tmp_path / "work") is not None and len(trained) == 3
 
 
+def test_cv_keeps_fold_models_for_a_fresh_checkout(setup, tmp_path, monkeypatch):
+    """``keep_dir``: each finished fold's model (config and weights, no checkpoint) is kept
+    in a committed folder, those trained before it was given too; a fresh checkout without
+    ``runs/`` scores the CV from them with the same records, retraining nothing."""
+    import shutil
+
+    root, data = setup
+
+    def run(keep=True, **kw):
+        return ex.run_cv(
+            data,
+            "rgb",
+            "tiny",
+            root / "folds.json",
+            tmp_path / "results",
+            tmp_path / "work",
+            progress=False,
+            train_override=_tiny_train(),
+            keep_dir=tmp_path / "kept" if keep else None,
+            **kw,
+        )
+
+    first = run(keep=False)
+    assert first is not None and not (tmp_path / "kept").exists()
+    trained: list[int] = []
+    real_train = ex.train_prepared
+    monkeypatch.setattr(
+        ex, "train_prepared", lambda p, *a, **kw: trained.append(len(p)) or real_train(p, *a, **kw)
+    )
+    (tmp_path / "results" / "rgb.json").unlink()
+    assert run(only_folds=[0]) is not None and trained == []
+    kept = ex.kept_dir(tmp_path / "kept", "tiny", "rgb", 1)
+    assert sorted(p.name for p in kept.iterdir()) == ["config.json", "model.safetensors"]
+    # a fresh checkout: the records, the kept models, no work folder
+    shutil.rmtree(tmp_path / "work")
+    (tmp_path / "results" / "rgb.json").unlink()
+    again = run()
+    assert trained == [] and again is not None and again["images"] == first["images"]
+    assert ex.finished_model(tmp_path / "work", tmp_path / "kept", "tiny", "rgb", 1) == kept
+    # a kept model that lost its weights is no finished fold: that fold is retrained
+    (kept / "model.safetensors").unlink()
+    (tmp_path / "results" / "rgb.json").unlink()
+    assert run() is not None and len(trained) == 1
+    assert ex.has_model(kept)
+
+
 def _rewind_checkpoint(d):
     """Set the checkpoint under ``d`` back to epoch 0, as a training stopped at once."""
     from safetensors import safe_open
