@@ -141,6 +141,48 @@ def test_a_status_smoothed_on_the_score():
         HysteresisConfig(on_score=0.3, off_score=0.5)
 
 
+def test_a_status_smoothed_on_the_score_and_the_checked_fraction():
+    """With ``fraction`` too (score_checks), a frame votes "on" when both reach their
+    "on" levels and "off" when either falls below its "off" level."""
+    cfg = HysteresisConfig(min_on_frames=2, min_off_frames=2)
+    h = Hysteresis(cfg, min_area=0.02, threshold=0.6)
+    seq = [(0.9, 0.0), (0.9, 0.0), (0.9, 0.05), (0.9, 0.05), (0.2, 0.05), (0.9, 0.005)]
+    assert [h.update(s, f) for s, f in seq] == [False, False, False, True, True, False]
+    alone = Hysteresis(cfg, min_area=0.02, threshold=0.6)  # the score alone: on at once
+    assert [alone.update(s) for s, _ in seq][:2] == [False, True]
+
+
+class _MapDetector:
+    """A stand-in for :class:`GlareDetector` whose network map is the frame's red channel
+    (``/ 255``), decided by :func:`decide` at the frame's own scale."""
+
+    def __init__(self, decision: DecisionConfig) -> None:
+        self.decision = decision
+
+    def detect(self, frame, decision=None):
+        return decide(frame[..., 0] / np.float32(255), decision or self.decision, image=frame)
+
+
+def test_a_stream_with_score_checks_smooths_the_checks_too():
+    """A bright region that is not washed out passes the score but not the checks: with
+    score_checks neither the frame nor the smoothed status has glare; without, both."""
+    from glaredet.stream import stream
+
+    white = np.zeros((8, 8, 3), np.uint8)
+    white[:2, :2] = (250, 255, 255)  # p 0.98, and washed out (every channel >= 245)
+    pale = white.copy()
+    pale[:2, :2, 1:] = 120  # the same map, a red not clipped white: the checks drop it
+    frames = [white] * 3 + [pale] * 3
+    smoothing = HysteresisConfig(min_on_frames=2, min_off_frames=2)
+    both = replace(_by_peak(), score_checks=True, min_area=0.05)
+    got = list(stream(_MapDetector(both), frames, smoothing, fps=10))  # type: ignore[arg-type]
+    assert [f.raw_has_glare for f in got] == [True] * 3 + [False] * 3
+    assert [f.has_glare for f in got] == [False, True, True, True, False, False]
+    alone = list(stream(_MapDetector(replace(both, score_checks=False)), frames, smoothing))  # type: ignore[arg-type]
+    assert all(f.raw_has_glare for f in alone)
+    assert [f.has_glare for f in alone] == [False] + [True] * 5
+
+
 def _frames_manifest(root):
     """Six box frames with a bright sun, six dark glare-free frames of six cameras."""
     b = root / "boxes"

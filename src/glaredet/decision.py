@@ -120,8 +120,8 @@ class DecisionConfig:
             glare when the score reaches its threshold *and* the checked mask still
             covers ``min_area`` (what the checks add on top of the score,
             ``glaredet eval --score-checks``). No effect without a frame score. A
-            stream's raw per-frame status applies the checks; its smoothed status still
-            follows the score alone (:mod:`glaredet.stream`).
+            stream smooths the score and the checked fraction together
+            (:mod:`glaredet.smoothing`).
     """
 
     method: str = "otsu+floor"

@@ -13,7 +13,10 @@ status:
 ``off_fraction < on_fraction`` gives a dead band in which the status stays what it was.
 A model with a learned frame score (:mod:`glaredet.framescore`) is smoothed on its score
 instead, with the levels ``on_score`` (default: the score's threshold) and ``off_score``
-(default: half of it).
+(default: half of it). Where the hand-set checks apply on top of the score
+(``DecisionConfig.score_checks``), a frame is smoothed on both: it votes "on" when its
+score and its checked glare fraction both reach their "on" levels, "off" when either falls
+below its "off" level.
 The defaults (``on_fraction`` = the model's ``min_area``, ``off_fraction`` = half of it, 3
 frames on, 5 frames off) react within 0.1 s at 30 frames/s and ignore single-frame blips.
 
@@ -111,17 +114,19 @@ class Hysteresis:
         self.state = False
         self._run = 0  # consecutive frames voting for a change
 
-    def update(self, value: float) -> bool:
+    def update(self, value: float, fraction: float | None = None) -> bool:
         """Add one frame's glare fraction (its score, for a status smoothed on scores);
-        returns the status after it."""
+        returns the status after it. ``fraction``: with a score, also the frame's glare
+        fraction after the hand-set checks, which must agree (score and checks)."""
         c = self.config
-        on, off = (c.on_score, c.off_score) if self.by_score else (c.on_fraction, c.off_fraction)
-        assert on is not None and off is not None
+        levels = [(c.on_score, c.off_score, value)] if self.by_score else []
+        if not self.by_score or fraction is not None:
+            levels.append((c.on_fraction, c.off_fraction, value if fraction is None else fraction))
         if self.state:
-            votes_change = value < off
+            votes_change = any(v < off for _, off, v in levels if off is not None)
             needed = c.min_off_frames
         else:
-            votes_change = value >= on
+            votes_change = all(v >= on for on, _, v in levels if on is not None)
             needed = c.min_on_frames
         self._run = self._run + 1 if votes_change else 0
         if self._run >= needed:

@@ -6,7 +6,8 @@ reported, however small, so that a feature mask covers it and the hysteresis see
 fraction rise and fall); ``raw_has_glare`` is that frame's own verdict (fraction >= the
 model's ``min_area``) and ``has_glare`` the smoothed status of :mod:`glaredet.smoothing`.
 A model with a learned frame score (``DecisionConfig.frame_score``) decides each frame by
-its score, and the status is smoothed on the score.
+its score, and the status is smoothed on the score; with the hand-set checks on top
+(``DecisionConfig.score_checks``), on the score and the checked fraction together.
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ class FrameResult:
         time_s: ``frame / fps`` when the rate is known, else seconds since the first frame.
         has_glare: the smoothed status (hysteresis).
         raw_has_glare: this frame alone: glare fraction >= the model's ``min_area`` (with
-            a frame score: score >= its threshold).
+            a frame score: score >= its threshold; with ``score_checks`` too, and the
+            checked fraction >= ``min_area``).
         result: the frame's :class:`~glaredet.decision.GlareResult` (no minimum area).
         latency_ms: time spent detecting this frame.
         image: the frame itself, ``(H, W, 3) uint8`` RGB (not copied).
@@ -167,14 +169,17 @@ class StatusTracker:
         # the status reads the fraction found before any growth (DecisionConfig.grow_to):
         # growing the found regions flags no frame that was not flagged
         found = r.glare_fraction if r.found_fraction is None else r.found_fraction
-        if r.score is not None:  # a learned frame score decides, and is smoothed
-            raw, level = r.has_glare, r.score
-        else:
+        checked: float | None = None
+        if r.score is None:
             raw, level = found > 0 and found >= min_area, found
+        elif self.detector.decision.score_checks:  # the score and the checks, both smoothed
+            raw, level, checked = r.has_glare and found >= min_area, r.score, found
+        else:  # a learned frame score decides, and is smoothed
+            raw, level = r.has_glare, r.score
         out = FrameResult(
             frame=self.frames,
             time_s=time_s,
-            has_glare=self._hyst.update(level),
+            has_glare=self._hyst.update(level, checked),
             raw_has_glare=bool(raw),
             result=r,
             latency_ms=latency,
