@@ -90,6 +90,8 @@ bench: $(STAMP)
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_fleet.py
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_serve.py
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_efficiency.py
+	PYTHONPATH=. $(BIN)/python benchmarks/bench_efficiency.py --frame 1920x1080 \
+		--out results/bench_efficiency_1080p.json
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_efficiency.py --candidate student-w12 \
 		--candidate student-in128 --candidate student-lite0-128 --candidate default-mixed-192 \
 		--out results/bench_candidates.json

@@ -1,7 +1,9 @@
 """What each network costs and how much of the CPU it uses, in one interleaved run:
 ``make bench``.
 
-For a 640x480 frame and each of the shipped models and a paper-sized U-Net (width 64, one
+For a 640x480 frame (``--frame WxH``: another size; ``make bench`` also runs 1920x1080,
+where the decision's output-size work grows and the network's does not) and each of the
+shipped models and a paper-sized U-Net (width 64, one
 RGB branch, random weights, the default's input size):
 
 - the network's operations per frame, counted (:func:`benchmarks.efficiency.count_flops`);
@@ -69,6 +71,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--frame", default="640x480", metavar="WxH", help="the frame's size")
     ap.add_argument("--out", default=str(ROOT / "results" / "bench_efficiency.json"))
     ap.add_argument(
         "--candidate",
@@ -78,7 +81,10 @@ def main() -> None:
         help="also a recipe's network with random weights (repeatable)",
     )
     a = ap.parse_args()
-    frame = example_scene(640, 480)[0]
+    width, sep, height = a.frame.partition("x")
+    if not (sep and width.isdigit() and height.isdigit()) or min(int(width), int(height)) < 1:
+        ap.error(f"--frame {a.frame!r}: expected WIDTHxHEIGHT, e.g. 1920x1080")
+    frame = example_scene(int(width), int(height))[0]
     with tempfile.TemporaryDirectory() as tmp:
         from glaredet.detector import pretrained_dir
 
@@ -134,7 +140,7 @@ def main() -> None:
             + (" (untrained: no glare found, frames/s an upper bound)" if r["untrained"] else "")
         )
     write_json(a.out, {
-        "frame": [640, 480], "threads": a.threads, "backend": "onnxruntime",
+        "frame": [int(width), int(height)], "threads": a.threads, "backend": "onnxruntime",
         "rounds": a.rounds, "matmul_gflops": [round(x, 2) for x in rate],
         "v240_ms": round(v240_ms, 3), "models": rows,
     })  # fmt: skip

@@ -384,17 +384,19 @@ def test_network_scale_regions_are_scaled_to_the_output():
     assert xs.min() >= 40 - 2 and xs.max() <= 40 + 16 + 1  # the smooth edge stays within a pixel
 
 
-def test_a_region_the_checks_removed_stays_out_at_the_output_size():
+@pytest.mark.parametrize("removed", [0.95, 0.52])
+def test_a_region_the_checks_removed_stays_out_at_the_output_size(removed):
     """A region removed at network scale (not washed out) does not come back through the
-    resized map's cut, even right beside a kept one."""
+    resized map's cut, even right beside a kept one, and even when it barely passes the
+    threshold (0.52 against 0.5)."""
     prob = np.zeros((24, 32), np.float32)
     prob[5:12, 4:10] = 0.95  # washed out below: kept
-    prob[5:12, 12:18] = 0.95  # two pixels apart, grey below: removed
+    prob[5:12, 12:18] = removed  # two pixels apart, grey below: removed
     image = np.full((24, 32, 3), 90, np.uint8)
     image[5:12, 4:10] = 255
     d = DecisionConfig(p_min=0.5, min_area=0.0, min_saturated=0.5)
     r = decide(prob, d, out_size=(128, 96), image=image)
-    assert r.has_glare and len(r.regions) == 1
+    assert r.has_glare and len(r.regions) == 1 and r.threshold == 0.5
     assert not r.mask[:, 12 * 4 + 4 :].any() and r.mask[30, 25]
 
 
@@ -450,3 +452,96 @@ def test_both_checks_on_one_labelling_are_the_checks_in_turn(mask_image, channel
     if surround < 256:
         want = standout_regions(want, washed_out_map(image, "min"), surround)
     assert np.array_equal(_checked(mask.copy(), d, image), want)
+
+
+def _full_frame_mask(mask, cut_out):
+    """The output mask by the whole-frame path, as an independent reference: the mask
+    dilated by one pixel, resized (nearest) to the output, and the output's cut inside."""
+    import cv2
+
+    near = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8))
+    h, w = cut_out.shape
+    return cut_out & cv2.resize(near, (w, h), interpolation=cv2.INTER_NEAREST_EXACT).astype(bool)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    COARSE_MAPS,
+    st.integers(1, 90),
+    st.integers(1, 90),
+    st.integers(0, 2**31 - 1),
+)
+def test_output_mask_checked_in_a_window_is_the_whole_frame_one(prob, out_w, out_h, seed):
+    """to_output_size with the network-scale cut (the decision's path) checks only the
+    window around the cut's pixels that the mask left out; the mask is the same as the
+    whole-frame path's, whatever was left out (nothing, a few pixels, most)."""
+    from glaredet.decision import ROUNDING, cut, threshold_for, to_output_size, upsample
+
+    d = DecisionConfig(method="otsu+floor", p_min=0.5, min_area=0.0, min_saturated=0)
+    t, t_otsu = threshold_for(prob, d)
+    small = cut(prob, t, t_otsu, d.method)
+    rng = np.random.default_rng(seed)
+    mask = small & (rng.random(small.shape) < rng.choice([0.0, 0.5, 0.95, 1.0]))
+    cut_out = cut(upsample(prob, (out_w, out_h)), t, t_otsu, d.method)
+    want = _full_frame_mask(mask, cut_out.copy())
+    got = to_output_size(mask, cut_out.copy(), prob >= max(t, t_otsu) - ROUNDING)
+    assert np.array_equal(got, want)
+    assert np.array_equal(to_output_size(mask, cut_out.copy()), want)  # without the cut
+
+
+def test_nearest_index_is_what_cv2_reads():
+    """_nearest_index, the columns the window reads, agrees with cv2's own nearest resize
+    for shrinking, growing and odd ratios."""
+    import cv2
+
+    from glaredet.decision import _nearest_index
+
+    for n, big in [(1, 7), (5, 5), (7, 3), (90, 1080), (160, 1920), (256, 5184), (3, 1000)]:
+        row = np.arange(n, dtype=np.uint16)[None, :]
+        want = cv2.resize(row, (big, 1), interpolation=cv2.INTER_NEAREST_EXACT)[0]
+        assert np.array_equal(_nearest_index(n, big), want.astype(np.intp))
+
+
+@settings(max_examples=500, deadline=None)
+@given(
+    COARSE_MAPS,
+    st.integers(1, 90),
+    st.integers(1, 90),
+    st.sampled_from(["otsu+floor", "otsu", "fixed"]),
+    st.sampled_from([1.0, 0.3]),
+    st.integers(0, 2**31 - 1),
+)
+def test_decided_output_mask_is_the_whole_frame_one(prob, out_w, out_h, method, grow, seed):
+    """decide's mask at an output size is the whole-frame path's (the network-scale mask
+    dilated, resized nearest, inside the cut of the resized map) for every method, with
+    growth, and with regions removed by the white-clipping check."""
+    from glaredet.decision import cut, upsample
+
+    rng = np.random.default_rng(seed)
+    image = np.where(rng.random((*prob.shape, 1)) < 0.5, 255, 60).astype(np.uint8)
+    image = np.repeat(image, 3, axis=2)
+    d = DecisionConfig(method=method, p_min=0.5, min_area=0.0, min_saturated=0.5, grow_to=grow)
+    small = decide(prob, d, image=image, with_regions=False)
+    big = decide(prob, d, out_size=(out_w, out_h), image=image, with_regions=False)
+    up = upsample(prob, (out_w, out_h))
+    if small.mask.any() and grow < small.threshold:
+        cut_out = up >= grow
+    else:
+        cut_out = cut(up, small.threshold, small.otsu_threshold, method)
+    assert np.array_equal(big.mask, _full_frame_mask(small.mask, cut_out))
+
+
+@pytest.mark.parametrize("shape", [(510, 512), (600, 600)])
+def test_regions_count_every_region_of_the_most_fragmented_mask(shape):
+    """One pixel in every 2x2 block: the most 8-connected regions a mask can hold, just
+    under 16-bit labels (510 x 512: 65,280) and past them (600 x 600: 90,000)."""
+    mask = np.zeros(shape, bool)
+    mask[::2, ::2] = True
+    found = regions(mask)
+    assert len(found) == mask.sum() and {r.area for r in found} == {1}
+    ys, xs = np.nonzero(mask)
+    assert {r.bbox for r in found} == {(int(x), int(y), 1, 1) for y, x in zip(ys, xs, strict=True)}
+    from glaredet.decision import _components
+
+    labels, stats = _components(mask)
+    assert labels.max() == mask.sum() and len(stats) == mask.sum() + 1

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import Any
 
 import cv2
@@ -237,7 +237,9 @@ def regions(mask: np.ndarray) -> list[Region]:
         return []
     x0, y0, bw, bh = cv2.boundingRect(m)
     crop = np.ascontiguousarray(m[y0 : y0 + bh, x0 : x0 + bw])
-    n, _, stats, cents = cv2.connectedComponentsWithStats(crop, connectivity=8)
+    n, _, stats, cents = cv2.connectedComponentsWithStats(
+        crop, connectivity=8, ltype=_label_type(crop.shape)
+    )
     out = [
         Region(
             bbox=(int(s[0]) + x0, int(s[1]) + y0, int(s[2]), int(s[3])),
@@ -346,12 +348,12 @@ def threshold_for(prob: np.ndarray, config: DecisionConfig) -> tuple[float, floa
 def upsample(prob: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """``prob (h, w)`` resized bilinearly to ``size`` = ``(W, H)`` and clipped to [0, 1]:
     the result's probabilities, cut again by :func:`decide` for the output's edges.
-    ``-> (H, W) float32``."""
-    p = np.asarray(
-        cv2.resize(np.asarray(prob, np.float32), tuple(size), interpolation=cv2.INTER_LINEAR),
-        np.float32,
-    )
-    np.clip(p, 0.0, 1.0, out=p)
+    ``-> (H, W) float32``. (Bilinear weights cannot overshoot, so the output is clipped
+    only where the input leaves [0, 1].)"""
+    small = np.asarray(prob, np.float32)
+    p = np.asarray(cv2.resize(small, tuple(size), interpolation=cv2.INTER_LINEAR), np.float32)
+    if small.size and (small.min() < 0.0 or small.max() > 1.0):
+        np.clip(p, 0.0, 1.0, out=p)
     return p
 
 
@@ -423,10 +425,21 @@ SURROUND_RING = (2, 6)
 
 
 def _components(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(labels (h, w) int32, stats (n, 5))`` of the 8-connected regions of ``mask``
-    (label 0: the background)."""
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    """``(labels (h, w) uint16 or int32, stats (n, 5))`` of the 8-connected regions of
+    ``mask`` (label 0: the background)."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(
+        mask.astype(np.uint8), connectivity=8, ltype=_label_type(mask.shape)
+    )
     return labels, stats[:n]
+
+
+def _label_type(shape: tuple[int, ...]) -> int:
+    """The labels' type for cv2's labelling of a mask of ``shape`` ``(h, w)``: 16-bit
+    where every label fits (an 8-connected region holds every pixel of a 2x2 block it
+    touches, so there are at most one per block, and the background), else 32-bit.
+    cv2 computes the regions' statistics about 3x faster with 16-bit labels."""
+    h, w = shape[:2]
+    return cv2.CV_16U if ((h + 1) // 2) * ((w + 1) // 2) < 2**16 - 1 else cv2.CV_32S
 
 
 def _saturated_keep(
@@ -580,10 +593,13 @@ def _result(
         found_regions = scale_regions(found_regions, (p.shape[1], p.shape[0]), size)
         if mask.any():
             prob_out = upsample(p, size)
-            cut_out = (
-                prob_out >= level if level is not None else cut(prob_out, t, t_otsu, config.method)
-            )
-            mask = to_output_size(mask, cut_out)
+            if level is not None:
+                cut_out = prob_out >= level
+            else:
+                cut_out = cut(prob_out, t, t_otsu, config.method)
+                level = t_otsu if config.method == "otsu" else max(t, t_otsu)
+                level = t if config.method == "fixed" else level
+            mask = to_output_size(mask, cut_out, p >= level - ROUNDING)
         else:  # nothing to bring to the frame: no map resized
             mask = np.zeros((size[1], size[0]), bool)
     fraction = np.count_nonzero(mask) / mask.size if mask.size else 0.0
@@ -603,7 +619,14 @@ def _result(
     return result
 
 
-def to_output_size(mask: np.ndarray, cut_out: np.ndarray) -> np.ndarray:
+# How far a bilinear value may pass the largest of the values it interpolates, float32
+# rounding (a few units in the last place at 1.0)
+ROUNDING = 1e-6
+
+
+def to_output_size(
+    mask: np.ndarray, cut_out: np.ndarray, candidates: np.ndarray | None = None
+) -> np.ndarray:
     """The mask decided at network scale, ``mask (h, w) bool``, at the output's size:
     ``-> (H, W) bool`` where ``cut_out (H, W) bool`` is the map resized bilinearly to
     the output (:func:`upsample`) and cut at the decision's level.
@@ -613,11 +636,50 @@ def to_output_size(mask: np.ndarray, cut_out: np.ndarray) -> np.ndarray:
     left out. (Where the bilinear map reaches a level, one of the four network pixels it
     interpolates does, and the nearest network pixel is one of them; so the mask dilated
     by one pixel covers every such edge.) ``cut_out`` is reused for the result.
+
+    ``candidates (h, w) bool``, where known: every network pixel at or above the cut's
+    level less :data:`ROUNDING` (a value of ``cut_out`` can reach the level only where one
+    of the pixels it interpolates is a candidate). Only the candidates that ``mask``
+    left out (regions the checks removed, or not grown into) can bring glare into
+    ``cut_out`` that the mask does not hold, and only within one network pixel of them:
+    where there are none, ``cut_out`` is the result as it is; elsewhere only the output
+    rows around them are checked. The result is the same as without them.
     """
     big_h, big_w = cut_out.shape
+    dropped = None if candidates is None else candidates & ~mask
+    if dropped is not None and not dropped.any():
+        return cut_out
     near = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8))  # 0 / 1
-    inside = cv2.resize(near, (big_w, big_h), interpolation=cv2.INTER_NEAREST_EXACT)
-    return np.logical_and(cut_out, inside, out=cut_out)  # no temporary at the output size
+    y0, y1 = (0, big_h) if dropped is None else _rows_near(dropped, big_h)
+    if y1 <= y0:  # a smaller output: no output row reads a row near the dropped pixels
+        return cut_out
+    rows = near[_nearest_index(mask.shape[0], big_h)[y0:y1]]  # (y1 - y0, w): those it reads
+    inside = cv2.resize(rows, (big_w, y1 - y0), interpolation=cv2.INTER_NEAREST_EXACT)
+    band = cut_out[y0:y1]
+    np.logical_and(band, inside, out=band)  # no temporary at the output size
+    return cut_out
+
+
+def _rows_near(dropped: np.ndarray, big_h: int) -> tuple[int, int]:
+    """``(y0, y1)``: the output rows, of ``big_h``, whose nearest network row lies within
+    one row of a pixel of ``dropped (h, w) bool`` (``cv2.INTER_NEAREST_EXACT``)."""
+    box = _bbox(dropped)
+    assert box is not None, "a window needs a dropped pixel"
+    (lo, hi), _ = box  # hi: the last row + 1
+    src = _nearest_index(dropped.shape[0], big_h)
+    y0 = int(np.searchsorted(src, max(lo - 1, 0), "left"))
+    return y0, int(np.searchsorted(src, min(hi, dropped.shape[0] - 1), "right"))
+
+
+@lru_cache(maxsize=64)
+def _nearest_index(n: int, big: int) -> np.ndarray:
+    """``(big,) intp``: the index among ``n`` that each of ``big`` output positions reads
+    under ``cv2.INTER_NEAREST_EXACT`` (asked of cv2 itself, so that both paths agree)."""
+    row = np.arange(n, dtype=np.float32)[None, :]
+    got = cv2.resize(row, (big, 1), interpolation=cv2.INTER_NEAREST_EXACT)[0]
+    idx = got.astype(np.intp)
+    idx.setflags(write=False)
+    return idx
 
 
 def scale_regions(
