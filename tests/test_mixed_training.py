@@ -219,6 +219,41 @@ def test_a_mixed_training_runs_records_its_sources_and_resumes_bit_identically(t
     assert all(np.array_equal(a[k], b[k]) for k in a)
 
 
+def test_masked_frames_repeat_in_each_epoch_and_one_repeat_changes_nothing(tmp_path):
+    """mask_repeats draws each drawn-mask frame that many times an epoch (box and clear
+    frames once); 1, the default, is the recipes' identity and training as before."""
+    from glaredet.training.data import Prepared
+    from glaredet.training.loop import epoch_pool
+
+    img, no = np.zeros((4, 4, 3), np.uint8), np.zeros((4, 4), bool)
+    data = [Prepared(str(i), img, no, kind=k) for i, k in enumerate("mcmbm")]
+    data = [replace(d, kind={"m": "mask", "c": "clear", "b": "boxes"}[d.kind]) for d in data]
+    assert epoch_pool(data, 1).tolist() == [0, 1, 2, 3, 4]
+    assert sorted(epoch_pool(data, 3).tolist()) == [0, 0, 0, 1, 2, 2, 2, 3, 4, 4, 4]
+    assert TrainConfig().identity() == TrainConfig(mask_repeats=1).identity()
+    assert TrainConfig(mask_repeats=2).identity() != TrainConfig().identity()
+    for bad in (0, 1.5, 101):
+        with pytest.raises(ValueError, match="mask_repeats"):
+            TrainConfig(mask_repeats=bad)  # type: ignore[arg-type]
+    manifest = mixed_sources(tmp_path / "src")
+    model, tc = _tiny(1)
+    seen: list[int] = []
+    import glaredet.training.loop as loop
+
+    real = loop.make_batch
+
+    def counting(items, *a, **kw):
+        seen.extend(1 for d in items if d.kind == "mask")
+        return real(items, *a, **kw)
+
+    loop.make_batch = counting
+    try:
+        train(manifest, model, replace(tc, mask_repeats=3), tmp_path / "r", progress=False)
+    finally:
+        loop.make_batch = real
+    assert len(seen) == 3  # the one masked frame, three times in the epoch (1 with 1)
+
+
 def test_train_command_leaves_out_a_source(tmp_path, capsys):
     manifest = mixed_sources(tmp_path / "src")
     out = tmp_path / "m"

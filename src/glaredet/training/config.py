@@ -133,6 +133,10 @@ class TrainConfig:
             fitted on about 50 validation frames flagged more glare-free frames of a new
             camera than the checks and found fewer glare frames of the release
             (docs/RESULTS.md, Real cameras).
+        mask_repeats: how many times each masked frame (a drawn mask, not a box or
+            glare-free frame) is drawn per epoch (1: once, as every other frame). Mixed
+            with a manifest's other sources, the release's masks are a fifth of an epoch;
+            repeating them keeps the per-pixel supervision of a masks-only training.
         seed: seeds the split, the shuffling, the augmentation and the initial weights.
         threads: torch CPU threads (None: torch's default).
     """
@@ -169,6 +173,7 @@ class TrainConfig:
     box_margin: float = 0.25
     box_classes: str = ""
     frame_score: bool = False
+    mask_repeats: int = 1
     seed: int = 0
     threads: int | None = None
 
@@ -177,6 +182,10 @@ class TrainConfig:
             raise UnknownNameError("loss", self.loss, tuple(LOSSES))
         if self.epochs < 1 or self.batch_size < 1 or self.crop < 16:
             raise ValueError("epochs and batch_size must be >= 1 and crop >= 16")
+        if not isinstance(self.mask_repeats, int) or not 1 <= self.mask_repeats <= 100:
+            raise ValueError(
+                f"mask_repeats must be an integer in [1, 100], got {self.mask_repeats!r}"
+            )
         shares = (
             self.negative_crops,
             self.hard_negatives,
@@ -270,6 +279,7 @@ _NEUTRAL = {
     "box_margin": 0.25,
     "box_classes": "",
     "frame_score": False,
+    "mask_repeats": 1,
 }
 
 

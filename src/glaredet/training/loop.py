@@ -148,7 +148,8 @@ def _one_epoch(
     rng = np.random.default_rng([train.seed, epoch])
     aug.set_random_seed(int(rng.integers(2**31)))
     torch.manual_seed(int(rng.integers(2**31)))
-    order = rng.permutation(len(data))
+    pool = epoch_pool(data, train.mask_repeats)
+    order = pool[rng.permutation(len(pool))]
     steps = math.ceil(len(order) / train.batch_size)
     total = steps * train.epochs
     network.train()
@@ -179,6 +180,15 @@ def _one_epoch(
         losses.append(float(loss.detach()))
         bar.set_postfix(loss=f"{np.mean(losses):.4f}")
     return float(np.mean(losses))
+
+
+def epoch_pool(data: Sequence[Prepared], mask_repeats: int) -> np.ndarray:
+    """``(n,) intp``: the indices into ``data`` that one epoch draws, each once and each
+    masked frame ``mask_repeats`` times in all (:attr:`TrainConfig.mask_repeats`), before
+    shuffling. With 1: ``arange(len(data))``."""
+    every = np.arange(len(data))
+    masked = np.flatnonzero([d.kind == "mask" for d in data]).astype(every.dtype)
+    return np.concatenate([every, *[masked] * (mask_repeats - 1)])
 
 
 def _taking_part(
