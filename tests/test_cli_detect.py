@@ -211,3 +211,42 @@ def test_decision_override_out_of_range_is_a_usage_error(tmp_path, capsys, flag,
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and all(w in err[0] for w in says)
     assert not out.exists()
+
+
+def test_frame_rule_flags_reach_the_decision(tmp_path, monkeypatch, capsys):
+    """--score-checks and --no-frame-score set the frame rule of any command's model
+    (here detect's); --score-checks on a model without a learned frame score is a one-line
+    usage error that writes nothing, and the two flags together are refused."""
+    import shutil
+
+    import glaredet.batch as batch
+    from glaredet.cli import main
+    from glaredet.decision import DecisionConfig
+    from glaredet.detector import pretrained_dir
+    from glaredet.framescore import FrameScore
+    from glaredet.modelio import read_model_files, set_decision
+
+    seen = []
+    monkeypatch.setattr(
+        batch, "run_jobs", lambda jobs, detector, *a, **kw: seen.append(detector.decision) or (1, 0)
+    )
+    scored = tmp_path / "scored"
+    shutil.copytree(pretrained_dir("fast"), scored)
+    (scored / "model.onnx").unlink()  # the decision lives in config.json
+    fs = FrameScore((20.0,) + (0.0,) * 6, -10.0, 0.5)
+    set_decision(scored, DecisionConfig(frame_score=fs))
+    assert read_model_files(scored).decision.frame_score == fs
+    img = tmp_path / "a.png"
+    Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(img)
+    args = ["detect", str(img), "--out", str(tmp_path / "o"), "--model", str(scored)]
+    assert main([*args, "--score-checks"]) == 0 and seen[-1].score_checks
+    assert main([*args, "--no-frame-score"]) == 0 and seen[-1].frame_score is None
+    assert main(args) == 0 and seen[-1].frame_score == fs and not seen[-1].score_checks
+    capsys.readouterr()
+    out = tmp_path / "o2"
+    assert main(["detect", str(img), "--out", str(out), "--score-checks"]) == 2  # default: none
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--score-checks" in err[0] and "no" in err[0] and not out.exists()
+    with pytest.raises(SystemExit) as stop:
+        main([*args, "--score-checks", "--no-frame-score"])
+    assert stop.value.code == 2

@@ -248,3 +248,17 @@ def test_a_model_without_a_score_behaves_as_before():
     assert det.decision.frame_score is None
     r = det.detect(np.full((40, 60, 3), 255, np.uint8))
     assert r.score is None and "score" not in r.to_dict()
+
+
+def test_frame_rules():
+    from glaredet.decision import with_frame_rule
+
+    d = replace(_by_peak(), min_area=0.02)
+    assert with_frame_rule(d, "model") == d
+    checks = with_frame_rule(replace(d, score_checks=True), "checks")
+    assert checks.frame_score is None and not checks.score_checks and checks.min_area == 0.02
+    assert with_frame_rule(d, "score+checks") == replace(d, score_checks=True)
+    with pytest.raises(ValueError, match="no"):
+        with_frame_rule(DecisionConfig(), "score+checks")
+    with pytest.raises(ValueError, match="unknown frame rule"):
+        with_frame_rule(d, "vote")

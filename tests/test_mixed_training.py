@@ -315,7 +315,9 @@ def test_eval_leave_source_out_trains_once_and_reuses_its_models(tmp_path, capsy
     assert main([*args, "--score-checks"]) != 0  # tiny fits no frame score
     assert "has no learned frame score" in capsys.readouterr().err
     assert not (out / "tiny-leave-source-out-score-checks.json").exists()
-    assert main([*args, "--score-checks", "--no-frame-score"]) != 0
+    with pytest.raises(SystemExit) as stop:  # argparse: one of the two
+        main([*args, "--score-checks", "--no-frame-score"])
+    assert stop.value.code == 2
     other = [*args[:4], "default", *args[5:], "--force"]  # another recipe, same --work
     assert main(other) != 0
     assert "another recipe or other sources" in capsys.readouterr().err

@@ -46,6 +46,7 @@ from glaredet.checks import Field, check_fields
 from glaredet.framescore import FrameScore, frame_features
 
 __all__ = [
+    "FRAME_RULES",
     "P_MIN_GRID",
     "DecisionConfig",
     "GlareResult",
@@ -64,6 +65,7 @@ __all__ = [
     "to_output_size",
     "upsample",
     "washed_out_map",
+    "with_frame_rule",
 ]
 
 # The probability floors ``p_min`` that a training tunes on its validation images
@@ -533,6 +535,29 @@ def decide(
     else:
         mask, has = _checked_area(_checked(cut(p, t, t_otsu, config.method), config, image), config)
     return _result(mask, p, bool(has), (t, t_otsu), config, out_size, with_regions, score)
+
+
+FRAME_RULES = ("model", "checks", "score+checks")
+
+
+def with_frame_rule(config: DecisionConfig, rule: str) -> DecisionConfig:
+    """``config`` deciding each frame by ``rule``: ``"model"`` as it is; ``"checks"`` by
+    the hand-set checks, its learned frame score set aside (as a model without one);
+    ``"score+checks"`` by the score and the checks together (:attr:`DecisionConfig.
+    score_checks`). Raises ValueError for another rule, or ``"score+checks"`` without a
+    frame score."""
+    if rule not in FRAME_RULES:
+        raise ValueError(f"unknown frame rule {rule!r}; valid: {', '.join(FRAME_RULES)}")
+    if rule == "checks":
+        return replace(config, frame_score=None, score_checks=False)
+    if rule == "score+checks":
+        if config.frame_score is None:
+            raise ValueError(
+                "this model has no learned frame score to decide with the checks (train "
+                "with frame_score, or decide by the checks alone)"
+            )
+        return replace(config, score_checks=True)
+    return config
 
 
 def _checked_area(mask: np.ndarray, config: DecisionConfig) -> tuple[np.ndarray, bool]:

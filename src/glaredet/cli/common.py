@@ -19,9 +19,11 @@ __all__ = [
     "Subparsers",
     "Usage",
     "add_model_args",
+    "apply_frame_rule",
     "command_parser",
     "detector_from_args",
     "err",
+    "frame_rule",
     "logger",
     "model_location",
     "refuse_existing",
@@ -71,7 +73,28 @@ def detector_from_args(args: argparse.Namespace) -> Any:
             det.decision = replace(det.decision, white_level=args.white_level)
         except ValueError as exc:
             raise Usage(f"--white-level: {exc}") from exc
+    apply_frame_rule([det], args)
     return det
+
+
+def frame_rule(args: argparse.Namespace) -> str:
+    """The frame rule ``--no-frame-score`` / ``--score-checks`` ask for
+    (:func:`glaredet.decision.with_frame_rule`); ``"model"`` without either."""
+    if getattr(args, "no_frame_score", False):
+        return "checks"
+    return "score+checks" if getattr(args, "score_checks", False) else "model"
+
+
+def apply_frame_rule(detectors: Sequence[Any], args: argparse.Namespace) -> None:
+    """Set each detector's decision to the frame rule of ``args`` (:func:`frame_rule`)."""
+    from glaredet.decision import with_frame_rule
+
+    rule = frame_rule(args)
+    for det in detectors:
+        try:
+            det.decision = with_frame_rule(det.decision, rule)
+        except ValueError as exc:
+            raise Usage(f"--score-checks: {exc}") from exc
 
 
 def add_model_args(sp: argparse.ArgumentParser) -> None:
@@ -92,6 +115,20 @@ def add_model_args(sp: argparse.ArgumentParser) -> None:
         type=int,
         default=None,
         help="the level the camera clips at, if below 255 (235 for limited-range video)",
+    )
+    rule = sp.add_mutually_exclusive_group()
+    rule.add_argument(
+        "--no-frame-score",
+        action="store_true",
+        help="decide each frame by the hand-set checks even where the model has a learned "
+        "frame score (eval writes <model>-no-score: what the score adds over them)",
+    )
+    rule.add_argument(
+        "--score-checks",
+        action="store_true",
+        help="decide each frame by the learned frame score and the hand-set checks together: "
+        "fewer false alarms on a new camera, a few more misses (eval writes "
+        "<model>-score-checks)",
     )
 
 

@@ -13,6 +13,7 @@ from glaredet.cli.common import (
     Subparsers,
     Usage,
     add_model_args,
+    apply_frame_rule,
     detector_from_args,
     logger,
     refuse_existing,
@@ -126,8 +127,6 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         raise Usage(f"--max-frames must be >= 1, got {args.max_frames}")
     if (args.no_frame_score or args.score_checks) and args.baseline:
         raise Usage("--no-frame-score and --score-checks apply to a model, not to --baseline")
-    if args.no_frame_score and args.score_checks:
-        raise Usage("give one of --no-frame-score (the checks alone) and --score-checks (both)")
     chosen = [args.leave_source_out, bool(args.fold_models), args.baseline, bool(args.model)]
     if sum(chosen) > 1:
         raise Usage("give one of --model, --baseline, --fold-models and --leave-source-out")
@@ -148,17 +147,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     else:
         one = BrightnessBaseline() if args.baseline else detector_from_args(args)
         detectors = {s.name: one for s in specs}
-    if args.no_frame_score:  # the hand-set checks decide, as for a model without a score
-        for det in _models_of(detectors.values()):
-            det.decision = replace(det.decision, frame_score=None)
-    if args.score_checks:  # the score and the hand-set checks together
-        for det in _models_of(detectors.values()):
-            if det.decision.frame_score is None:
-                raise Usage(
-                    "--score-checks: a model has no learned frame score; give models "
-                    "trained with frame_score (or use --no-frame-score)"
-                )
-            det.decision = replace(det.decision, score_checks=True)
+    if not args.baseline:  # the held-out and fold models too (--model's: already)
+        apply_frame_rule(_models_of(detectors.values()), args)
     progress = sys.stderr.isatty()
     rows = []
     for report in reports:
@@ -189,18 +179,6 @@ def add_eval(sub: Subparsers) -> None:
     ev.add_argument("--sources", default=None, help="only these sources, comma-separated")
     ev.add_argument(
         "--max-frames", type=int, default=None, help="at most this many frames per source"
-    )
-    ev.add_argument(
-        "--no-frame-score",
-        action="store_true",
-        help="decide with the hand-set checks even where the model has a learned frame "
-        "score (writes <model>-no-score; what the score adds over them)",
-    )
-    ev.add_argument(
-        "--score-checks",
-        action="store_true",
-        help="decide with the learned frame score and the hand-set checks together "
-        "(writes <model>-score-checks; what the checks add on top of the score)",
     )
     ev.add_argument("--force", action="store_true", help="replace existing outputs")
     ev.add_argument(
