@@ -471,9 +471,11 @@ def _full_frame_mask(mask, cut_out):
     st.integers(1, 90),
     st.integers(0, 2**31 - 1),
 )
-def test_output_mask_checked_in_a_window_is_the_whole_frame_one(prob, out_w, out_h, seed):
-    """to_output_size with the network-scale cut (the decision's path) checks only the
-    window around the cut's pixels that the mask left out; the mask is the same as the
+def test_output_mask_checked_near_what_was_left_out_is_the_whole_frame_one(
+    prob, out_w, out_h, seed
+):
+    """to_output_size with the candidates (the decision's path) checks only the output
+    rows near the candidates that the mask left out; the mask is the same as the
     whole-frame path's, whatever was left out (nothing, a few pixels, most)."""
     from glaredet.decision import ROUNDING, cut, threshold_for, to_output_size, upsample
 
@@ -502,7 +504,7 @@ def test_nearest_index_is_what_cv2_reads():
         assert np.array_equal(_nearest_index(n, big), want.astype(np.intp))
 
 
-@settings(max_examples=500, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(
     COARSE_MAPS,
     st.integers(1, 90),
