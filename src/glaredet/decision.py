@@ -689,7 +689,7 @@ def _rows_near(dropped: np.ndarray, big_h: int) -> tuple[int, int]:
     """``(y0, y1)``: the output rows, of ``big_h``, whose nearest network row lies within
     one row of a pixel of ``dropped (h, w) bool`` (``cv2.INTER_NEAREST_EXACT``)."""
     box = _bbox(dropped)
-    assert box is not None, "a window needs a dropped pixel"
+    assert box is not None, "the rows near nothing: no dropped pixel"
     (lo, hi), _ = box  # hi: the last row + 1
     src = _nearest_index(dropped.shape[0], big_h)
     y0 = int(np.searchsorted(src, max(lo - 1, 0), "left"))
