@@ -473,6 +473,9 @@ DECISIONS = {
     "floor_only": "otsu+floor, p_min as default, min_area 0.002, no washed-out check",
     "otsu": "plain Otsu (the paper's)",
     "fixed_0.5": "probability >= 0.5",
+    "frame_score": "(models with a learned frame score) each fold's decision as trained: the "
+    "score decides has_glare, the mask is its Otsu + floor cut; every other rule sets the "
+    "score aside",
     "cv_floor": "otsu+floor as floor_only, but p_min chosen by nested CV (on the other "
     "folds' out-of-fold images, best mean F1) instead of on each model's validation images",
     "default_cv_floor": "as default, but p_min chosen by nested CV as cv_floor and the "
@@ -494,6 +497,12 @@ def _assemble_cv(
     out: Path, combo: str, parts: list[dict[str, Any]], items: list[Any], meta: dict[str, Any]
 ) -> dict[str, Any]:
     cache: selection.Cache = {}
+    # Models with a learned frame score: "frame_score" scores each fold's decision with its
+    # score deciding; every other rule scores the masks without it (a frame the score
+    # calls clear would otherwise count as F1 0 in the pixel rules), as for models without.
+    scored = [it for it in items if it.base.frame_score is not None]
+    by_score = selection.evaluate(items, None) if scored else None
+    items = [_without_score(it) for it in items]
     default, gates, fa, n = selection.nested(items, cache)
     budget, budget_gates, bfa, bn = selection.nested(items, cache, rule="budget")
     cv_floor, floors, _, cfa, cn = selection.nested_floor(items, cache)
@@ -520,6 +529,7 @@ def _assemble_cv(
         },
         "cv_floor_grow": (grown, gfa, gn),
         "default_white_cv_floor_grow": (grown_white[0], *grown_white[2:]),
+        **({"frame_score": by_score} if by_score is not None else {}),
     }
     by_rule = {r: {x["id"]: x for x in recs} for r, (recs, _, _) in others.items()}
     keep = ("precision", "recall", "f1", "accuracy", "iou", "tp", "fp", "fn", "tn", "false_alarms")
@@ -574,6 +584,14 @@ def _assemble_cv(
     }
     write_json(out / f"{combo}.json", doc)
     return doc
+
+
+def _without_score(it: selection.OutOfFold) -> selection.OutOfFold:
+    """An out-of-fold item decided by the hand-set checks, its model's frame score set
+    aside (:func:`glaredet.decision.with_frame_rule`, ``"checks"``)."""
+    from glaredet.decision import with_frame_rule
+
+    return replace(it, base=with_frame_rule(it.base, "checks"))
 
 
 def baseline_mask(image: np.ndarray, name: str) -> np.ndarray:

@@ -250,3 +250,24 @@ def test_gates_old_and_new():
     assert all(len(g) == 5 for g in GATE_GRID) and any(g[4] == 256 for g in GATE_GRID)
     with pytest.raises(ValueError, match="gate"):
         with_gate(base, (0.02,))
+
+
+def test_a_cv_of_frame_score_models_scores_masks_without_the_score(tmp_path):
+    """_assemble_cv: with a learned frame score that calls every image clear, the
+    "frame_score" rule (the folds' decisions as trained) has F1 0 on every image, and the
+    pixel rules score the masks as for a model without a score."""
+    from dataclasses import replace
+
+    from glaredet.framescore import FrameScore
+    from lab.experiments import _assemble_cv
+
+    never = FrameScore((0.0,) * 7, -10.0, 0.5)  # sigmoid(-10): below every threshold
+    plain = [_ring_item(i, i % 2, ring_is_glare=False) for i in range(4)]
+    scored = [replace(it, base=replace(it.base, frame_score=never)) for it in plain]
+    with_score = _assemble_cv(tmp_path / "a", "rgb", [], scored, {})
+    without = _assemble_cv(tmp_path / "b", "rgb", [], plain, {})
+    assert with_score["summary"]["frame_score"]["f1"] == 0.0
+    assert "frame_score" not in without["summary"]
+    for rule in ("default", "floor_only", "cv_floor", "otsu"):
+        assert with_score["summary"][rule] == without["summary"][rule], rule
+        assert without["summary"][rule]["f1"] > 0.0, rule
