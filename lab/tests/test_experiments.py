@@ -534,3 +534,31 @@ def test_cv_with_extra_sources_adds_them_to_every_fold_and_records_them(setup, t
     seen = set(info["training"]["trained_on"]) | set(info["training"]["val_ids"])
     assert {"boxes/sun", "free/white_wall", "masks/a"} <= seen
     assert not seen & set(json.loads((root / "folds.json").read_text())["folds"][0])
+
+
+def test_partial_study_of_a_finished_cv_gives_back_its_cv_floor(setup, tmp_path, capsys):
+    """lab.studies.partial --reference-cv on the CV's own fold models: each fold at the
+    floor that CV chose out of fold is its stored cv_floor, image by image; the fold
+    models are found among the kept ones too."""
+    import shutil
+
+    from lab.studies import partial
+
+    root, data = setup
+    doc = ex.run_cv(
+        data, "rgb", "tiny", root / "folds.json", tmp_path / "results", tmp_path / "work",
+        progress=False, train_override=_tiny_train(), keep_dir=tmp_path / "kept",
+    )  # fmt: skip
+    assert doc is not None
+    shutil.rmtree(tmp_path / "work")  # a fresh checkout: the kept models only
+    args = ["--data", str(data), "--work", str(tmp_path / "work"), "--keep", str(tmp_path / "kept")]
+    args += ["--folds-file", str(root / "folds.json"), "--combo", "rgb", "--folds", "0,1"]
+    args += ["--recipes", "tiny", "--reference-cv", str(tmp_path / "results" / "rgb.json")]
+    assert partial.main([*args, "--out", str(tmp_path / "p.json")]) == 0
+    got = json.loads((tmp_path / "p.json").read_text())
+    same = got["against_reference"]["tiny"]
+    assert (same["minus_reference"], same["higher"], same["lower"]) == (0.0, 0, 0)
+    assert got["reference_cv"]["cv_floor_f1"] == round(doc["summary"]["cv_floor"]["f1"], 4)
+    assert "paired against its stored cv_floor" in capsys.readouterr().out
+    with pytest.raises(GlareDetError, match="no finished fold 0 of other"):
+        partial.main([*args[:-4], "--recipes", "other"])
