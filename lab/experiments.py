@@ -263,6 +263,7 @@ def run_cv(
         assert not set(test_ids) & set(train_ids), "a test image is in the training set"
         say(f"{combo} fold {k}: train {len(train_ids)}, test {len(test_ids)}")
         teachers = fold_teachers(tcfg, work_dir, combo, k, test_ids, keep_dir)
+        start = fold_init(tcfg, work_dir, combo, k, test_ids, keep_dir)
         res = train_prepared(
             [by_id[i] for i in train_ids] + extras,
             model,
@@ -273,6 +274,7 @@ def run_cv(
             log=say,
             teacher_dirs=teachers,
             teacher_data=at_size,
+            init=start,
         )
         files = read_model_files(res.out_dir)
         val_ids = set(files.training.get("val_ids", []))
@@ -369,20 +371,52 @@ def fold_teachers(
     ``keep_dir``), on the same training folds, so no teacher has seen a test image. Raises
     :class:`GlareDetError` when one is not there, or when one held out a test image for
     validation (another fold file)."""
-    dirs = []
-    for t in train.teacher_recipes:
-        d = finished_model(work_dir, keep_dir, t, combo, k)
-        if d is None:
-            raise GlareDetError(
-                f"no teacher model at {fold_dir(work_dir, t, combo, k)}: run `python -m lab "
-                f"cv --recipe {t} --representations {combo.replace('+', ',')} --work "
-                f"{work_dir}` first (its folds teach this recipe's)"
-            )
-        dirs.append(d)
-    for d in dirs:
-        seen = set(read_model_files(d).training.get("val_ids", [])) & set(test_ids)
-        assert not seen, f"teacher {d} validated on test images {sorted(seen)[:3]}"
-    return dirs
+    return [
+        _fold_model(t, work_dir, keep_dir, combo, k, test_ids, "teacher model", "teach")
+        for t in train.teacher_recipes
+    ]
+
+
+def fold_init(
+    train: TrainConfig,
+    work_dir: str | os.PathLike[str],
+    combo: str,
+    k: int,
+    test_ids: Sequence[str],
+    keep_dir: str | os.PathLike[str] | None = None,
+) -> Path | None:
+    """The fold-``k`` model of ``train.init_recipe`` that the fold's training starts from
+    (None without one), found as :func:`fold_teachers` finds teachers."""
+    if not train.init_recipe:
+        return None
+    return _fold_model(
+        train.init_recipe, work_dir, keep_dir, combo, k, test_ids, "model to start from", "start"
+    )
+
+
+def _fold_model(
+    recipe_name: str,
+    work_dir: str | os.PathLike[str],
+    keep_dir: str | os.PathLike[str] | None,
+    combo: str,
+    k: int,
+    test_ids: Sequence[str],
+    what: str,
+    role: str,
+) -> Path:
+    """Fold ``k``'s finished model of ``recipe_name`` for another recipe's fold (a teacher,
+    a start); raises :class:`GlareDetError` when there is none, and asserts that it
+    validated on no test image."""
+    d = finished_model(work_dir, keep_dir, recipe_name, combo, k)
+    if d is None:
+        raise GlareDetError(
+            f"no {what} at {fold_dir(work_dir, recipe_name, combo, k)}: run `python -m lab "
+            f"cv --recipe {recipe_name} --representations {combo.replace('+', ',')} --work "
+            f"{work_dir}` first (its folds {role} this recipe's)"
+        )
+    seen = set(read_model_files(d).training.get("val_ids", [])) & set(test_ids)
+    assert not seen, f"{what} {d} validated on test images {sorted(seen)[:3]}"
+    return d
 
 
 def run_ensemble_cv(

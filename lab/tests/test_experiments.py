@@ -562,3 +562,42 @@ def test_partial_study_of_a_finished_cv_gives_back_its_cv_floor(setup, tmp_path,
     assert "paired against its stored cv_floor" in capsys.readouterr().out
     with pytest.raises(GlareDetError, match="no finished fold 0 of other"):
         partial.main([*args[:-4], "--recipes", "other"])
+
+
+def test_cv_folds_start_from_the_init_recipes_fold_models(setup, tmp_path, monkeypatch):
+    """init_recipe: each fold's training starts from that recipe's model of the same fold
+    (never another fold's), which must be trained first; glaredet's own training refuses
+    such a recipe without a model to start from."""
+    from glaredet.training import RECIPES
+
+    root, data = setup
+    work = tmp_path / "work"
+    tiny_model, _ = RECIPES["tiny"]
+    monkeypatch.setitem(RECIPES, "tiny", (tiny_model, _tiny_train()))
+    monkeypatch.setitem(
+        RECIPES, "tiny-ft", (tiny_model, replace(_tiny_train(), init_recipe="tiny"))
+    )
+    starts: list[object] = []
+    real_train = ex.train_prepared
+    monkeypatch.setattr(
+        ex, "train_prepared", lambda *a, **kw: starts.append(kw.get("init")) or real_train(*a, **kw)
+    )
+
+    def cv(name):
+        return ex.run_cv(
+            data, "rgb", name, root / "folds.json", tmp_path / name, work, progress=False
+        )
+
+    with pytest.raises(GlareDetError, match=r"no model to start from .*--recipe tiny"):
+        cv("tiny-ft")
+    assert cv("tiny") is not None and starts == [None, None]
+    assert cv("tiny-ft") is not None
+    assert starts[2:] == [ex.fold_dir(work, "tiny", "rgb", k) for k in range(2)]
+    from glaredet.training import prepare
+
+    samples = [s for s in ex.find_samples(data) if s.complete][:3]
+    with pytest.raises(GlareDetError, match="fine-tunes a trained 'tiny' model"):
+        ex.train_prepared(
+            prepare(samples, tiny_model.input_size, progress=False), tiny_model,
+            replace(_tiny_train(), init_recipe="tiny"), tmp_path / "x", progress=False,
+        )  # fmt: skip

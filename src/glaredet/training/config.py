@@ -133,6 +133,10 @@ class TrainConfig:
             fitted on about 50 validation frames flagged more glare-free frames of a new
             camera than the checks and found fewer glare frames of the release
             (docs/RESULTS.md, Real cameras).
+        init_recipe: the recipe whose trained model this training starts from (fine-tuning
+            it, e.g. on more sources): ``python -m lab cv`` starts each fold from that
+            recipe's model of the same fold, ``glaredet train`` needs ``--init MODEL``.
+            Empty: from ImageNet weights or scratch, as the network says.
         mask_repeats: how many times each masked frame (a drawn mask, not a box or
             glare-free frame) is drawn per epoch (1: once, as every other frame). Mixed
             with a manifest's other sources, the release's masks are a fifth of an epoch;
@@ -174,6 +178,7 @@ class TrainConfig:
     box_classes: str = ""
     frame_score: bool = False
     mask_repeats: int = 1
+    init_recipe: str = ""
     seed: int = 0
     threads: int | None = None
 
@@ -280,6 +285,7 @@ _NEUTRAL = {
     "box_classes": "",
     "frame_score": False,
     "mask_repeats": 1,
+    "init_recipe": "",
 }
 
 

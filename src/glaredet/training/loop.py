@@ -478,6 +478,11 @@ def train_prepared(
         cv2.setNumThreads(train.threads)
     tr, va, held = _split_validation(data, train, val_ids)
     fresh = not (resume and ckpt.exists())
+    if fresh and train.init_recipe and init is None:
+        raise GlareDetError(
+            f"the recipe fine-tunes a trained {train.init_recipe!r} model: give its folder "
+            "(glaredet train --init MODEL)"
+        )
     parts = _network(model, train, fresh, say, init)
     state = (
         _fresh_state(model, train, held)
