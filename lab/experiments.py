@@ -536,7 +536,7 @@ def _assemble_cv(
     # calls clear would otherwise count as F1 0 in the pixel rules), as for models without.
     scored = [it for it in items if it.base.frame_score is not None]
     by_score = selection.evaluate(items, None) if scored else None
-    items = [_without_score(it) for it in items]
+    items = [without_score(it) for it in items]
     default, gates, fa, n = selection.nested(items, cache)
     budget, budget_gates, bfa, bn = selection.nested(items, cache, rule="budget")
     cv_floor, floors, _, cfa, cn = selection.nested_floor(items, cache)
@@ -620,7 +620,7 @@ def _assemble_cv(
     return doc
 
 
-def _without_score(it: selection.OutOfFold) -> selection.OutOfFold:
+def without_score(it: selection.OutOfFold) -> selection.OutOfFold:
     """An out-of-fold item decided by the hand-set checks, its model's frame score set
     aside (:func:`glaredet.decision.with_frame_rule`, ``"checks"``)."""
     from glaredet.decision import with_frame_rule

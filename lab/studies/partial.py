@@ -36,11 +36,11 @@ from typing import Any
 import numpy as np
 
 from glaredet.dataset import find_samples, load_folds
-from glaredet.decision import P_MIN_GRID, with_frame_rule
+from glaredet.decision import P_MIN_GRID
 from glaredet.errors import GlareDetError
 from glaredet.io import write_json
 from lab import selection
-from lab.experiments import finished_model, fold_dir
+from lab.experiments import finished_model, fold_dir, without_score
 from lab.studies.common import paired
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -122,7 +122,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     collected = selection.collect_members(samples, [folds[k] for k in ks], dirs)
     outs = {
         r: [  # the fold's number, not its place among ks; the masks without a frame score
-            replace(it, fold=ks[it.fold], base=with_frame_rule(it.base, "checks")) for it in items
+            without_score(replace(it, fold=ks[it.fold])) for it in items
         ]
         for r, items in zip(names, collected, strict=True)
     }

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from glaredet.cli.common import model_location
+from glaredet.decision import with_frame_rule
 from glaredet.detector import GlareDetector
 from glaredet.io import read_image, write_json
 from glaredet.sources.manifest import read_manifest, read_source
@@ -86,7 +86,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         res["models"][model] = row = score(det, paths, args.seed)
         print(f"{model}: {row}")
         if det.decision.frame_score is not None:  # and decided by the checks instead
-            det.decision = replace(det.decision, frame_score=None)
+            det.decision = with_frame_rule(det.decision, "checks")
             res["models"][f"{model} (checks)"] = row = score(det, paths, args.seed)
             print(f"{model} (checks): {row}")
     write_json(args.out, res)

@@ -276,18 +276,8 @@ def test_cv_keeps_fold_models_for_a_fresh_checkout(setup, tmp_path, monkeypatch)
     root, data = setup
 
     def run(keep=True, **kw):
-        return ex.run_cv(
-            data,
-            "rgb",
-            "tiny",
-            root / "folds.json",
-            tmp_path / "results",
-            tmp_path / "work",
-            progress=False,
-            train_override=_tiny_train(),
-            keep_dir=tmp_path / "kept" if keep else None,
-            **kw,
-        )
+        kept = tmp_path / "kept" if keep else None
+        return run_tiny_cv(root, data, _tiny_train(), out=tmp_path, keep_dir=kept, **kw)
 
     first = run(keep=False)
     assert first is not None and not (tmp_path / "kept").exists()
@@ -545,10 +535,7 @@ def test_partial_study_of_a_finished_cv_gives_back_its_cv_floor(setup, tmp_path,
     from lab.studies import partial
 
     root, data = setup
-    doc = ex.run_cv(
-        data, "rgb", "tiny", root / "folds.json", tmp_path / "results", tmp_path / "work",
-        progress=False, train_override=_tiny_train(), keep_dir=tmp_path / "kept",
-    )  # fmt: skip
+    doc = run_tiny_cv(root, data, _tiny_train(), out=tmp_path, keep_dir=tmp_path / "kept")
     assert doc is not None
     shutil.rmtree(tmp_path / "work")  # a fresh checkout: the kept models only
     args = ["--data", str(data), "--work", str(tmp_path / "work"), "--keep", str(tmp_path / "kept")]

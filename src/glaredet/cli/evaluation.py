@@ -147,7 +147,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     else:
         one = BrightnessBaseline() if args.baseline else detector_from_args(args)
         detectors = {s.name: one for s in specs}
-    if not args.baseline:  # the held-out and fold models too (--model's: already)
+    if args.leave_source_out or args.fold_models:  # (--model's: by detector_from_args)
         apply_frame_rule(_models_of(detectors.values()), args)
     progress = sys.stderr.isatty()
     rows = []
