@@ -320,7 +320,7 @@ def test_eval_leave_source_out_trains_once_and_reuses_its_models(tmp_path, capsy
     assert stop.value.code == 2
     other = [*args[:4], "default", *args[5:], "--force"]  # another recipe, same --work
     assert main(other) != 0
-    assert "another recipe or other sources" in capsys.readouterr().err
+    assert "another recipe, other sources or another --init" in capsys.readouterr().err
     assert main([*args, "--force", "--model", "fast"]) != 0
 
 
@@ -380,6 +380,69 @@ def test_fine_tuning_starts_from_a_shipped_models_weights(tmp_path, capsys):
     assert not all(np.array_equal(start[k], tuned[k]) for k in floats)
     assert main([*args[:-1], str(tmp_path / "x"), "--recipe", "tiny"]) != 0
     assert "is not the recipe's" in capsys.readouterr().err
+
+
+def test_leave_source_out_fine_tunes_from_an_init_that_never_saw_the_judged_source(
+    tmp_path, capsys
+):
+    """--init: each held-out model starts from the init model and records what it saw; an
+    init that trained on the judged source is refused before anything is trained or
+    written, and what a fine-tuned model saw includes its init's frames."""
+    from glaredet.training.provenance import seen_by
+
+    manifest = mixed_sources(tmp_path / "src")
+    init, work, out = tmp_path / "init", tmp_path / "work", tmp_path / "out"
+    train_args = ["train", "--data", str(manifest), "--recipe", "tiny", "--epochs", "1"]
+    assert main([*train_args, "--leave-out", "boxes", "--out", str(init), "--threads", "1"]) == 0
+    args = ["eval", str(manifest), "--leave-source-out", "--recipe", "tiny", "--init", str(init)]
+    args += ["--work", str(work), "--out", str(out), "--threads", "1"]
+    assert main([*args, "--sources", "boxes"]) == 0
+    info = json.loads((work / "without-boxes" / "config.json").read_text())["training"]
+    assert info["init"] == str(init) and info["left_out"] == ["boxes"]
+    seen = seen_by(info)
+    assert "masks/a" in seen.frames and "free/white_wall" in seen.frames  # the init's
+    assert not any(f.startswith("boxes/") for f in seen.frames)
+    capsys.readouterr()
+    written = (out / "tiny-leave-source-out.json").read_bytes()
+    assert main([*args, "--sources", "masks", "--force"]) != 0  # init trained on masks/a
+    assert "trained on masks (a)" in capsys.readouterr().err
+    assert not (work / "without-masks").exists()
+    assert (out / "tiny-leave-source-out.json").read_bytes() == written
+    assert main([*args[:5], *args[7:], "--sources", "boxes", "--force"]) != 0  # no init now
+    assert "another --init" in capsys.readouterr().err
+    assert main(["eval", str(manifest), "--model", "fast", "--init", str(init), "--out",
+                 str(out)]) != 0  # fmt: skip
+    assert "needs --leave-source-out" in capsys.readouterr().err
+
+
+def _set_training(model_dir, training):
+    doc = json.loads((model_dir / "config.json").read_text())
+    doc["training"] = {"recipe": doc["training"]["recipe"], **training}
+    (model_dir / "config.json").write_text(json.dumps(doc))
+
+
+def test_what_a_model_saw_follows_its_init_chain_and_its_dataset_version(tmp_path):
+    from glaredet.training.provenance import lineage, refuse_init_that_saw, seen_by
+
+    first = {"dataset_version": "maesfahani/glaredetection@27d26f9", "val_ids": ["try_001"]}
+    second = {"trained_on": ["boxes/sun"], "val_ids": [], "init_training": lineage(first)}
+    seen = seen_by({"trained_on": [], "init_training": lineage(second)})
+    assert seen.frames == {"boxes/sun", "try_001"} and seen.complete
+    assert seen.datasets == {"maesfahani/glaredetection@27d26f9"}
+    assert not seen_by({"init_training": {"val_ids": ["x"]}, "trained_on": []}).complete
+    model = tmp_path / "m"
+    model_src = mixed_sources(tmp_path / "src")
+    assert main(["train", "--data", str(model_src), "--recipe", "tiny", "--epochs", "1",
+                 "--out", str(model), "--threads", "1"]) == 0  # fmt: skip
+    _set_training(model, {"trained_on": [], "init_training": lineage(second)})
+    with pytest.raises(GlareDetError, match=r"trained on release \(maesfahani"):
+        refuse_init_that_saw(model, "release", ["try_009"], "maesfahani/glaredetection@27d26f9")
+    with pytest.raises(GlareDetError, match=r"trained on boxes \(sun\)"):
+        refuse_init_that_saw(model, "boxes", ["sun", "dark"])
+    refuse_init_that_saw(model, "free", ["white_wall"])  # never saw it: no error
+    _set_training(model, {"val_ids": []})
+    with pytest.raises(GlareDetError, match="does not record the frames it trained on"):
+        refuse_init_that_saw(model, "free", ["white_wall"])
 
 
 # ------------------------------------------------------------------ out of fold

@@ -16,6 +16,7 @@ from glaredet.cli.common import (
     apply_frame_rule,
     detector_from_args,
     logger,
+    model_location,
     refuse_existing,
 )
 
@@ -83,6 +84,7 @@ def _held_out_detectors(
             args.recipe or "default",
             log=log,
             teacher_work=args.teacher_work or (),
+            init=model_location(args.init) if args.init else None,
         )
         if d not in loaded:
             loaded[d] = GlareDetector.load(d, backend="torch", threads=args.threads)
@@ -130,6 +132,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     chosen = [args.leave_source_out, bool(args.fold_models), args.baseline, bool(args.model)]
     if sum(chosen) > 1:
         raise Usage("give one of --model, --baseline, --fold-models and --leave-source-out")
+    if args.init and not args.leave_source_out:
+        raise Usage("--init starts the held-out models: it needs --leave-source-out")
     specs = _chosen_specs(args)
     name = _model_name(args)
     out = Path(args.out)
@@ -205,6 +209,13 @@ def add_eval(sub: Subparsers) -> None:
         metavar="WORK",
         help="for a recipe that distils: a teacher's --work folder (one per teacher); each "
         "held-out model learns from the teacher's model that left out the same sources",
+    )
+    lso.add_argument(
+        "--init",
+        default=None,
+        metavar="MODEL",
+        help="start each held-out model from this model (a name or folder; a recipe that "
+        "fine-tunes needs it); refused for a source it trained on",
     )
     lso.add_argument("--epochs", type=int, default=None, help="override the recipe's epochs")
     lso.add_argument("--log", default=None, help="append training progress to this file")

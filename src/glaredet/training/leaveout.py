@@ -12,6 +12,10 @@ The models are trained with one recipe, each at most once: a finished model unde
 ``WORK`` is reused, an interrupted one resumed, and one made with another recipe or from
 other sources refused (:func:`plan`, :func:`ensure_trained`).
 
+A recipe that fine-tunes (``TrainConfig.init_recipe``, or any recipe given ``init``) starts
+each held-out model from the ``init`` model, which must not have seen the source that
+model is scored on (:func:`glaredet.training.provenance.refuse_init_that_saw`).
+
 A recipe that distils (a smaller student of a larger teacher) learns, for each held-out
 model, from the teachers' models of the same name under their own work folders
 (:func:`held_out_teachers`): each left out the same sources, so no teacher saw the source
@@ -30,6 +34,7 @@ from glaredet.model import ModelConfig
 from glaredet.modelio import CONFIG_NAME, read_model_files
 from glaredet.sources.manifest import read_manifest
 from glaredet.training.config import TrainConfig, recipe_identity
+from glaredet.training.provenance import refuse_init_that_saw
 
 __all__ = ["HeldOut", "ensure_trained", "held_out_teachers", "plan"]
 
@@ -58,8 +63,11 @@ def plan(manifest: str | os.PathLike[str], work: str | os.PathLike[str]) -> list
     return out
 
 
-def _refuse_foreign(held: HeldOut, model: ModelConfig, train: TrainConfig) -> None:
-    """Refuse a model under ``held.model_dir`` of another recipe or other sources."""
+def _refuse_foreign(
+    held: HeldOut, model: ModelConfig, train: TrainConfig, init: Path | None
+) -> None:
+    """Refuse a model under ``held.model_dir`` of another recipe, other sources or another
+    starting model."""
     if not (held.model_dir / CONFIG_NAME).is_file():
         return
     files = read_model_files(held.model_dir)
@@ -67,12 +75,26 @@ def _refuse_foreign(held: HeldOut, model: ModelConfig, train: TrainConfig) -> No
         recipe_identity(files.training.get("recipe", {})) == train.identity()
         and files.model == model
         and files.training.get("left_out") == sorted(held.left_out)
+        and files.training.get("init") == (None if init is None else str(init))
     )
     if not same:
         raise GlareDetError(
-            f"{held.model_dir} holds a model of another recipe or other sources; "
-            "use another --work folder"
+            f"{held.model_dir} holds a model of another recipe, other sources or another "
+            "--init; use another --work folder"
         )
+
+
+def _refuse_init_that_saw(manifest: str | os.PathLike[str], held: HeldOut, init: Path) -> None:
+    """Refuse ``init`` when it saw a source that ``held``'s model is scored on."""
+    from glaredet.dataset import dataset_version
+    from glaredet.sources.manifest import usable_source
+
+    for spec in read_manifest(manifest):
+        if spec.name not in held.left_out:
+            continue
+        report = usable_source(spec, manifest)
+        version = dataset_version(spec.path) if spec.kind == "release" else None
+        refuse_init_that_saw(init, spec.name, (f.id for f in report.frames), version)
 
 
 def held_out_teachers(held: HeldOut, teacher_work: Sequence[str | os.PathLike[str]]) -> list[Path]:
@@ -106,14 +128,19 @@ def ensure_trained(
     progress: bool = True,
     log: Callable[[str], None] | None = None,
     teacher_work: Sequence[str | os.PathLike[str]] = (),
+    init: str | os.PathLike[str] | None = None,
 ) -> Path:
     """``held.model_dir``, trained there first unless its finished model is already there
     (an interrupted training is resumed; a finished one only has its frame score fitted
     again, which gives the same score). ``teacher_work``: one folder per teacher of a
-    distilling recipe (:func:`held_out_teachers`)."""
+    distilling recipe (:func:`held_out_teachers`); ``init``: the model each training starts
+    from, refused where it saw the held-out sources."""
     from glaredet.training.loop import train as train_model
 
-    _refuse_foreign(held, model, train)
+    start = None if init is None else Path(init)
+    _refuse_foreign(held, model, train, start)
+    if start is not None:
+        _refuse_init_that_saw(manifest, held, start)
     train_model(
         manifest,
         model,
@@ -125,5 +152,6 @@ def ensure_trained(
         extra={"recipe_name": recipe_name},
         leave_out=held.left_out,
         teacher_dirs=held_out_teachers(held, teacher_work) if teacher_work else None,
+        init=start,
     )
     return held.model_dir

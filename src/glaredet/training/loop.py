@@ -40,6 +40,7 @@ from glaredet.training.checkpoints import (
 from glaredet.training.config import TrainConfig, recipe_identity
 from glaredet.training.data import Prepared, prepare, share_of_ids, split_grouped, split_ids
 from glaredet.training.frames import prepare_sources, training_reports
+from glaredet.training.provenance import lineage
 from glaredet.training.validate import (
     TRAIN_DECISION,
     fit_frame_decision,
@@ -480,8 +481,8 @@ def train_prepared(
     fresh = not (resume and ckpt.exists())
     if fresh and train.init_recipe and init is None:
         raise GlareDetError(
-            f"the recipe fine-tunes a trained {train.init_recipe!r} model: give its folder "
-            "(glaredet train --init MODEL)"
+            f"the recipe fine-tunes a trained {train.init_recipe!r} model: give the model it "
+            "starts from (--init MODEL)"
         )
     parts = _network(model, train, fresh, say, init)
     state = (
@@ -503,7 +504,8 @@ def train_prepared(
         unit="epoch",
         disable=not progress,
     )
-    run = _Run(out, model, train, tr, va, held, soft, extra_info or {}, teacher_dirs)
+    extra = {**(extra_info or {}), **_init_record(init)}
+    run = _Run(out, model, train, tr, va, held, soft, extra, teacher_dirs)
     for epoch in range(state["epoch"], train.epochs):
         rec = _run_epoch(run, parts, state, epoch, aug, progress)
         say(json.dumps(rec))
@@ -520,6 +522,14 @@ def train_prepared(
         decision,
         list(state["history"]),
     )
+
+
+def _init_record(init: str | os.PathLike[str] | None) -> dict[str, Any]:
+    """What a model fine-tuned from ``init`` records of it: the folder, and what that model
+    saw (:func:`glaredet.training.provenance.lineage`)."""
+    if init is None:
+        return {}
+    return {"init": str(init), "init_training": lineage(read_model_files(init).training)}
 
 
 def _with_frame_score(
@@ -616,7 +626,6 @@ def train(
         extra_info={
             "images": len(data),
             **info,
-            **({"init": str(init)} if init is not None else {}),
             **(extra or {}),
         },
         val_ids=val_ids,
