@@ -141,6 +141,12 @@ class TrainConfig:
             glare-free frame) is drawn per epoch (1: once, as every other frame). Mixed
             with a manifest's other sources, the release's masks are a fifth of an epoch;
             repeating them keeps the per-pixel supervision of a masks-only training.
+        blend: the share of the fine-tuned weights in the saved model, the rest the weights
+            of the model it started from (``init``): weight-space ensembling, after the
+            last epoch; the floor is tuned again on the validation frames and the frame
+            score fitted on the blend. 1: the fine-tuned model as it is. Fine-tuned on
+            every source, the default's fold 0 lost 0.018 of the release's pixel F1; the
+            half-way blend lost 0.004 (docs/RESULTS.md). Needs ``init``.
         seed: seeds the split, the shuffling, the augmentation and the initial weights.
         threads: torch CPU threads (None: torch's default).
     """
@@ -179,6 +185,7 @@ class TrainConfig:
     frame_score: bool = False
     mask_repeats: int = 1
     init_recipe: str = ""
+    blend: float = 1.0
     seed: int = 0
     threads: int | None = None
 
@@ -231,6 +238,8 @@ class TrainConfig:
                 "need box_weight >= 0, box_share in (0, 1] and box_margin >= 0, got "
                 f"{self.box_weight}, {self.box_share} and {self.box_margin}"
             )
+        if not 0.0 < self.blend <= 1.0:
+            raise ValueError(f"blend must be in (0, 1], got {self.blend}")
         if (self.distill_weight > 0) != bool(self.teachers):
             raise ValueError(
                 "distill_weight > 0 needs teachers (recipe names joined by '+'), and "
@@ -259,6 +268,11 @@ class TrainConfig:
         """What decides the results (:func:`recipe_identity` of :meth:`to_dict`)."""
         return recipe_identity(self.to_dict())
 
+    def trajectory(self) -> dict[str, Any]:
+        """What decides the epochs (:meth:`identity` less :attr:`blend`, applied after
+        them): a checkpoint of the same trajectory resumes under another blend."""
+        return {k: v for k, v in self.identity().items() if k != "blend"}
+
 
 # Fields added after results were stored, with the value that means "as before".
 _NEUTRAL = {
@@ -286,6 +300,7 @@ _NEUTRAL = {
     "frame_score": False,
     "mask_repeats": 1,
     "init_recipe": "",
+    "blend": 1.0,
 }
 
 

@@ -31,6 +31,7 @@ from glaredet.model import ModelConfig, build_model
 from glaredet.modelio import load_network, read_model_files, save_model, set_decision
 from glaredet.sources.manifest import is_manifest
 from glaredet.training.augment import Batch, augmenter, make_batch
+from glaredet.training.blend import blend_weights
 from glaredet.training.checkpoints import (
     CHECKPOINT_NAME,
     WeightAverage,
@@ -303,10 +304,8 @@ def _resumed_state(
     """Load ``ckpt`` into ``parts`` (network, optimizer, average) and return its state,
     refusing a checkpoint of another recipe or other validation images."""
     state = load_checkpoint(ckpt, *parts)
-    if (
-        recipe_identity(state["train_config"]) != train.identity()
-        or state["model_config"] != model.to_dict()
-    ):
+    stored = {k: v for k, v in recipe_identity(state["train_config"]).items() if k != "blend"}
+    if stored != train.trajectory() or state["model_config"] != model.to_dict():
         raise GlareDetError(f"{ckpt} was made with another recipe; use another --out")
     if state["val_ids"] != val_ids:
         raise GlareDetError(
@@ -484,6 +483,11 @@ def train_prepared(
             f"the recipe fine-tunes a trained {train.init_recipe!r} model: give the model it "
             "starts from (--init MODEL)"
         )
+    if train.blend < 1.0 and init is None:
+        raise GlareDetError(
+            f"the recipe blends the fine-tuned weights with the model they started from "
+            f"(blend {train.blend}): give that model (--init MODEL)"
+        )
     parts = _network(model, train, fresh, say, init)
     state = (
         _fresh_state(model, train, held)
@@ -513,15 +517,48 @@ def train_prepared(
         best = f"{state['best_val_f1']:.3f}@{state['best_epoch']}"
         bar.set_postfix(loss=f"{rec['loss']:.4f}", val_f1=f"{val_shown(rec):.3f}", best=best)
     bar.close()
+    val_f1, decision = float(state["best_val_f1"]), DecisionConfig.from_dict(state["decision"])
+    if train.blend < 1.0:
+        val_f1, decision = _blend_with_init(run, init, say)
     scored = _with_frame_score(out, va, say) if train.frame_score else None
-    decision = scored or DecisionConfig.from_dict(state["decision"])
     return TrainResult(
-        out,
-        int(state["best_epoch"]),
-        float(state["best_val_f1"]),
-        decision,
-        list(state["history"]),
+        out, int(state["best_epoch"]), val_f1, scored or decision, list(state["history"])
     )
+
+
+def _blend_with_init(
+    run: _Run, init: str | os.PathLike[str] | None, say: Callable[[str], None]
+) -> tuple[float, DecisionConfig]:
+    """Replace the saved model by its blend with ``init`` (``TrainConfig.blend``, once:
+    a finished blend is left as it is), with the floor tuned again on the validation
+    frames; ``-> (validation F1, decision)`` of the blend."""
+    files = read_model_files(run.out)
+    done = files.training.get("blend")
+    if isinstance(done, dict):
+        recorded = files.training.get("val_f1")
+        return (math.nan if recorded is None else float(recorded)), files.decision
+    assert init is not None  # (train_prepared refuses a blend without it)
+    network = load_network(files)
+    start = load_network(read_model_files(init)).state_dict()
+    network.load_state_dict(blend_weights(start, network.state_dict(), run.train.blend))
+    val_f1, decision, table = _validate(network, run.va, run.model)
+    info = {
+        **files.training,
+        "recipe": run.train.to_dict(),
+        "val_f1": val_f1 if math.isfinite(val_f1) else None,
+        "val_p_min_table": table,
+        "blend": {
+            "share": run.train.blend,
+            "init": str(init),
+            "tuned_val_f1": files.training.get("val_f1"),
+        },
+    }
+    save_model(run.out, network, decision, info)
+    say(
+        f"blended {run.train.blend} of the fine-tuned weights with {init}: "
+        f"validation F1 {val_f1:.4f}"
+    )
+    return val_f1, decision
 
 
 def _init_record(init: str | os.PathLike[str] | None) -> dict[str, Any]:
