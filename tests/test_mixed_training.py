@@ -410,6 +410,22 @@ def test_leave_source_out_fine_tunes_from_an_init_that_never_saw_the_judged_sour
     assert (out / "tiny-leave-source-out.json").read_bytes() == written
     assert main([*args[:5], *args[7:], "--sources", "boxes", "--force"]) != 0  # no init now
     assert "another --init" in capsys.readouterr().err
+    # the same fine-tuning blended with its init: the finished model resumes and is blended
+    import shutil
+
+    from glaredet.training import write_recipe
+
+    m, t = RECIPES["tiny"]
+    half = write_recipe(tmp_path / "half.json", "half", m, replace(t, blend=0.5))
+    shutil.copytree(work, tmp_path / "work2")
+    blend = [*args[:4], str(half), *args[5:8], str(tmp_path / "work2"), *args[9:]]
+    assert main([*blend, "--sources", "boxes", "--force"]) == 0
+    info = json.loads((tmp_path / "work2" / "without-boxes" / "config.json").read_text())
+    assert info["training"]["blend"]["share"] == 0.5
+    capsys.readouterr()
+    unblended = [*args[:8], str(tmp_path / "work2"), *args[9:], "--sources", "boxes", "--force"]
+    assert main(unblended) != 0  # blended now: not the unblended recipe's model any more
+    assert "another recipe" in capsys.readouterr().err
     assert main(["eval", str(manifest), "--model", "fast", "--init", str(init), "--out",
                  str(out)]) != 0  # fmt: skip
     assert "needs --leave-source-out" in capsys.readouterr().err

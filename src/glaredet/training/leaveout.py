@@ -67,12 +67,16 @@ def _refuse_foreign(
     held: HeldOut, model: ModelConfig, train: TrainConfig, init: Path | None
 ) -> None:
     """Refuse a model under ``held.model_dir`` of another recipe, other sources or another
-    starting model."""
+    starting model. One of the same recipe but another ``blend`` is refused once blended;
+    a fine-tuned model not yet blended is blended when its training is resumed."""
     if not (held.model_dir / CONFIG_NAME).is_file():
         return
     files = read_model_files(held.model_dir)
+    stored = recipe_identity(files.training.get("recipe", {}))
+    blended = files.training.get("blend")
     same = (
-        recipe_identity(files.training.get("recipe", {})) == train.identity()
+        {k: v for k, v in stored.items() if k != "blend"} == train.trajectory()
+        and (stored.get("blend", 1.0) == train.blend or not isinstance(blended, dict))
         and files.model == model
         and files.training.get("left_out") == sorted(held.left_out)
         and files.training.get("init") == (None if init is None else str(init))
