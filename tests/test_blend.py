@@ -62,3 +62,26 @@ def test_a_fine_tuning_saves_its_blend_once_and_resumes_a_tuned_run_under_a_blen
     with pytest.raises(GlareDetError, match="give that model"):
         train(data, model, half, tmp_path / "none", progress=False)
     assert not (tmp_path / "none").exists()  # refused before the first epoch
+
+
+def test_train_blend_fine_tunes_a_shipped_model_and_keeps_a_share_of_it(tmp_path, capsys):
+    from glaredet.cli import main
+    from glaredet.detector import pretrained_dir
+    from tests.helpers import mixed_sources
+
+    manifest = mixed_sources(tmp_path / "src")
+    out = tmp_path / "mine"
+    args = ["train", "--data", str(manifest), "--epochs", "1", "--threads", "1"]
+    assert main([*args, "--init", "fast", "--blend", "0.25", "--out", str(out)]) == 0
+    info = json.loads((out / "config.json").read_text())["training"]
+    assert info["blend"]["share"] == 0.25 and info["init"].endswith("fast")
+    start = load_file(str(pretrained_dir("fast") / "model.safetensors"))
+    mine = load_file(str(out / "model.safetensors"))
+    k = next(k for k in start if start[k].dtype.kind == "f" and not np.allclose(start[k], mine[k]))
+    assert np.abs(mine[k] - start[k]).max() < 0.05  # a quarter of one short epoch's move
+    capsys.readouterr()
+    assert main([*args, "--blend", "0.5", "--out", str(tmp_path / "a")]) != 0
+    assert "it needs --init" in capsys.readouterr().err
+    assert main([*args, "--init", "fast", "--blend", "0", "--out", str(tmp_path / "b")]) != 0
+    assert "blend must be in (0, 1]" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

@@ -73,6 +73,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
         tcfg = replace(tcfg, threads=args.threads)
     if args.seed is not None:
         tcfg = replace(tcfg, seed=args.seed)
+    if args.blend is not None:
+        if init is None:
+            raise Usage("--blend mixes the fine-tuned weights with the init's: it needs --init")
+        try:
+            tcfg = replace(tcfg, blend=args.blend)
+        except ValueError as e:
+            raise Usage(f"--blend: {e}") from None
     if args.drop_red_masks:
         tcfg = replace(tcfg, drop_red_masks=True)
     if args.train_share is not None:
@@ -168,6 +175,14 @@ def add_train(sub: Subparsers) -> None:
     )
     tr.add_argument("--epochs", type=int, default=None)
     tr.add_argument("--seed", type=int, default=None)
+    tr.add_argument(
+        "--blend",
+        type=float,
+        default=None,
+        metavar="SHARE",
+        help="with --init: save SHARE of the fine-tuned weights blended with the rest of "
+        "the init's (0.5 kept the default's masks of the release, docs/RESULTS.md)",
+    )
     tr.add_argument("--threads", type=int, default=None)
     tr.add_argument("--resume", action="store_true", help="continue an interrupted run")
     tr.add_argument(
