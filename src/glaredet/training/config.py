@@ -144,9 +144,9 @@ class TrainConfig:
         blend: the share of the fine-tuned weights in the saved model, the rest the weights
             of the model it started from (``init``): weight-space ensembling, after the
             last epoch; the floor is tuned again on the validation frames and the frame
-            score fitted on the blend. 1: the fine-tuned model as it is. Fine-tuned on
-            every source, the default's fold 0 lost 0.018 of the release's pixel F1; the
-            half-way blend lost 0.004 (docs/RESULTS.md). Needs ``init``.
+            score fitted on the blend. 1: the fine-tuned model as it is. On the release's
+            folds 0-1, the default fine-tuned on every source lost 0.005 of pixel F1 at its
+            floor and the half-way blend gained 0.003 (docs/RESULTS.md). Needs ``init``.
         seed: seeds the split, the shuffling, the augmentation and the initial weights.
         threads: torch CPU threads (None: torch's default).
     """
