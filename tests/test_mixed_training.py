@@ -484,8 +484,17 @@ def test_eval_scores_each_frame_with_the_fold_model_that_never_saw_it(tmp_path, 
     out = tmp_path / "out"
     args = ["eval", str(manifest), "--out", str(out), "--backend", "torch", "--fold-models"]
     assert main([*args, *map(str, dirs)]) == 0
-    doc = json.loads((out / "cv-out-of-fold.json").read_text())
+    doc = json.loads((out / "cv-out-of-fold.json").read_text())  # named by its folder
     assert doc["sources"][0]["frames"] == 6 and doc["sources"][0]["scored_by"]
     capsys.readouterr()
     assert main([*args, str(dirs[0]), "--force"]) != 0  # fold 0 alone saw try_003..5
     assert "every fold model saw try_003" in capsys.readouterr().err
+
+
+def test_a_lab_cvs_fold_models_are_named_by_their_recipe_not_their_representations(tmp_path):
+    from glaredet.cli.evaluation import _cv_name
+
+    assert _cv_name(tmp_path / "cv" / "fold_0") == "cv"
+    lab = tmp_path / "cv_models" / "default-then-mixed-b30" / "rgb+photometric" / "fold_3"
+    assert _cv_name(lab) == "default-then-mixed-b30"
+    assert _cv_name(tmp_path / "my+run" / "fold_0") == "my+run"  # not representations

@@ -23,13 +23,25 @@ from glaredet.cli.common import (
 __all__ = ["add_eval"]
 
 
+def _cv_name(fold_model: Path) -> str:
+    """The cross-validation a fold model belongs to, by its folders: ``CV/fold_k`` ->
+    ``CV``, and ``RECIPE/COMBO/fold_k`` (the lab's, COMBO e.g. ``rgb+photometric``) ->
+    ``RECIPE``, so that two recipes' folds do not share a name."""
+    from glaredet.representations import NAMES
+
+    parent = fold_model.resolve().parent
+    if parent.name and set(parent.name.split("+")) <= set(NAMES):
+        return parent.parent.name
+    return parent.name
+
+
 def _model_name(args: argparse.Namespace) -> str:
     if args.baseline:
         return "baseline-v240"
     if args.leave_source_out:
         name = f"{Path(args.recipe).stem if args.recipe else 'default'}-leave-source-out"
     elif args.fold_models:
-        name = f"{Path(args.fold_models[0]).resolve().parent.name}-out-of-fold"
+        name = f"{_cv_name(Path(args.fold_models[0]))}-out-of-fold"
     else:
         name = Path(args.model).name if args.model else "default"
     return (
