@@ -12,7 +12,8 @@ is, and with the checks of ``--gate-from`` (every decision field but the model's
 
 Run: ``python -m lab.studies.gate --manifest data/shared.toml --gate-from default
 --model runs/lso-then-mixed-b50/without-glare-free --source glare-free``
-(about a minute per model and source). Writes ``results/study_gate.json``.
+(about a minute per model and source); ``--set max_surround=256`` changes one field of
+the lent checks. Writes ``results/study_gate.json``.
 """
 
 from __future__ import annotations
@@ -37,6 +38,19 @@ def gated(own: DecisionConfig, gate: DecisionConfig) -> DecisionConfig:
     return with_frame_rule(replace(gate, p_min=own.p_min), "checks")
 
 
+def with_changes(gate: DecisionConfig, changes: list[str]) -> DecisionConfig:
+    """``gate`` with each ``FIELD=VALUE`` of ``changes`` set (the value read as the
+    field's type: a number, or text such as ``min``)."""
+    out = gate
+    for change in changes:
+        field, sep, value = change.partition("=")
+        if not sep or not hasattr(gate, field):
+            raise SystemExit(f"--set {change!r}: expected FIELD=VALUE of a decision field")
+        kind = type(getattr(gate, field))
+        out = replace(out, **{field: kind(value)})
+    return out
+
+
 def accuracy(det: GlareDetector, report: Any) -> dict[str, Any]:
     """Frames decided right, false alarms and recall of one source."""
     row = evaluate_source(det, report)
@@ -50,12 +64,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gate-from", default="default", help="the model whose checks are lent")
     ap.add_argument("--model", action="append", required=True, help="a model folder (repeat)")
     ap.add_argument("--source", action="append", required=True, help="its source (repeat)")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="change one field of the lent checks, e.g. max_surround=256 (repeat)",
+    )
     ap.add_argument("--out", default=str(ROOT / "results" / "study_gate.json"))
     args = ap.parse_args(argv)
     if len(args.model) != len(args.source):
         raise SystemExit("give one --source per --model")
     specs = {s.name: s for s in read_manifest(args.manifest)}
-    gate = GlareDetector.load(model_location(args.gate_from)).decision
+    gate = with_changes(GlareDetector.load(model_location(args.gate_from)).decision, args.set)
     rows = []
     for model, source in zip(args.model, args.source, strict=True):
         report = usable_source(specs[source], args.manifest)
@@ -68,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         row[f"checks_of_{args.gate_from}"] = accuracy(det, report)
         rows.append(row)
         print(row, flush=True)
-    write_json(Path(args.out), {"gate_from": args.gate_from, "rows": rows})
+    write_json(Path(args.out), {"gate_from": args.gate_from, "changes": args.set, "rows": rows})
     return 0
 
 

@@ -36,3 +36,15 @@ def test_the_study_scores_each_model_on_its_source_both_ways(tmp_path):
     row = json.loads(out.read_text())["rows"][0]
     for key in ("own_checks", "checks_of_default"):
         assert row[key]["frames"] == 2 and 0.0 <= row[key]["false_alarms"] <= 1.0
+
+
+def test_one_field_of_the_lent_checks_can_be_changed():
+    import pytest
+
+    lent = GlareDetector.load(pretrained_dir("default")).decision
+    got = gate.with_changes(lent, ["max_surround=256", "saturation_channel=max", "grow_to=1"])
+    assert (got.max_surround, got.saturation_channel, got.grow_to) == (256, "max", 1.0)
+    assert replace(got, max_surround=lent.max_surround, saturation_channel=lent.saturation_channel,
+                   grow_to=lent.grow_to) == lent  # fmt: skip
+    with pytest.raises(SystemExit, match="expected FIELD=VALUE"):
+        gate.with_changes(lent, ["nonsense=1"])
