@@ -145,8 +145,8 @@ class TrainConfig:
             of the model it started from (``init``): weight-space ensembling, after the
             last epoch; the floor is tuned again on the validation frames and the frame
             score fitted on the blend. 1: the fine-tuned model as it is. On the release's
-            folds 0-1, the default fine-tuned on every source lost 0.005 of pixel F1 at its
-            floor and the half-way blend gained 0.003 (docs/RESULTS.md). Needs ``init``.
+            folds 0-2, the default fine-tuned on every source lost 0.009 of pixel F1 at its
+            floor, the half-way blend 0.003 (docs/RESULTS.md). Needs ``init``.
         seed: seeds the split, the shuffling, the augmentation and the initial weights.
         threads: torch CPU threads (None: torch's default).
     """
