@@ -70,9 +70,10 @@ def compare(det: GlareDetector, data: Path) -> dict[str, Any]:
             continue
         image, truth = load_sample(s)
         h, w = image.shape[:2]
-        if two_step(image, size).shape != resize_long_side(image, size).shape:
+        two_small, one_small = two_step(image, size), resize_long_side(image, size)
+        if two_small.shape != one_small.shape:
             raise AssertionError(f"{s.id}: the shrinks give different sizes")
-        if np.array_equal(two_step(image, size), resize_long_side(image, size)):
+        if np.array_equal(two_small, one_small):
             continue
         one = det.detect(image, with_regions=False)
         detector_module.resize_long_side = two_step

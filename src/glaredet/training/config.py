@@ -18,6 +18,7 @@ __all__ = [
     "OVEREXPOSE_GAIN",
     "TrainConfig",
     "recipe_identity",
+    "recipe_trajectory",
 ]
 
 # min(R, G, B) from which a pixel of a candidate glare-free window counts as washed out
@@ -271,7 +272,7 @@ class TrainConfig:
     def trajectory(self) -> dict[str, Any]:
         """What decides the epochs (:meth:`identity` less :attr:`blend`, applied after
         them): a checkpoint of the same trajectory resumes under another blend."""
-        return {k: v for k, v in self.identity().items() if k != "blend"}
+        return recipe_trajectory(self.to_dict())
 
 
 # Fields added after results were stored, with the value that means "as before".
@@ -312,3 +313,9 @@ def recipe_identity(train: dict[str, Any]) -> dict[str, Any]:
         for k, v in train.items()
         if k != "threads" and not (k in _NEUTRAL and v == _NEUTRAL[k])
     }
+
+
+def recipe_trajectory(train: dict[str, Any]) -> dict[str, Any]:
+    """:func:`recipe_identity` less ``blend``, which is applied after the last epoch: what
+    decides a training's epochs (a checkpoint resumes under another blend)."""
+    return {k: v for k, v in recipe_identity(train).items() if k != "blend"}

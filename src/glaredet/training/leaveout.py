@@ -33,7 +33,7 @@ from glaredet.errors import GlareDetError
 from glaredet.model import ModelConfig
 from glaredet.modelio import CONFIG_NAME, read_model_files
 from glaredet.sources.manifest import read_manifest
-from glaredet.training.config import TrainConfig, recipe_identity
+from glaredet.training.config import TrainConfig, recipe_identity, recipe_trajectory
 from glaredet.training.provenance import refuse_init_that_saw
 
 __all__ = ["HeldOut", "ensure_trained", "held_out_teachers", "plan"]
@@ -75,7 +75,7 @@ def _refuse_foreign(
     stored = recipe_identity(files.training.get("recipe", {}))
     blended = files.training.get("blend")
     same = (
-        {k: v for k, v in stored.items() if k != "blend"} == train.trajectory()
+        recipe_trajectory(files.training.get("recipe", {})) == train.trajectory()
         and (stored.get("blend", 1.0) == train.blend or not isinstance(blended, dict))
         and files.model == model
         and files.training.get("left_out") == sorted(held.left_out)

@@ -38,7 +38,7 @@ from glaredet.training.checkpoints import (
     load_checkpoint,
     save_checkpoint,
 )
-from glaredet.training.config import TrainConfig, recipe_identity
+from glaredet.training.config import TrainConfig, recipe_trajectory
 from glaredet.training.data import Prepared, prepare, share_of_ids, split_grouped, split_ids
 from glaredet.training.frames import prepare_sources, training_reports
 from glaredet.training.provenance import lineage
@@ -304,7 +304,7 @@ def _resumed_state(
     """Load ``ckpt`` into ``parts`` (network, optimizer, average) and return its state,
     refusing a checkpoint of another recipe or other validation images."""
     state = load_checkpoint(ckpt, *parts)
-    stored = {k: v for k, v in recipe_identity(state["train_config"]).items() if k != "blend"}
+    stored = recipe_trajectory(state["train_config"])
     if stored != train.trajectory() or state["model_config"] != model.to_dict():
         raise GlareDetError(f"{ckpt} was made with another recipe; use another --out")
     if state["val_ids"] != val_ids:
