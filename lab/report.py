@@ -53,6 +53,8 @@ SHIPPED_CV_FILES = {
 # is in git history, listed in docs/EXPERIMENTS.md by `python -m lab.index`)
 REPORTED_RESULTS = (
     "results/cv_default_r256_lite0",
+    "results/cv_default_kept",
+    "results/cv_student_lite0_128_release",
     "results/cv_fast_rerun",
     "results/cv_ablation",
     "results/cv",
