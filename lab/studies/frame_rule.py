@@ -13,7 +13,7 @@ It runs the network once per frame and keeps the map and the frame at network sc
 (``--work``; the release's images by the kept fold models that did not train on them,
 ``lab cv --keep``; every other source by ``--model``, which never saw them). Each frame's
 regions are described by :func:`region_features`; a rule is fitted on every camera group
-but one and judged on the one left out (:data:`GROUPS`: the release, headlights-sun, and
+but one and judged on the one left out (:func:`group_of`: the release, headlights-sun, and
 the glare-free frames by camera), for:
 
 - ``checks``: the model's own hand-set checks (the shipped decision; nothing fitted);
@@ -48,8 +48,16 @@ import cv2
 import numpy as np
 
 from glaredet.dataset import load_folds
-from glaredet.decision import DecisionConfig, cut, decide, threshold_for, with_frame_rule
+from glaredet.decision import (
+    DecisionConfig,
+    cut,
+    decide,
+    threshold_for,
+    washed_out_map,
+    with_frame_rule,
+)
 from glaredet.detector import GlareDetector
+from glaredet.framescore import logistic_regression
 from glaredet.io import read_image, write_json
 from glaredet.preprocess import resize_long_side
 from glaredet.sources.manifest import read_manifest, usable_source
@@ -184,7 +192,9 @@ FEATURE_SETS = {
     "map+pixel": ("peak", "mass", "white", "value"),
 }
 
-RING = 5  # px at network scale, as the surround check's ring
+# px at network scale: the ring a region's features read is the region dilated by this
+# elliptical radius (the surround check of glaredet.decision reads a square ring 2-6 px out)
+RING = 5
 
 
 def _luma(image: np.ndarray) -> np.ndarray:
@@ -199,8 +209,8 @@ def region_features(frame: Frame, decision: DecisionConfig) -> np.ndarray:
     t, t_otsu = threshold_for(p, decision)
     mask = cut(p, t, t_otsu, "otsu+floor")
     luma = _luma(image)
-    low = image.min(axis=2).astype(np.float32)
-    high = image.max(axis=2).astype(np.float32)
+    low = washed_out_map(image, "min").astype(np.float32)
+    high = washed_out_map(image, "max").astype(np.float32)
     top = float(np.percentile(luma, 99.5)) + 1.0
     frame_part = [math.sqrt(float((luma >= 230).mean())), min(1.0, float(luma.std()) / 128)]
     n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
@@ -256,34 +266,10 @@ def checks_flags(frames: Sequence[Frame], decision: DecisionConfig) -> np.ndarra
 WHITE_LEVELS = (200, 210, 220, 225, 230, 235, 240, 245, 250)
 
 
-def fit_white(
-    frames: Sequence[Frame], decision: DecisionConfig
-) -> tuple[int, dict[int, np.ndarray]]:
-    """``(level, {level: flags})``: the white level of the checks with the best
-    :func:`group_merit` on ``frames``."""
-    labels = np.array([f.glare for f in frames])
-    groups = np.array([f.group for f in frames])
-    flags = {
-        lv: checks_flags(frames, replace(decision, saturation_level=lv)) for lv in WHITE_LEVELS
-    }
-    best = max(WHITE_LEVELS, key=lambda lv: group_merit(flags[lv], labels, groups))
-    return best, flags
-
-
-def _logistic(x: np.ndarray, y: np.ndarray, weight: np.ndarray, l2: float) -> np.ndarray:
-    """Weighted L2 logistic regression by Newton steps; the last column is the bias."""
-    w = np.zeros(x.shape[1])
-    pen = np.full(x.shape[1], l2)
-    pen[-1] = 0.0
-    for _ in range(100):
-        p = 1 / (1 + np.exp(-np.clip(x @ w, -30, 30)))
-        grad = x.T @ (weight * (p - y)) + pen * w
-        hess = (x * (weight * p * (1 - p))[:, None]).T @ x + np.diag(pen + 1e-9)
-        step = np.linalg.solve(hess, grad)
-        w -= step
-        if float(np.abs(step).max()) < 1e-9:
-            break
-    return w
+def white_flags(frames: Sequence[Frame], decision: DecisionConfig) -> dict[int, np.ndarray]:
+    """``{level: flags}``: ``has_glare`` of each frame under the checks at each white level
+    of :data:`WHITE_LEVELS` (the level to use is chosen per held-out group)."""
+    return {lv: checks_flags(frames, replace(decision, saturation_level=lv)) for lv in WHITE_LEVELS}
 
 
 @dataclass
@@ -321,16 +307,23 @@ def fit_score(
     mean, std = stacked.mean(0), stacked.std(0) + 1e-6
     pick = [int(np.argmax(f[:, 0] * f[:, 1])) for f in feats]
     score = Score(mean, std, np.zeros(stacked.shape[1] + 1), 0.5)
+    names, counts = np.unique(groups, return_counts=True)
+    size = dict(zip(names.tolist(), counts.tolist(), strict=True))
     for _ in range(rounds):
         xs, ys, ws = [], [], []
         for f, y, g, i in zip(feats, labels, groups, pick, strict=True):
-            share = 1.0 / (groups == g).sum()
+            share = 1.0 / size[g]
             rows = f[i : i + 1] if y else f
             xs.append(rows)
             ys += [float(y)] * len(rows)
             ws += [share / len(rows)] * len(rows)
         x = np.c_[(np.vstack(xs) - mean) / std, np.ones(sum(len(r) for r in xs))]
-        score = Score(mean, std, _logistic(x, np.array(ys), np.array(ws) * len(feats), l2), 0.5)
+        score = Score(
+            mean,
+            std,
+            logistic_regression(x, np.array(ys), l2, steps=100, weight=np.array(ws) * len(feats)),
+            0.5,
+        )
         pick = [int(np.argmax(score._score(f))) for f in feats]
     s = score.frame_scores(feats)
     cuts = np.unique(np.r_[s, 0.5])
@@ -360,7 +353,11 @@ def leave_group_out(frames: Sequence[Frame], decision: DecisionConfig) -> dict[s
     groups = np.array([f.group for f in frames])
     feats = [region_features(f, decision) for f in tqdm(frames, desc="features", unit="frame")]
     own = checks_flags(frames, decision)
-    _, white_flags = fit_white(frames, decision)
+    by_level = white_flags(frames, decision)
+    parts = {
+        name: [f[:, [FEATURES.index(n) for n in names]] for f in feats]
+        for name, names in FEATURE_SETS.items()
+    }
     out: dict[str, Any] = {}
     for g in sorted(set(groups)):
         held = groups == g
@@ -368,15 +365,14 @@ def leave_group_out(frames: Sequence[Frame], decision: DecisionConfig) -> dict[s
         frames_held = [f for f, h in zip(frames, held, strict=True) if h]
         level = max(
             WHITE_LEVELS,
-            key=lambda lv: group_merit(white_flags[lv][train], labels[train], groups[train]),
+            key=lambda lv: group_merit(by_level[lv][train], labels[train], groups[train]),
         )
         out[g] = {
             "checks": tally(own[held], frames_held),
-            "white": {"level": level, **tally(white_flags[level][held], frames_held)},
+            "white": {"level": level, **tally(by_level[level][held], frames_held)},
         }
         for name, names in FEATURE_SETS.items():
-            cols = [FEATURES.index(n) for n in names]
-            part = [f[:, cols] for f in feats]
+            part = parts[name]
             score = fit_score(
                 [f for f, t in zip(part, train, strict=True) if t], labels[train], groups[train]
             )

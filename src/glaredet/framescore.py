@@ -115,16 +115,24 @@ class FrameScore:
             raise ValueError(f"a frame score needs weights, bias and threshold ({exc})") from exc
 
 
-def _logistic(x: np.ndarray, y: np.ndarray, l2: float, steps: int = 50) -> np.ndarray:
-    """Newton's method for L2-regularised logistic regression (the last column of ``x``
-    is the unpenalised bias). ``-> (F,) weights``."""
+def logistic_regression(
+    x: np.ndarray,
+    y: np.ndarray,
+    l2: float,
+    steps: int = 50,
+    weight: np.ndarray | None = None,
+) -> np.ndarray:
+    """Newton's method for L2-regularised logistic regression: ``x (N, F)`` (its last
+    column the unpenalised bias), ``y (N,)`` in {0, 1}, optional per-row ``weight (N,)``
+    (None: each row 1). ``-> (F,) weights``."""
     w = np.zeros(x.shape[1])
     penalty = np.full(x.shape[1], l2)
     penalty[-1] = 0.0
+    rows = np.ones(len(x)) if weight is None else np.asarray(weight, np.float64)
     for _ in range(steps):
         p = 1.0 / (1.0 + np.exp(-np.clip(x @ w, -30, 30)))
-        grad = x.T @ (p - y) + penalty * w
-        hess = (x * (p * (1 - p))[:, None]).T @ x + np.diag(penalty + 1e-9)
+        grad = x.T @ (rows * (p - y)) + penalty * w
+        hess = (x * (rows * p * (1 - p))[:, None]).T @ x + np.diag(penalty + 1e-9)
         step = np.linalg.solve(hess, grad)
         w -= step
         if float(np.abs(step).max()) < 1e-8:
@@ -167,7 +175,7 @@ def fit_frame_score(
     mu, sd = x.mean(axis=0), x.std(axis=0)
     sd[sd < 1e-6] = 1.0
     z = np.hstack([(x - mu) / sd, np.ones((len(x), 1))])
-    w = _logistic(z, y.astype(np.float64), l2)
+    w = logistic_regression(z, y.astype(np.float64), l2)
     weights = w[:-1] / sd
     bias = float(w[-1] - np.dot(weights, mu))
     fitted = FrameScore(tuple(float(v) for v in weights), bias, 0.5)
