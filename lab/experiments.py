@@ -368,13 +368,30 @@ def fold_teachers(
 ) -> list[Path]:
     """The fold-``k`` models of the recipes ``train.teachers`` names (empty without
     distillation): trained, by :func:`run_cv` with the same ``work_dir`` (or kept in
-    ``keep_dir``), on the same training folds, so no teacher has seen a test image. Raises
-    :class:`GlareDetError` when one is not there, or when one held out a test image for
-    validation (another fold file)."""
+    ``keep_dir``), on the same training folds, so no teacher has seen a test image. A
+    teacher is the model of the student's representations ``combo`` where that recipe has
+    one, else the model of the teacher recipe's own representations (a student may read
+    fewer: :mod:`glaredet.distill`). Raises :class:`GlareDetError` when one is not there,
+    or when one held out a test image for validation (another fold file)."""
     return [
-        _fold_model(t, work_dir, keep_dir, combo, k, test_ids, "teacher model", "teach")
+        _fold_model(t, work_dir, keep_dir, _teacher_combo(t, work_dir, keep_dir, combo, k), k,
+                    test_ids, "teacher model", "teach")
         for t in train.teacher_recipes
-    ]
+    ]  # fmt: skip
+
+
+def _teacher_combo(
+    teacher: str,
+    work_dir: str | os.PathLike[str],
+    keep_dir: str | os.PathLike[str] | None,
+    combo: str,
+    k: int,
+) -> str:
+    """The representations whose fold-``k`` model of recipe ``teacher`` teaches a student
+    of ``combo``: ``combo`` itself when that model exists, else the recipe's own."""
+    if finished_model(work_dir, keep_dir, teacher, combo, k) is not None:
+        return combo
+    return combo_name(recipe(teacher)[0].representations)
 
 
 def fold_init(

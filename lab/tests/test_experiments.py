@@ -506,6 +506,29 @@ def test_cv_distils_from_the_teachers_models_of_the_same_fold(setup, tmp_path, m
         assert files.training["teacher_dirs"] == [str(work / "tiny" / "rgb" / f"fold_{k}")]
 
 
+def test_a_student_of_fewer_representations_learns_from_the_teachers_own(
+    setup, tmp_path, monkeypatch
+):
+    """A student reading RGB alone, of a teacher recipe CV'd only on RGB + HSV: each fold
+    learns from the teacher's model of its own representations, of the same fold."""
+    root, data = setup
+    teacher = replace(_tiny_train(), epochs=1)
+    two = replace(RECIPES["tiny"][0], representations=("rgb", "hsv"))
+    monkeypatch.setitem(RECIPES, "tiny-two", (two, teacher))
+    student = replace(teacher, distill_weight=1.0, teachers="tiny-two")
+    monkeypatch.setitem(RECIPES, "tiny-one", (RECIPES["tiny"][0], student))
+    work = tmp_path / "work"
+    for name, combo in (("tiny-two", ["rgb", "hsv"]), ("tiny-one", ["rgb"])):
+        doc = ex.run_cv(
+            data, combo, name, root / "folds.json", tmp_path / name, work, progress=False
+        )
+        assert doc is not None and len(doc["images"]) == 6
+    for k in range(2):
+        files = read_model_files(work / "tiny-one" / "rgb" / f"fold_{k}")
+        assert files.model.representations == ("rgb",)
+        assert files.training["teacher_dirs"] == [str(work / "tiny-two" / "rgb+hsv" / f"fold_{k}")]
+
+
 def test_cv_with_extra_sources_adds_them_to_every_fold_and_records_them(setup, tmp_path):
     """--extra-sources: the manifest's box and glare-free frames join each fold's training
     (never its test images, which stay the release's), and the record names them."""

@@ -35,7 +35,13 @@ def test_an_unknown_recipe_lists_the_known_ones():
         recipe("nope")
 
 
-STUDENTS = ("student-w12", "student-in128", "student-lite0-128")
+STUDENTS = (
+    "student-w12",
+    "student-in128",
+    "student-lite0-128",
+    "student-lite0-128-release",
+    "student-rgb8-192-release",
+)
 
 
 def _untrained(name, where):
