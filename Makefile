@@ -93,7 +93,8 @@ bench: $(STAMP)
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_efficiency.py --frame 1920x1080 \
 		--out results/bench_efficiency_1080p.json
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_efficiency.py --candidate student-w12 \
-		--candidate student-in128 --candidate student-lite0-128 --candidate default-mixed-192 \
+		--candidate student-in128 --candidate student-lite0-128 --candidate student-rgb8-192-release \
+		--candidate student-lite0-192-release --candidate student-lite0-w8-release \
 		--out results/bench_candidates.json
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_lean.py
 
