@@ -56,6 +56,7 @@ REPORTED_RESULTS = (
     "results/cv_default_kept",
     "results/cv_student_lite0_128_release",
     "results/cv_lite0_128_release",
+    "results/cv_student_lite0_192_release",
     "results/cv_fast_rerun",
     "results/cv_ablation",
     "results/cv",
