@@ -437,9 +437,10 @@ def test_committed_cv_files_match_their_recipes_as_committed(doc):
 
 def test_the_committed_cv_files_are_found():
     # the shipped default's (and its CV again, fold models kept), its 128-px student's and
-    # the same network's without a teacher, its 192-px student, fast's, the 15 of the
-    # Table I ablation, and RGB and HSV under the first ablation recipe (results/cv)
-    assert len(_committed_cv_files()) == 23
+    # the same network's without a teacher, its 192-px and width-8 students, fast's, the
+    # 15 of the Table I ablation, and RGB and HSV under the first ablation recipe
+    # (results/cv)
+    assert len(_committed_cv_files()) == 24
 
 
 def test_cv_without_a_validation_set_trains_on_every_training_image(setup, tmp_path):
