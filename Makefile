@@ -97,6 +97,8 @@ bench: $(STAMP)
 		--candidate student-lite0-192-release --candidate student-lite0-w8-release \
 		--out results/bench_candidates.json
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_lean.py
+	PYTHONPATH=. $(BIN)/python benchmarks/bench_flops.py --recipe default --recipe fast \
+		--recipe student-lite0-w8-release --recipe student-rgb8-192-release --sizes 128,192,224,256
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache .ruff_cache .mypy_cache

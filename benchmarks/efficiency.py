@@ -2,7 +2,8 @@
 
 - :func:`count_flops`: floating-point operations of one forward pass, counted by torch's
   ``FlopCounterMode`` (a multiply-add is 2; convolutions and matrix products are counted,
-  elementwise operations are not, the usual convention);
+  elementwise operations are not, the usual convention); :func:`flops_by_part` the same
+  per top-level part of the network (each encoder branch, the decoder);
 - :func:`matmul_gflops`: this machine's single-precision matrix-multiply rate on the
   given threads, the ceiling a network's achieved rate is put against;
 - :func:`random_model`: a network of a given config with seeded random weights, saved as a
@@ -16,7 +17,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-__all__ = ["count_flops", "matmul_gflops", "random_model"]
+__all__ = ["count_flops", "flops_by_part", "matmul_gflops", "random_model"]
 
 
 def random_model(out: Path, config: Any, onnx: bool = True) -> Path:
@@ -51,6 +52,37 @@ def count_flops(network: Any, x: Any) -> int:
     with torch.no_grad(), counter:
         network(x)
     return int(counter.get_total_flops())
+
+
+def flops_by_part(network: Any, x: Any) -> dict[str, int]:
+    """Operations of ``network(x)`` per top-level child module of ``network`` (by its
+    attribute name; a ``ModuleList``'s items as ``name.i``), in the order they were built;
+    they sum to :func:`count_flops`'s total.
+
+    >>> import torch
+    >>> conv = torch.nn.Conv2d
+    >>> net = torch.nn.Sequential(conv(3, 8, 1, bias=False), conv(8, 1, 1, bias=False))
+    >>> flops_by_part(net, torch.zeros(1, 3, 4, 4))
+    {'0': 768, '1': 256}
+    """
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    counter = FlopCounterMode(display=False)
+    with torch.no_grad(), counter:
+        network(x)
+    counts = counter.get_flop_counts()
+    top = type(network).__name__
+    parts: dict[str, int] = {}
+    for name, child in network.named_children():
+        names = (
+            [f"{name}.{i}" for i in range(len(child))]
+            if isinstance(child, torch.nn.ModuleList)
+            else [name]
+        )
+        for n in names:
+            parts[n] = int(sum(counts.get(f"{top}.{n}", {}).values()))
+    return parts
 
 
 def matmul_gflops(threads: int, n: int = 1024, repeats: int = 7) -> float:

@@ -36,3 +36,31 @@ def test_a_network_costs_in_proportion_to_its_pixels():
 
 def test_the_matrix_rate_is_a_rate():
     assert 0.1 < matmul_gflops(1, n=256, repeats=3) < 10_000
+
+
+def test_the_parts_of_a_network_sum_to_its_count():
+    """Each branch's encoder and the decoder are counted apart, and nothing is lost."""
+    from benchmarks.efficiency import flops_by_part
+
+    cfg = ModelConfig(("rgb", "photometric"), width=4, depth=3, input_size=64)
+    net, x = build_model(cfg), torch.zeros(1, sum(cfg.in_channels), 32, 48)
+    parts = flops_by_part(net, x)
+    assert list(parts)[:2] == ["encoders.0", "encoders.1"] and "head" in parts
+    assert all(v > 0 for v in parts.values())
+    assert sum(parts.values()) == count_flops(net, x)
+
+
+def test_the_flop_table_splits_a_recipe_into_encoders_and_decoder():
+    from benchmarks.bench_flops import part_gflop
+    from glaredet.synthetic import example_scene
+
+    cfg = ModelConfig(("rgb", "photometric"), width=4, depth=3, input_size=64)
+    frame = example_scene(64, 48)[0]
+    got = part_gflop(cfg, frame)
+    assert list(got) == ["encoder rgb", "encoder photometric", "decoder", "total"]
+    assert got["total"] == pytest.approx(sum(v for k, v in got.items() if k != "total"), abs=2e-4)
+    # a 64-px input of a 64x48 frame is the frame itself: the network's count of it
+    from glaredet.preprocess import network_input
+
+    x = torch.from_numpy(network_input(frame, cfg, resize=False))[None]
+    assert got["total"] == pytest.approx(count_flops(build_model(cfg), x) / 1e9, abs=2e-4)
