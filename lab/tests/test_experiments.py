@@ -436,8 +436,8 @@ def test_committed_cv_files_match_their_recipes_as_committed(doc):
 
 
 def test_the_committed_cv_files_are_found():
-    # the shipped default's (and its CV again, fold models kept), its 128-px student's and
-    # the same network's without a teacher, its 192-px and width-8 students, fast's, the
+    # the shipped default's (and its CV again, fold models kept), its finished students'
+    # (results/cv_student_*) and the 128-px one's network without a teacher, fast's, the
     # 15 of the Table I ablation, and RGB and HSV under the first ablation recipe
     # (results/cv)
     assert len(_committed_cv_files()) == 24
