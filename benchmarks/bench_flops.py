@@ -40,7 +40,6 @@ def part_gflop(config: Any, frame: Any) -> dict[str, float]:
 
     from glaredet.model import build_model
 
-    torch.manual_seed(0)
     net = build_model(config).eval()
     x = network_input(resize_long_side(frame, config.input_size), config, resize=False)
     parts = flops_by_part(net, torch.from_numpy(x)[None])
@@ -68,7 +67,7 @@ def main() -> None:
         help="input sizes (long side, px) to count each recipe at (default: its own)",
     )
     ap.add_argument("--out", default=str(ROOT / "results" / "bench_flops.json"))
-    a = ap.parse_args()  # fmt: skip
+    a = ap.parse_args()
     try:
         sizes = [int(s) for s in a.sizes.split(",") if s.strip()]
     except ValueError:

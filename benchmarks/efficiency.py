@@ -45,13 +45,18 @@ def count_flops(network: Any, x: Any) -> int:
     >>> count_flops(torch.nn.Conv2d(3, 8, 3, padding=1, bias=False), torch.zeros(1, 3, 16, 16))
     110592
     """
+    return int(_counted(network, x).get_total_flops())
+
+
+def _counted(network: Any, x: Any) -> Any:
+    """The ``FlopCounterMode`` that watched one ``network(x)`` without gradients."""
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
     counter = FlopCounterMode(display=False)
     with torch.no_grad(), counter:
         network(x)
-    return int(counter.get_total_flops())
+    return counter
 
 
 def flops_by_part(network: Any, x: Any) -> dict[str, int]:
@@ -66,12 +71,8 @@ def flops_by_part(network: Any, x: Any) -> dict[str, int]:
     {'0': 768, '1': 256}
     """
     import torch
-    from torch.utils.flop_counter import FlopCounterMode
 
-    counter = FlopCounterMode(display=False)
-    with torch.no_grad(), counter:
-        network(x)
-    counts = counter.get_flop_counts()
+    counts = _counted(network, x).get_flop_counts()
     top = type(network).__name__
     parts: dict[str, int] = {}
     for name, child in network.named_children():
