@@ -99,7 +99,9 @@ bench: $(STAMP)
 		--out results/bench_candidates.json
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_lean.py
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_flops.py --recipe default --recipe fast \
-		--recipe student-lite0-w8-release --recipe student-rgb8-192-release --sizes 128,192,224,256
+		--recipe student-lite0-w8-release --recipe student-rgb8-192-release \
+		--recipe student-rgb8-b9-208-release --recipe student-rgb8-b7-224-release \
+		--sizes 128,192,208,224,256
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache .ruff_cache .mypy_cache

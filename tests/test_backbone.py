@@ -151,10 +151,68 @@ def test_config_checks_and_round_trip():
     assert "encoder" not in replace(LITE, encoder="unet").to_dict()  # older configs unchanged
     with pytest.raises(ValueError, match="encoder must be one of unet, lite0"):
         replace(LITE, encoder="resnet")
-    with pytest.raises(ValueError, match="reads the rgb representation at depth 4"):
+    with pytest.raises(ValueError, match="reads the rgb representation"):
         ModelConfig(("photometric",), width=4, depth=4, input_size=64, encoder="lite0")
-    with pytest.raises(ValueError, match="reads the rgb representation at depth 4"):
+    with pytest.raises(ValueError, match="first 11 blocks end at stride 16: depth must be 4"):
         replace(LITE, depth=3)
+
+
+def test_a_lighter_encoder_keeps_fewer_blocks_and_says_so_in_its_config():
+    light = replace(LITE, encoder_blocks=8)
+    assert light.to_dict()["encoder_blocks"] == 8
+    assert ModelConfig.from_dict(light.to_dict()) == light
+    assert "encoder_blocks" not in LITE.to_dict()  # older configs unchanged
+    shallow = replace(LITE, encoder_blocks=5, depth=3)
+    assert ModelConfig.from_dict(shallow.to_dict()) == shallow
+    with pytest.raises(ValueError, match="first 5 blocks end at stride 8: depth must be 3"):
+        replace(LITE, encoder_blocks=5)
+    with pytest.raises(ValueError, match="encoder_blocks must be"):
+        replace(LITE, encoder_blocks=12)
+    with pytest.raises(ValueError, match="encoder_blocks must be"):
+        replace(LITE, encoder_blocks=0)
+
+
+@pytest.mark.parametrize(
+    ("n", "channels"), [(11, (4, 16, 24, 40, 112)), (8, (4, 16, 24, 40, 80)), (5, (4, 16, 24, 40))]
+)
+def test_a_lighter_encoder_gives_each_scale_its_last_blocks_features(n, channels):
+    enc = bb.LiteEncoder(4, ConvBlock(3, 4), n).eval()
+    assert len(enc.blocks) == n and enc.channels == channels
+    x = torch.rand(1, 3, 32, 48)
+    with torch.no_grad():
+        feats = enc(x)
+        # the same features from the blocks run one by one, taken where each stride ends
+        y, want = enc.stem((x - 127 / 255) / (128 / 255)), []
+        strides = [b[4] for b in bb.lite0_blocks(n)]
+        for i, block in enumerate(enc.blocks):
+            y = block(y)
+            if i == n - 1 or strides[i + 1] == 2:
+                want.append(y)
+    assert [f.shape[1] for f in feats] == list(channels)
+    for g, w in zip(feats[1:], want, strict=True):
+        torch.testing.assert_close(g, w)
+    with pytest.raises(ValueError, match=r"keeps 1\.\.11 blocks"):
+        bb.LiteEncoder(4, ConvBlock(3, 4), 12)
+
+
+def test_a_lighter_encoder_loads_only_its_blocks_imagenet_weights(tmp_path):
+    ck = _fake_checkpoint(tmp_path / "w.pth")  # the whole checkpoint's tensors
+    enc = bb.LiteEncoder(4, ConvBlock(3, 4), 8)
+    n = bb.load_imagenet_weights(enc, tmp_path / "w.pth")
+    assert n == len(bb._checkpoint_names(8)) < len(ck)
+    sd = enc.state_dict()
+    for ours, theirs in bb._checkpoint_names(8):
+        assert torch.equal(sd[ours], ck[theirs])
+
+
+@pytest.mark.parametrize(("blocks", "depth"), [(8, 4), (5, 3)])
+def test_a_network_with_a_lighter_encoder_takes_any_size(blocks, depth):
+    cfg = replace(LITE, encoder_blocks=blocks, depth=depth)
+    net = build_model(cfg).eval()
+    with torch.no_grad():
+        for hw in [(1, 1), (17, 3), (33, 65)]:
+            y = net(torch.rand(1, 6, *hw))
+            assert y.shape == (1, 1, *hw) and torch.isfinite(y).all()
 
 
 @pytest.mark.parametrize("hw", [(1, 1), (17, 3), (33, 65)])
@@ -166,9 +224,11 @@ def test_lite0_network_takes_any_size(hw):
 
 
 @pytest.mark.slow
-def test_lite0_network_exports_and_both_backends_agree(tmp_path):
+@pytest.mark.parametrize("blocks", [11, 8])
+def test_lite0_network_exports_and_both_backends_agree(tmp_path, blocks):
     torch.manual_seed(3)
-    d = save_model(tmp_path / "model", build_model(LITE), DecisionConfig(p_min=0.5))
+    cfg = replace(LITE, encoder_blocks=blocks)
+    d = save_model(tmp_path / "model", build_model(cfg), DecisionConfig(p_min=0.5))
     export_onnx(d)
     t = GlareDetector.load(d, backend="torch")
     o = GlareDetector.load(d, backend="onnxruntime")

@@ -41,6 +41,8 @@ STUDENTS = (
     "student-lite0-128",
     "student-lite0-128-release",
     "student-rgb8-192-release",
+    "student-rgb8-b9-208-release",
+    "student-rgb8-b7-224-release",
 )
 
 

@@ -8,9 +8,9 @@ scale, and merges them with a conv block; a 1x1 conv gives one glare logit per p
 ``context`` on, the concatenated deepest features pass through :class:`GlobalContext`
 first (an offset from their mean over the whole image).
 With one representation it is the plain U-Net. With ``encoder`` ``"lite0"`` the RGB
-branch is EfficientNet-Lite0's first blocks (:class:`glaredet.backbone.LiteEncoder`,
-ImageNet-pretrained in training) instead, its own channels at each scale; the decoder is
-the same. Any H, W is accepted: the input is padded
+branch is EfficientNet-Lite0's first ``encoder_blocks`` blocks
+(:class:`glaredet.backbone.LiteEncoder`, ImageNet-pretrained in training) instead, its own
+channels at each scale; the decoder is the same. Any H, W is accepted: the input is padded
 to a multiple of ``2 ** depth`` inside and the output cropped back.
 
 A model is its :class:`ModelConfig` (JSON) plus its weights (safetensors); see
@@ -122,7 +122,7 @@ class MultiBranchUNet(nn.Module):
         self.splits = list(config.in_channels)
         self.encoders = nn.ModuleList(
             [
-                LiteEncoder(w, ConvBlock(c, w, config.separable))
+                LiteEncoder(w, ConvBlock(c, w, config.separable), config.encoder_blocks)
                 if name == "rgb" and config.encoder == "lite0"
                 else Encoder(c, w, d, config.separable)
                 for name, c in zip(config.representations, config.in_channels, strict=True)

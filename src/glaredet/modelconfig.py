@@ -12,6 +12,7 @@ from typing import Any
 
 from glaredet import representations as reps
 from glaredet.checks import Field, check_fields
+from glaredet.lite0layout import LITE0_BLOCKS, lite0_depth
 
 __all__ = ["ENCODERS", "ModelConfig"]
 
@@ -42,6 +43,11 @@ class ModelConfig:
             (:mod:`glaredet.backbone`; needs ``rgb`` among the representations and
             ``depth`` 4). ``"unet"`` in the networks trained before it (their stored
             configs leave it out).
+        encoder_blocks: how many of EfficientNet-Lite0's blocks the ``"lite0"`` encoder
+            keeps, 1 to 11 (a lighter, shallower encoder with fewer); the stride after
+            the last one must be ``2 ** depth`` (:func:`glaredet.lite0layout.lite0_depth`:
+            6-11 blocks at depth 4, 4-5 at depth 3). 11 in the networks trained before it
+            (their stored configs leave it out); unused by the ``"unet"`` encoder.
         members: empty for one network; for an ensemble (:meth:`ensemble`) the member
             networks' configs, whose probabilities are averaged. The ensemble's
             representations are then the union of theirs, ``input_size``, ``window`` and
@@ -58,6 +64,7 @@ class ModelConfig:
     separable: bool = False
     context: bool = False
     encoder: str = "unet"
+    encoder_blocks: int = LITE0_BLOCKS
     members: tuple[ModelConfig, ...] = ()
 
     def __post_init__(self) -> None:
@@ -77,11 +84,20 @@ class ModelConfig:
         if self.encoder not in ENCODERS:
             raise ValueError(f"encoder must be one of {', '.join(ENCODERS)}, got {self.encoder!r}")
         if self.encoder == "lite0" and not self.members:
-            if "rgb" not in self.representations or self.depth != 4:
-                raise ValueError(
-                    "the lite0 encoder reads the rgb representation at depth 4, got "
-                    f"representations {list(self.representations)} and depth {self.depth}"
-                )
+            self._check_lite0()
+
+    def _check_lite0(self) -> None:
+        if "rgb" not in self.representations:
+            raise ValueError(
+                "the lite0 encoder reads the rgb representation, got representations "
+                f"{list(self.representations)}"
+            )
+        want = lite0_depth(self.encoder_blocks)
+        if self.depth != want:
+            raise ValueError(
+                f"the lite0 encoder's first {self.encoder_blocks} blocks end at stride "
+                f"{2**want}: depth must be {want}, got {self.depth}"
+            )
 
     def _check_members(self) -> None:
         ms = tuple(
@@ -121,6 +137,8 @@ class ModelConfig:
             del d["context"]  # without the context path: the config as before it existed
         if self.encoder == "unet":
             del d["encoder"]  # the U-Net's own encoder: the config as before lite0 existed
+        if self.encoder_blocks == LITE0_BLOCKS:
+            del d["encoder_blocks"]  # all eleven: the config as before lighter ones existed
         return d
 
     @classmethod
@@ -150,6 +168,7 @@ _RULES = {
     "separable": Field("bool"),
     "context": Field("bool"),
     "encoder": Field("str"),
+    "encoder_blocks": Field("int", 1, LITE0_BLOCKS),
 }
 
 
