@@ -224,10 +224,10 @@ def test_lite0_network_takes_any_size(hw):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("blocks", [11, 8])
-def test_lite0_network_exports_and_both_backends_agree(tmp_path, blocks):
+@pytest.mark.parametrize(("blocks", "stride"), [(11, 1), (7, 2)])
+def test_lite0_network_exports_and_both_backends_agree(tmp_path, blocks, stride):
     torch.manual_seed(3)
-    cfg = replace(LITE, encoder_blocks=blocks)
+    cfg = replace(LITE, encoder_blocks=blocks, decoder_stride=stride)
     d = save_model(tmp_path / "model", build_model(cfg), DecisionConfig(p_min=0.5))
     export_onnx(d)
     t = GlareDetector.load(d, backend="torch")

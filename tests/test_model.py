@@ -170,3 +170,42 @@ def test_context_reaches_beyond_the_receptive_field():
             out[context] = (net(x) - net(y))[..., :40].abs().max().item()
     assert out[False] == 0.0
     assert out[True] > 1e-6  # exactly 0 without a path from the far end
+
+
+@pytest.mark.parametrize("encoder", ["unet", "lite0"])
+def test_a_decoder_of_stride_2_has_no_full_resolution_layer(encoder):
+    """``decoder_stride`` 2: one merge fewer, the lite0 encoder without its stride-1 block,
+    the output still at the input's size, and bilinear between the stride-2 logits: the
+    logits at (2i + 0.5, 2j + 0.5) are the stride-2 head's at (i, j) (align_corners False)."""
+    kw = {"representations": ("rgb",), "width": 4, "depth": 4, "input_size": 64}
+    full = build_model(ModelConfig(**kw, encoder=encoder))
+    half = build_model(ModelConfig(**kw, encoder=encoder, decoder_stride=2)).eval()
+    assert len(half.merges) == len(full.merges) - 1 == 3
+    if encoder == "lite0":
+        assert half.encoders[0].full is None and full.encoders[0].full is not None
+    for hw in [(1, 1), (17, 3), (33, 65)]:
+        with torch.no_grad():
+            assert half(torch.rand(1, 3, *hw)).shape == (1, 1, *hw)
+    x = torch.rand(1, 3, 32, 48)
+    with torch.no_grad():
+        y = half.core(x)
+        half.last = 0  # the same layers, without the upsampling
+        small = half.core(x)
+    assert small.shape == (1, 1, 16, 24)
+    # bilinear, align_corners False: output row 2i + 1 sits a quarter of the way from
+    # stride-2 row i to row i + 1 (and so for columns)
+    s = small[0, 0].numpy()
+    w = np.array([0.75, 0.25])
+    for i, j in [(0, 0), (5, 7), (14, 22)]:
+        want = w @ s[i : i + 2, j : j + 2] @ w
+        assert abs(y[0, 0, 2 * i + 1, 2 * j + 1].item() - want) < 1e-5
+
+
+def test_decoder_stride_config_round_trip_and_old_configs_unchanged():
+    plain = ModelConfig(("rgb",), width=4, depth=2, input_size=32)
+    assert "decoder_stride" not in plain.to_dict()
+    half = ModelConfig(("rgb",), width=4, depth=2, input_size=32, decoder_stride=2)
+    assert half.to_dict()["decoder_stride"] == 2
+    assert ModelConfig.from_dict(json.loads(json.dumps(half.to_dict()))) == half
+    with pytest.raises(ValueError, match="decoder_stride must be"):
+        ModelConfig(("rgb",), width=4, depth=2, input_size=32, decoder_stride=4)

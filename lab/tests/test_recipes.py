@@ -43,6 +43,7 @@ STUDENTS = (
     "student-rgb8-192-release",
     "student-rgb8-b9-208-release",
     "student-rgb8-b7-224-release",
+    "student-rgb8-b7-s2-release",
 )
 
 
@@ -53,24 +54,31 @@ def _untrained(name, where):
     return random_model(where, recipe(name)[0], onnx=False)
 
 
-@pytest.mark.parametrize("name", STUDENTS)
-def test_each_student_costs_at_most_0_4_gflop_and_learns_from_a_larger_teacher(name, tmp_path):
-    """Issue 51's students: at most 0.4 GFLOP for a 640x480 frame (counted by the
-    benchmarks' FLOP counter), taught by a recipe of a larger input size."""
+def _gflop(config, where):
+    """The counted operations of ``config``'s network (seeded random weights, saved and
+    loaded as a model) on a 640x480 frame."""
     import torch
 
-    from benchmarks.efficiency import count_flops
+    from benchmarks.efficiency import count_flops, random_model
     from glaredet.modelio import load_network, read_model_files
     from glaredet.preprocess import network_input, resize_long_side
     from glaredet.synthetic import example_scene
 
+    network = load_network(read_model_files(random_model(where, config, onnx=False))).eval()
+    frame = resize_long_side(example_scene(640, 480)[0], config.input_size)
+    x = torch.from_numpy(network_input(frame, config, resize=False))[None]
+    return count_flops(network, x) / 1e9
+
+
+@pytest.mark.parametrize("name", STUDENTS)
+def test_each_student_costs_at_most_0_4_gflop_and_learns_from_a_larger_teacher(name, tmp_path):
+    """Issue 51's students: at most 0.4 GFLOP for a 640x480 frame (counted by the
+    benchmarks' FLOP counter), taught by a recipe whose network costs more."""
     model, tc = recipe(name)
     teacher, _ = recipe(tc.teachers)
-    assert tc.distill_weight > 0 and teacher.input_size > model.input_size
-    network = load_network(read_model_files(_untrained(name, tmp_path / "m"))).eval()
-    frame = resize_long_side(example_scene(640, 480)[0], model.input_size)
-    x = torch.from_numpy(network_input(frame, model, resize=False))[None]
-    assert count_flops(network, x) <= 0.4e9
+    assert tc.distill_weight > 0
+    student_gflop = _gflop(model, tmp_path / "s")
+    assert student_gflop <= 0.4 < _gflop(teacher, tmp_path / "t")
 
 
 def test_the_fastest_students_config_loads_and_exports_to_onnx(tmp_path):

@@ -117,10 +117,12 @@ class LiteEncoder(nn.Module):
     Strides 2 and up are EfficientNet-Lite0's first ``n_blocks`` blocks (``stem``,
     ``blocks``; each scale's features taken after its last block); stride 1, which
     EfficientNet has not, is a from-scratch ``full`` block (the U-Net's first conv block,
-    ``width`` channels) on the RGB itself, for the decoder's last merge.
+    ``width`` channels) on the RGB itself, for the decoder's last merge; without one (a
+    decoder that ends at stride 2) the stride-1 entry is the input itself (3 channels),
+    which no decoder reads.
     """
 
-    def __init__(self, width: int, full: nn.Module, n_blocks: int = LITE0_BLOCKS) -> None:
+    def __init__(self, width: int, full: nn.Module | None, n_blocks: int = LITE0_BLOCKS) -> None:
         super().__init__()
         if not 1 <= n_blocks <= LITE0_BLOCKS:
             raise ValueError(f"a lite0 encoder keeps 1..{LITE0_BLOCKS} blocks, got {n_blocks}")
@@ -129,14 +131,14 @@ class LiteEncoder(nn.Module):
         self.blocks = nn.ModuleList([MBConv(*b) for b in lite0_blocks(n_blocks)])
         scales = lite0_scales(n_blocks)
         self.ends = {i for i, _c in scales.values()}
-        self.channels = (width, *(c for _i, c in scales.values()))
+        self.channels = (width if full is not None else 3, *(c for _i, c in scales.values()))
 
     def pretrained_parameters(self) -> list[nn.Parameter]:
         """The parameters :func:`load_imagenet_weights` fills (the stem's and the blocks')."""
         return [*self.stem.parameters(), *self.blocks.parameters()]
 
     def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
-        feats = [self.full(x)]
+        feats = [self.full(x) if self.full is not None else x]
         y = self.stem((x - _MEAN) / _STD)
         for i, block in enumerate(self.blocks):
             y = block(y)

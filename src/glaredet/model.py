@@ -4,9 +4,10 @@ One encoder branch per selected representation; each branch is a stack of conv b
 (3x3 conv, batch norm, ReLU, twice) with 2x2 max-pooling in between, ``depth`` poolings.
 The branches' deepest features are concatenated; the decoder upsamples with 2x2
 transposed convolutions, concatenates the skip features of **all** branches at the same
-scale, and merges them with a conv block; a 1x1 conv gives one glare logit per pixel. With
-``context`` on, the concatenated deepest features pass through :class:`GlobalContext`
-first (an offset from their mean over the whole image).
+scale, and merges them with a conv block; a 1x1 conv gives one glare logit per pixel (with
+``decoder_stride`` 2 the decoder stops at half resolution and its logits are upsampled
+bilinearly). With ``context`` on, the concatenated deepest features pass through
+:class:`GlobalContext` first (an offset from their mean over the whole image).
 With one representation it is the plain U-Net. With ``encoder`` ``"lite0"`` the RGB
 branch is EfficientNet-Lite0's first ``encoder_blocks`` blocks
 (:class:`glaredet.backbone.LiteEncoder`, ImageNet-pretrained in training) instead, its own
@@ -120,9 +121,16 @@ class MultiBranchUNet(nn.Module):
         self.config = config
         w, d = config.width, config.depth
         self.splits = list(config.in_channels)
+        # the decoder's last level: 0 ends at full resolution, 1 at stride 2 (upsampled)
+        self.last = config.decoder_stride.bit_length() - 1
+        full = self.last == 0
         self.encoders = nn.ModuleList(
             [
-                LiteEncoder(w, ConvBlock(c, w, config.separable), config.encoder_blocks)
+                LiteEncoder(
+                    w,
+                    ConvBlock(c, w, config.separable) if full else None,
+                    config.encoder_blocks,
+                )
                 if name == "rgb" and config.encoder == "lite0"
                 else Encoder(c, w, d, config.separable)
                 for name, c in zip(config.representations, config.in_channels, strict=True)
@@ -136,7 +144,7 @@ class MultiBranchUNet(nn.Module):
         self.merges = nn.ModuleList()
         cur = skips[d]
         self.context = GlobalContext(cur, max(cur // 8, 8)) if config.context else None
-        for i in range(d - 1, -1, -1):
+        for i in range(d - 1, self.last - 1, -1):
             ch = w * 2**i
             self.ups.append(nn.ConvTranspose2d(cur, ch, 2, stride=2))
             self.merges.append(ConvBlock(ch + skips[i], ch, config.separable))
@@ -157,7 +165,10 @@ class MultiBranchUNet(nn.Module):
             level = self.config.depth - 1 - k
             y = up(y)
             y = merge(torch.cat([y, *[f[level] for f in feats]], dim=1))
-        return self.head(y)
+        y = self.head(y)
+        if self.last:
+            y = F.interpolate(y, size=x.shape[-2:], mode="bilinear", align_corners=False)
+        return y
 
 
 class EnsembleNet(nn.Module):

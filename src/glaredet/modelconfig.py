@@ -48,6 +48,12 @@ class ModelConfig:
             the last one must be ``2 ** depth`` (:func:`glaredet.lite0layout.lite0_depth`:
             6-11 blocks at depth 4, 4-5 at depth 3). 11 in the networks trained before it
             (their stored configs leave it out); unused by the ``"unet"`` encoder.
+        decoder_stride: where the decoder ends: 1, its last merge at the input's full
+            resolution (every network trained before this field; their configs leave it
+            out), or 2, one level earlier, its logits then upsampled bilinearly to the
+            input's size — no layer runs at full resolution (the lite0 encoder's
+            from-scratch stride-1 block goes too), which saves a fifth of a width-8
+            network's operations.
         members: empty for one network; for an ensemble (:meth:`ensemble`) the member
             networks' configs, whose probabilities are averaged. The ensemble's
             representations are then the union of theirs, ``input_size``, ``window`` and
@@ -65,6 +71,7 @@ class ModelConfig:
     context: bool = False
     encoder: str = "unet"
     encoder_blocks: int = LITE0_BLOCKS
+    decoder_stride: int = 1
     members: tuple[ModelConfig, ...] = ()
 
     def __post_init__(self) -> None:
@@ -139,6 +146,8 @@ class ModelConfig:
             del d["encoder"]  # the U-Net's own encoder: the config as before lite0 existed
         if self.encoder_blocks == LITE0_BLOCKS:
             del d["encoder_blocks"]  # all eleven: the config as before lighter ones existed
+        if self.decoder_stride == 1:
+            del d["decoder_stride"]  # full resolution: the config as before stride 2 existed
         return d
 
     @classmethod
@@ -169,6 +178,7 @@ _RULES = {
     "context": Field("bool"),
     "encoder": Field("str"),
     "encoder_blocks": Field("int", 1, LITE0_BLOCKS),
+    "decoder_stride": Field("int", 1, 2),
 }
 
 
