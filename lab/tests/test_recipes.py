@@ -41,8 +41,6 @@ STUDENTS = (
     "student-lite0-128",
     "student-lite0-128-release",
     "student-rgb8-192-release",
-    "student-rgb8-b9-208-release",
-    "student-rgb8-b7-224-release",
     "student-rgb8-b7-s2-release",
 )
 
