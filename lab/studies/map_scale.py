@@ -71,6 +71,15 @@ def at_factor(items: Sequence[selection.OutOfFold], f: int) -> list[selection.Ou
     ]
 
 
+def _shown(path: Path) -> str:
+    """``path`` relative to the checkout where it lies inside it (a stored result names no
+    machine's folders), else as given."""
+    try:
+        return str(path.resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", default=str(DEFAULT_DATA), help="the released dataset")
@@ -105,7 +114,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             "glare_free_crops": crops,
         }
         print(f"1/{f} scale: floor F1 {f1[f].mean():.4f}, false alarms {alarms}/{crops}")
-    res = {"models": args.models, "images": len(items), "by_factor": rows}
+    res = {"models": _shown(Path(args.models)), "images": len(items), "by_factor": rows}
     write_json(Path(args.out), res)
     print(json.dumps(res, indent=1))
     print(f"wrote {args.out}")
