@@ -42,6 +42,7 @@ STUDENTS = (
     "student-lite0-128-release",
     "student-rgb8-192-release",
     "student-rgb8-b7-s2-release",
+    "student-rgb8-s2-208-release",
 )
 
 
