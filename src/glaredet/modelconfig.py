@@ -51,8 +51,9 @@ class ModelConfig:
         decoder_stride: where the decoder ends: 1, its last merge at the input's full
             resolution (every network trained before this field; their configs leave it
             out), or 2, one level earlier, its logits then upsampled bilinearly to the
-            input's size — no layer runs at full resolution (the lite0 encoder's
-            from-scratch stride-1 block goes too), which saves a fifth of a width-8
+            input's size — no decoder layer runs at full resolution and the lite0
+            encoder's from-scratch stride-1 block goes too (a U-Net branch still runs its
+            first block there, which feeds its pooling): a fifth of a width-8 lite0-only
             network's operations.
         members: empty for one network; for an ensemble (:meth:`ensemble`) the member
             networks' configs, whose probabilities are averaged. The ensemble's
