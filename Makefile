@@ -95,7 +95,7 @@ bench: $(STAMP)
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_efficiency.py --candidate student-w12 \
 		--candidate student-in128 --candidate student-lite0-128 --candidate student-rgb8-192-release \
 		--candidate student-lite0-192-release --candidate student-lite0-w8-release \
-		--candidate student-rgb8-release \
+		--candidate student-rgb8-release --candidate student-rgb8-s2-208-release \
 		--out results/bench_candidates.json
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_lean.py
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_flops.py --recipe default --recipe fast \
