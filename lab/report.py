@@ -60,6 +60,7 @@ REPORTED_RESULTS = (
     "results/cv_student_lite0_w8_release",
     "results/cv_student_rgb8_release",
     "results/cv_student_rgb8_s2_208_release",
+    "results/cv_student_rgb8_s2_208_d3_release",
     "results/cv_fast_rerun",
     "results/cv_ablation",
     "results/cv",
