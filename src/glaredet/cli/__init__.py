@@ -17,7 +17,7 @@ from glaredet.cli.common import command_parser, run
 from glaredet.cli.evaluation import add_eval
 from glaredet.cli.fleet import add_fleet, add_fleet_summary
 from glaredet.cli.images import add_data, add_demo, add_detect, add_represent
-from glaredet.cli.models import add_ensemble, add_export, add_train
+from glaredet.cli.models import add_ensemble, add_export, add_fit_checks, add_train
 from glaredet.cli.serve import add_serve
 from glaredet.cli.video import add_video
 
@@ -37,6 +37,7 @@ SUBCOMMANDS = (
     add_export,
     add_ensemble,
     add_train,
+    add_fit_checks,
 )
 
 

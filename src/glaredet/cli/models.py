@@ -1,4 +1,4 @@
-"""Subcommands that make model files: ``train``, ``ensemble``, ``export``."""
+"""Subcommands that make model files: ``train``, ``ensemble``, ``export``, ``fit-checks``."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from typing import Any
 
 from glaredet.cli.common import Subparsers, Usage, logger, model_location, refuse_existing
 
-__all__ = ["add_ensemble", "add_export", "add_train"]
+__all__ = ["add_ensemble", "add_export", "add_fit_checks", "add_train"]
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
@@ -216,3 +216,54 @@ def add_train(sub: Subparsers) -> None:
     )
     tr.add_argument("--log", default=None, help="append progress lines to this file")
     tr.set_defaults(func=_cmd_train)
+
+
+def _cmd_fit_checks(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from glaredet.cli.common import detector_from_args
+    from glaredet.fitchecks import fit_checks, training_reports, write_fitted
+
+    out = Path(args.out)
+    refuse_existing([out], args.force)
+    location = model_location(args.model or "default")
+    if not location.is_dir():
+        raise Usage(f"--model {location}: give a model directory or a shipped name, not a file")
+    names = args.sources.split(",") if args.sources else None
+    reports = training_reports(args.manifest, names)
+    det = detector_from_args(args)
+    bar = lambda frames, n: tqdm(frames, total=n, desc="frames", unit="frame")  # noqa: E731
+    res = fit_checks(det, reports, progress=bar)
+    for bad, why in res.skipped:
+        print(f"skipped {bad}: {why}")
+    print(res.markdown())
+    path, current = write_fitted(location, res, out)
+    print(f"fitted checks: {res.describe()}; model written to {path}/")
+    if not current:
+        print(
+            f"note: {path}/model.onnx still embeds the old decision (the export extra is not "
+            f"installed); the folder loads as fitted; run glaredet export {path} --force"
+        )
+    return 0
+
+
+def add_fit_checks(sub: Subparsers) -> None:
+    """``glaredet fit-checks MANIFEST --model M --out DIR``: the frame checks fitted to a
+    camera's own labelled frames, no training."""
+    from glaredet.cli.common import add_model_args
+
+    fc = sub.add_parser(
+        "fit-checks",
+        help="fit a model's frame checks (white clipping, surround, minimum area) to your "
+        "camera's labelled frames, without training",
+    )
+    fc.add_argument(
+        "manifest",
+        help="a manifest (.toml) of your camera's sources: frames with glare (boxes or "
+        "masks) and frames without; its training sources (role train or both) are used",
+    )
+    add_model_args(fc)
+    fc.add_argument("--sources", default=None, help="only these sources (comma-separated)")
+    fc.add_argument("--out", required=True, help="model directory to write (a copy)")
+    fc.add_argument("--force", action="store_true", help="replace an existing directory")
+    fc.set_defaults(func=_cmd_fit_checks)

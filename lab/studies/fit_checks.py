@@ -1,0 +1,163 @@
+"""Do checks fitted to a camera's own frames (``glaredet fit-checks``) decide its other
+frames better than the model's own checks?
+
+Every frame of the chosen sources is decided once under each candidate of
+:func:`glaredet.fitchecks.candidate_checks` (the network runs once per frame). A camera is
+a source, or a sub-folder of a frames source (the glare-free source holds six cameras).
+For ``--repeats`` random halvings of each camera's groups (consecutive and flipped frames
+stay together; a camera of fewer than ``MIN_GROUPS`` groups, frame by frame), the checks
+are chosen by :func:`glaredet.fitchecks.choose` on one half and judged on the other half,
+and the other way round. Two fits are judged per camera:
+
+- ``fitted``: on the halves of every camera together (a manifest of every source, as
+  ``glaredet fit-checks`` takes it);
+- ``fitted_here``: on the half of this camera and the halves of the cameras with glare
+  frames (a camera without glare frames needs some to fit on: another camera's suns);
+  judged on this camera's other half.
+
+Run: ``python -m lab.studies.fit_checks --model default --sources headlights-sun,glare-free``
+(about 4 minutes, most of it deciding 762 frames 151 times). Writes
+``results/study_fit_checks.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from glaredet.cli.common import model_location
+from glaredet.detector import GlareDetector
+from glaredet.fitchecks import FrameTable, candidate_checks, choose, fit_frames, training_reports
+from glaredet.io import write_json
+
+ROOT = Path(__file__).resolve().parents[2]
+# a camera of fewer groups is halved frame by frame (its frames are then more alike across
+# the halves than another camera's groups are)
+MIN_GROUPS = 4
+
+
+def halves(groups: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``(n,) bool``: the frames whose group falls in a random half of the groups."""
+    names = np.unique(groups)
+    first = rng.permutation(names)[: len(names) // 2]
+    return np.isin(groups, first)
+
+
+def rates(flagged: np.ndarray, glare: np.ndarray) -> dict[str, float | None]:
+    """Recall, false alarms and frames decided right of ``flagged`` against ``glare``."""
+    return {
+        "recall": float(flagged[glare].mean()) if glare.any() else None,
+        "false_alarms": float(flagged[~glare].mean()) if (~glare).any() else None,
+        "accuracy": float((flagged == glare).mean()),
+    }
+
+
+def _mean(rows: Sequence[Mapping[str, float | None]]) -> dict[str, float | None]:
+    out: dict[str, float | None] = {}
+    for k in rows[0]:
+        vals = [float(v) for r in rows if (v := r[k]) is not None]
+        out[k] = round(float(np.mean(vals)), 4) if vals else None
+    return out
+
+
+def judged(
+    flags: np.ndarray,
+    glare: np.ndarray,
+    camera: np.ndarray,
+    groups: np.ndarray,
+    repeats: int,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Per camera, the mean over ``repeats`` halvings (both ways) of the held-out half's
+    rates under the model's own checks (column 0 of ``flags``), the ``fitted`` checks and
+    the ``fitted_here`` ones (module docstring)."""
+    rng = np.random.default_rng(seed)
+    names = list(dict.fromkeys(camera.tolist()))
+    with_glare = np.isin(camera, [c for c in names if glare[camera == c].any()])
+    got: dict[str, dict[str, list[dict[str, float | None]]]] = {
+        c: {"own": [], "fitted": [], "fitted_here": []} for c in names
+    }
+    for _ in range(repeats):
+        part = np.zeros(len(glare), bool)
+        for c in names:
+            at = camera == c
+            units = groups[at] if len(set(groups[at])) >= MIN_GROUPS else np.flatnonzero(at)
+            part[at] = halves(units, rng)
+        for tune in (part, ~part):
+            if glare[tune].all() or not glare[tune].any():
+                continue  # a half of one kind: nothing to fit on
+            pooled = choose(flags[tune], glare[tune])
+            for c in names:
+                here = tune & ((camera == c) | with_glare)
+                test = ~tune & (camera == c)
+                seen = tune & (camera == c)
+                if not test.any() or not seen.any() or glare[here].all() or not glare[here].any():
+                    continue  # this way round, nothing of the camera to fit on or to judge
+                cols = {"own": 0, "fitted": pooled, "fitted_here": choose(flags[here], glare[here])}
+                for name, col in cols.items():
+                    got[c][name].append(rates(flags[test, col], glare[test]))
+    return {c: {k: _mean(v) for k, v in by.items()} for c, by in got.items() if by["own"]}
+
+
+def camera_of(source: str, frame_id: str, kind: str) -> str:
+    """A frame's camera: its source, or for a frames source its sub-folder."""
+    folder, sep, _ = frame_id.partition("/")
+    return f"{source}/{folder}" if kind == "frames" and sep else source
+
+
+def _table(path: str | None, det: Any, reports: Sequence[Any], candidates: list[Any]) -> FrameTable:
+    """The frames decided under every candidate: read from ``path`` when it exists, else
+    computed (and written there, when given)."""
+    if path and Path(path).is_file():
+        z = np.load(path)
+        ids = [(str(s), str(i)) for s, i in z["ids"]]
+        return FrameTable(z["flags"], z["glare"], ids, [])
+    bar = lambda frames, n: tqdm(frames, total=n, desc="frames", unit="frame")  # noqa: E731
+    table = fit_frames(det, reports, candidates, progress=bar)
+    if path:
+        np.savez_compressed(path, flags=table.flags, glare=table.glare, ids=np.asarray(table.ids))
+    return table
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--manifest", default=str(ROOT / "data" / "shared.toml"))
+    ap.add_argument("--model", default="default")
+    ap.add_argument("--sources", default="headlights-sun,glare-free")
+    ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--out", default=str(ROOT / "results" / "study_fit_checks.json"))
+    ap.add_argument(
+        "--table",
+        default=None,
+        help="an .npz to keep the frames' decisions in, and to read them from when it exists "
+        "(another --repeats without deciding every frame again)",
+    )
+    args = ap.parse_args(argv)
+    det = GlareDetector.load(model_location(args.model))
+    reports = training_reports(args.manifest, args.sources.split(","))
+    candidates = candidate_checks(det.decision)
+    table = _table(args.table, det, reports, candidates)
+    group_of = {(r.name, i): str(g) for r in reports for i, g in r.groups.items()}
+    groups = np.asarray([f"{s}/{group_of.get((s, i), i)}" for s, i in table.ids])
+    kind = {r.name: r.kind for r in reports}
+    camera = np.asarray([camera_of(s, i, kind[s]) for s, i in table.ids])
+    doc = {
+        "model": args.model,
+        "sources": args.sources.split(","),
+        "candidates": len(candidates),
+        "repeats": args.repeats,
+        "frames": {c: int((camera == c).sum()) for c in dict.fromkeys(camera.tolist())},
+        "held_out": judged(table.flags, table.glare, camera, groups, args.repeats),
+    }
+    write_json(Path(args.out), doc)
+    print(doc)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

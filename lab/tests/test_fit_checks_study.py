@@ -1,0 +1,35 @@
+"""lab.studies.fit_checks: checks fitted on half of each camera's groups, judged on the rest."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lab.studies.fit_checks import camera_of, judged
+
+
+def test_camera_of_splits_a_frames_source_by_folder():
+    assert camera_of("glare-free", "donkeycar/d_1", "frames") == "glare-free/donkeycar"
+    assert camera_of("glare-free", "d_1", "frames") == "glare-free"
+    assert camera_of("headlights-sun", "train/x", "boxes") == "headlights-sun"
+
+
+def test_each_camera_is_judged_on_the_half_it_was_not_fitted_on():
+    # camera "sun": 4 groups of 2 glare frames and 1 clear one; camera "free/cam": 4 groups
+    # of 2 clear frames. Candidate 0 (the model's own) flags nothing; 1 flags the glare and
+    # free/cam's clear frames; 2 flags the glare and sun's clear frames.
+    camera = np.array(["sun"] * 12 + ["free/cam"] * 8)
+    glare = np.array([True, True, False] * 4 + [False] * 8)
+    groups = np.array([f"g{i // 3}" for i in range(12)] + [f"f{i // 2}" for i in range(8)])
+    flags = np.zeros((20, 3), bool)
+    flags[:12][glare[:12], 1:] = True
+    flags[12:, 1] = True
+    flags[:12][~glare[:12], 2] = True
+    out = judged(flags, glare, camera, groups, repeats=3)
+    sun, free = out["sun"], out["free/cam"]
+    assert sun["own"] == {"recall": 0.0, "false_alarms": 0.0, "accuracy": round(2 / 6, 4)}
+    # pooled, a half of sun's 2 clear frames cost less than free/cam's 4: candidate 2
+    assert sun["fitted"] == {"recall": 1.0, "false_alarms": 1.0, "accuracy": round(4 / 6, 4)}
+    assert free["fitted"] == {"recall": None, "false_alarms": 0.0, "accuracy": 1.0}
+    # fitted on its own half, the sun camera keeps its clear frames: candidate 1
+    assert sun["fitted_here"] == {"recall": 1.0, "false_alarms": 0.0, "accuracy": 1.0}
+    assert free["fitted_here"] == free["fitted"]
