@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "src" / "glaredet"
 PRODUCT_COMMANDS = {
     "data", "represent", "demo", "detect", "video", "eval", "export", "ensemble", "train",
-    "bag", "fleet", "fleet-summary", "serve",
+    "bag", "fleet", "fleet-summary", "serve", "fit-checks",
 }  # fmt: skip
 
 

@@ -32,7 +32,14 @@ from tqdm import tqdm
 
 from glaredet.cli.common import model_location
 from glaredet.detector import GlareDetector
-from glaredet.fitchecks import FrameTable, candidate_checks, choose, fit_frames, training_reports
+from glaredet.fitchecks import (
+    FrameTable,
+    candidate_checks,
+    choose,
+    describe_checks,
+    fit_frames,
+    training_reports,
+)
 from glaredet.io import write_json
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -73,12 +80,14 @@ def judged(
     repeats: int,
     seed: int = 0,
 ) -> dict[str, Any]:
-    """Per camera, the mean over ``repeats`` halvings (both ways) of the held-out half's
-    rates under the model's own checks (column 0 of ``flags``), the ``fitted`` checks and
-    the ``fitted_here`` ones (module docstring)."""
+    """Per camera (``cameras``), the mean over ``repeats`` halvings (both ways) of the
+    held-out half's rates under the model's own checks (column 0 of ``flags``), the
+    ``fitted`` checks and the ``fitted_here`` ones (module docstring); and how often each
+    column was the ``fitted`` one (``fitted_columns``)."""
     rng = np.random.default_rng(seed)
     names = list(dict.fromkeys(camera.tolist()))
     with_glare = np.isin(camera, [c for c in names if glare[camera == c].any()])
+    picked: dict[int, int] = {}
     got: dict[str, dict[str, list[dict[str, float | None]]]] = {
         c: {"own": [], "fitted": [], "fitted_here": []} for c in names
     }
@@ -92,6 +101,7 @@ def judged(
             if glare[tune].all() or not glare[tune].any():
                 continue  # a half of one kind: nothing to fit on
             pooled = choose(flags[tune], glare[tune])
+            picked[pooled] = picked.get(pooled, 0) + 1
             for c in names:
                 here = tune & ((camera == c) | with_glare)
                 test = ~tune & (camera == c)
@@ -101,7 +111,10 @@ def judged(
                 cols = {"own": 0, "fitted": pooled, "fitted_here": choose(flags[here], glare[here])}
                 for name, col in cols.items():
                     got[c][name].append(rates(flags[test, col], glare[test]))
-    return {c: {k: _mean(v) for k, v in by.items()} for c, by in got.items() if by["own"]}
+    out: dict[str, Any] = {
+        c: {k: _mean(v) for k, v in by.items()} for c, by in got.items() if by["own"]
+    }
+    return {"cameras": out, "fitted_columns": dict(sorted(picked.items()))}
 
 
 def camera_of(source: str, frame_id: str, kind: str) -> str:
@@ -154,6 +167,11 @@ def main(argv: list[str] | None = None) -> int:
         "frames": {c: int((camera == c).sum()) for c in dict.fromkeys(camera.tolist())},
         "held_out": judged(table.flags, table.glare, camera, groups, args.repeats),
     }
+    doc["fitted_checks"] = {
+        describe_checks(candidates[col]): n
+        for col, n in doc["held_out"].pop("fitted_columns").items()
+    }
+    doc["held_out"] = doc["held_out"]["cameras"]
     write_json(Path(args.out), doc)
     print(doc)
     return 0

@@ -24,8 +24,9 @@ def test_each_camera_is_judged_on_the_half_it_was_not_fitted_on():
     flags[:12][glare[:12], 1:] = True
     flags[12:, 1] = True
     flags[:12][~glare[:12], 2] = True
-    out = judged(flags, glare, camera, groups, repeats=3)
-    sun, free = out["sun"], out["free/cam"]
+    doc = judged(flags, glare, camera, groups, repeats=3)
+    assert doc["fitted_columns"] == {2: 6}  # 3 halvings, both ways
+    sun, free = doc["cameras"]["sun"], doc["cameras"]["free/cam"]
     assert sun["own"] == {"recall": 0.0, "false_alarms": 0.0, "accuracy": round(2 / 6, 4)}
     # pooled, a half of sun's 2 clear frames cost less than free/cam's 4: candidate 2
     assert sun["fitted"] == {"recall": 1.0, "false_alarms": 1.0, "accuracy": round(4 / 6, 4)}

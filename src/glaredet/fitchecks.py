@@ -45,6 +45,7 @@ __all__ = [
     "balanced_accuracy",
     "candidate_checks",
     "choose",
+    "describe_checks",
     "fit_checks",
     "fit_frames",
     "frame_flags",
@@ -79,6 +80,18 @@ def candidate_checks(base: DecisionConfig) -> list[DecisionConfig]:
         for surround in SURROUNDS:
             out += [replace(base, min_area=area, max_surround=surround, **w) for w in whites]
     return out
+
+
+def describe_checks(d: DecisionConfig) -> str:
+    """A decision's checks in a few words: its white-clipping check, surround check and
+    minimum area."""
+    white = (
+        f"white on {d.saturation_channel}(R, G, B) at {d.saturation_level}"
+        if d.min_saturated > 0
+        else "no white check"
+    )
+    ring = f"surround below {d.max_surround}" if d.max_surround < 256 else "no surround check"
+    return f"{white}, {ring}, minimum area {d.min_area:g}"
 
 
 def balanced_accuracy(flagged: np.ndarray, glare: np.ndarray) -> float:
@@ -152,15 +165,8 @@ class FitResult:
     skipped: list[tuple[str, str]]
 
     def describe(self) -> str:
-        """The chosen checks in a few words."""
-        d = self.decision
-        white = (
-            f"white on {d.saturation_channel}(R, G, B) at {d.saturation_level}"
-            if d.min_saturated > 0
-            else "no white check"
-        )
-        ring = f"surround below {d.max_surround}" if d.max_surround < 256 else "no surround check"
-        return f"{white}, {ring}, minimum area {d.min_area:g}"
+        """The chosen checks in a few words (:func:`describe_checks`)."""
+        return describe_checks(self.decision)
 
     def markdown(self) -> str:
         """One table row per source and one for all: recall and false alarms, the model's
