@@ -15,8 +15,15 @@ and the other way round. Two fits are judged per camera:
   frames (a camera without glare frames needs some to fit on: another camera's suns);
   judged on this camera's other half.
 
-Run: ``python -m lab.studies.fit_checks --model default --sources headlights-sun,glare-free``
-(about 4 minutes, most of it deciding 762 frames 151 times). Writes
+And ``left_out``: each camera judged whole by the checks fitted on every other camera's
+frames (a camera the fit never saw, as a shipped decision meets a new one).
+
+``--release-folds DIR`` adds the release out of fold (each image by the CV's fold model
+that never saw it) as two more cameras: its images (all glare) and its glare-free crops.
+
+Run: ``python -m lab.studies.fit_checks --model default --sources headlights-sun,glare-free
+--release-folds results/cv_models/default/rgb+photometric`` (about 5 minutes, most of it
+deciding 1,134 frames and crops 151 times). Writes
 ``results/study_fit_checks.json``.
 """
 
@@ -38,6 +45,7 @@ from glaredet.fitchecks import (
     choose,
     describe_checks,
     fit_frames,
+    frame_flags,
     training_reports,
 )
 from glaredet.io import write_json
@@ -117,6 +125,25 @@ def judged(
     return {"cameras": out, "fitted_columns": dict(sorted(picked.items()))}
 
 
+def left_out(flags: np.ndarray, glare: np.ndarray, camera: np.ndarray) -> dict[str, Any]:
+    """Per camera, its rates under the model's own checks (column 0) and under the checks
+    fitted on every other camera's frames (``fitted_elsewhere``: a camera the fit never
+    saw, as a shipped decision meets a new one), with the checks chosen; a camera whose
+    others hold one kind of frame only is left out."""
+    out: dict[str, Any] = {}
+    for c in dict.fromkeys(camera.tolist()):
+        here, rest = camera == c, camera != c
+        if glare[rest].all() or not glare[rest].any():
+            continue
+        col = choose(flags[rest], glare[rest])
+        out[c] = {
+            "own": rates(flags[here, 0], glare[here]),
+            "fitted_elsewhere": rates(flags[here, col], glare[here]),
+            "column": col,
+        }
+    return out
+
+
 def camera_of(source: str, frame_id: str, kind: str) -> str:
     """A frame's camera: its source, or for a frames source its sub-folder."""
     folder, sep, _ = frame_id.partition("/")
@@ -137,11 +164,50 @@ def _table(path: str | None, det: Any, reports: Sequence[Any], candidates: list[
     return table
 
 
+def release_out_of_fold(
+    fold_models: Path, folds_file: Path, data: Path, candidates: list[Any]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The release's images and their glare-free crops (:func:`lab.glarefree.glare_free_crops`,
+    the 173 that the CV counts), each decided under every candidate by the fold model
+    (``fold_models/fold_k``) that never saw it: ``(images (199, k), crops (n, k)) bool``."""
+    import json
+
+    from lab.glarefree import glare_free_crops, held_out_pairs
+
+    folds = json.loads(folds_file.read_text(encoding="utf-8"))["folds"]
+    images, crops = [], []
+    for k, ids in enumerate(tqdm(folds, desc="release folds", unit="fold")):
+        det = GlareDetector.load(fold_models / f"fold_{k}")
+        pairs = held_out_pairs(data, ids)
+        images.append(frame_flags(det, [im for im, _ in pairs], candidates))
+        cut = [c for im, m in pairs for c in glare_free_crops(im, m)]
+        crops.append(frame_flags(det, cut, candidates))
+    return np.concatenate(images), np.concatenate(crops)
+
+
+def _with_release(table: FrameTable, images: np.ndarray, crops: np.ndarray) -> FrameTable:
+    """``table`` with the release's images (glare) and crops (clear) as two more cameras."""
+    ids = table.ids + [("release", f"image{i}") for i in range(len(images))]
+    ids += [("release crops", f"crop{i}") for i in range(len(crops))]
+    glare = np.concatenate([table.glare, np.ones(len(images), bool), np.zeros(len(crops), bool)])
+    return FrameTable(np.concatenate([table.flags, images, crops]), glare, ids, table.skipped)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--manifest", default=str(ROOT / "data" / "shared.toml"))
     ap.add_argument("--model", default="default")
     ap.add_argument("--sources", default="headlights-sun,glare-free")
+    ap.add_argument(
+        "--release-folds",
+        default=None,
+        metavar="DIR",
+        help="also the release out of fold, by the fold models DIR/fold_k of the model's CV "
+        "(results/cv_models/default/rgb+photometric): its images and its glare-free crops "
+        "as two more cameras",
+    )
+    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "glare-dataset"))
+    ap.add_argument("--folds-file", default=str(ROOT / "results" / "folds.json"))
     ap.add_argument("--repeats", type=int, default=20)
     ap.add_argument("--out", default=str(ROOT / "results" / "study_fit_checks.json"))
     ap.add_argument(
@@ -156,12 +222,18 @@ def main(argv: list[str] | None = None) -> int:
     candidates = candidate_checks(det.decision)
     table = _table(args.table, det, reports, candidates)
     group_of = {(r.name, i): str(g) for r in reports for i, g in r.groups.items()}
-    groups = np.asarray([f"{s}/{group_of.get((s, i), i)}" for s, i in table.ids])
     kind = {r.name: r.kind for r in reports}
-    camera = np.asarray([camera_of(s, i, kind[s]) for s, i in table.ids])
+    if args.release_folds:
+        made = release_out_of_fold(
+            Path(args.release_folds), Path(args.folds_file), Path(args.data), candidates
+        )
+        table = _with_release(table, *made)
+    groups = np.asarray([f"{s}/{group_of.get((s, i), i)}" for s, i in table.ids])
+    camera = np.asarray([camera_of(s, i, kind.get(s, "")) for s, i in table.ids])
     doc = {
         "model": args.model,
         "sources": args.sources.split(","),
+        "release_folds": args.release_folds,
         "candidates": len(candidates),
         "repeats": args.repeats,
         "frames": {c: int((camera == c).sum()) for c in dict.fromkeys(camera.tolist())},
@@ -172,6 +244,9 @@ def main(argv: list[str] | None = None) -> int:
         for col, n in doc["held_out"].pop("fitted_columns").items()
     }
     doc["held_out"] = doc["held_out"]["cameras"]
+    doc["left_out"] = left_out(table.flags, table.glare, camera)
+    for row in doc["left_out"].values():
+        row["checks"] = describe_checks(candidates[row.pop("column")])
     write_json(Path(args.out), doc)
     print(doc)
     return 0

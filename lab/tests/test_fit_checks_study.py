@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lab.studies.fit_checks import camera_of, judged
+from lab.studies.fit_checks import camera_of, judged, left_out
 
 
 def test_camera_of_splits_a_frames_source_by_folder():
@@ -34,3 +34,39 @@ def test_each_camera_is_judged_on_the_half_it_was_not_fitted_on():
     # fitted on its own half, the sun camera keeps its clear frames: candidate 1
     assert sun["fitted_here"] == {"recall": 1.0, "false_alarms": 0.0, "accuracy": 1.0}
     assert free["fitted_here"] == free["fitted"]
+
+
+def test_a_left_out_camera_is_judged_by_the_checks_fitted_on_the_others():
+    # "sun" holds glare and clear frames, "a" and "b" clear frames only. Candidate 1 flags
+    # sun's glare and camera b's frames; candidate 2 flags sun's glare and camera a's.
+    camera = np.array(["sun"] * 4 + ["a"] * 4 + ["b"] * 4)
+    glare = np.array([True, True, False, False] + [False] * 8)
+    flags = np.zeros((12, 3), bool)
+    flags[:2, 1:] = True
+    flags[8:, 1] = True
+    flags[4:8, 2] = True
+    out = left_out(flags, glare, camera)
+    assert set(out) == {"a", "b"}  # without sun, nothing with glare to fit on
+    # fitted without a, the checks that flag only a look perfect: a camera's quirk is unseen
+    assert out["a"]["column"] == 2 and out["a"]["fitted_elsewhere"]["false_alarms"] == 1.0
+    assert out["b"]["column"] == 1 and out["b"]["fitted_elsewhere"]["false_alarms"] == 1.0
+    assert out["a"]["own"] == {"recall": None, "false_alarms": 0.0, "accuracy": 1.0}
+
+
+def test_the_release_joins_as_two_cameras_of_glare_and_clear_crops():
+    from glaredet.fitchecks import FrameTable
+    from lab.studies.fit_checks import _with_release
+
+    table = FrameTable(
+        np.zeros((2, 3), bool), np.array([True, False]), [("s", "a"), ("s", "b")], []
+    )
+    out = _with_release(table, np.ones((3, 3), bool), np.zeros((1, 3), bool))
+    assert out.flags.shape == (6, 3) and out.glare.tolist() == [
+        True,
+        False,
+        True,
+        True,
+        True,
+        False,
+    ]
+    assert [s for s, _ in out.ids] == ["s", "s", "release", "release", "release", "release crops"]
