@@ -27,6 +27,7 @@ from glaredet.fitchecks import (
     training_reports,
     write_fitted,
 )
+from glaredet.framescore import FrameScore
 
 # a sun that is yellow, not white (R = G = 255, B = 200: min(R, G, B) 200) and a clear
 # frame's bright grey sky (230 in every channel): the default checks (white on min at 245)
@@ -127,6 +128,12 @@ def test_fitting_refuses_one_kind_of_frame_and_a_rule_without_checks(tmp_path):
         fit_checks(Bright(DecisionConfig()), reports)
     with pytest.raises(GlareDetError, match="no checks to fit"):
         fit_checks(Bright(DecisionConfig(method="otsu")), reports)
+    score = FrameScore(weights=(1.0,) * 7, bias=-3.0, threshold=0.5)
+    with pytest.raises(GlareDetError, match="--score-checks"):
+        fit_checks(Bright(DecisionConfig(frame_score=score)), reports)
+    both = training_reports(_camera(tmp_path / "c"))  # the score and the checks together
+    res = fit_checks(Bright(DecisionConfig(frame_score=score, score_checks=True)), both)
+    assert res.decision.frame_score == score and res.decision.score_checks
     with pytest.raises(GlareDetError, match="no training source named"):
         training_reports(_camera(tmp_path / "b"), ["nope"])
 
@@ -166,3 +173,24 @@ def test_cli_fits_writes_and_refuses_to_overwrite(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "frames with glare and frames without" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()
+
+
+def test_a_clear_video_adds_every_tenth_frame(tmp_path):
+    import cv2
+
+    from glaredet.fitchecks import VIDEO_STRIDE, fit_frames
+
+    manifest = _camera(tmp_path, skies=1)
+    writer = cv2.VideoWriter(
+        str(tmp_path / "drive.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 10, (64, 64)
+    )
+    for _ in range(25):
+        writer.write(cv2.imread(str(tmp_path / "clear" / "sky0.png")))
+    writer.release()
+    with manifest.open("a") as fh:
+        fh.write('[[source]]\nname = "drive"\nkind = "video"\npath = "drive.avi"\nglare = false\n')
+    reports = training_reports(manifest)
+    table = fit_frames(Bright(DecisionConfig()), reports, [DecisionConfig()])
+    drive = [i for s, i in table.ids if s == "drive"]
+    assert drive == [f"frame{k}" for k in range(0, 25, VIDEO_STRIDE)]
+    assert not table.glare[-len(drive) :].any()

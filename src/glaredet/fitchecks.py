@@ -22,7 +22,7 @@ import os
 import shutil
 import tempfile
 import warnings
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -40,6 +40,8 @@ __all__ = [
     "CHECK_LEVELS",
     "MIN_AREAS",
     "SURROUNDS",
+    "VIDEO_FRAMES",
+    "VIDEO_STRIDE",
     "FitResult",
     "FrameTable",
     "balanced_accuracy",
@@ -61,6 +63,9 @@ SURROUNDS = (240, 256)
 MIN_AREAS = (0.005, 0.01, 0.02)
 # the share of a region's pixels that must be washed out, where the model has no white check
 WHITE_SHARE = 0.005
+# a video source adds every VIDEO_STRIDE-th labelled frame, at most VIDEO_FRAMES of them
+VIDEO_STRIDE = 10
+VIDEO_FRAMES = 300
 
 
 def candidate_checks(base: DecisionConfig) -> list[DecisionConfig]:
@@ -201,9 +206,8 @@ class FitResult:
 def training_reports(
     manifest: str | os.PathLike[str], names: Sequence[str] | None = None
 ) -> list[SourceReport]:
-    """The training sources (role ``train`` or ``both``) of ``manifest`` that hold frames
-    (not videos), read and checked (:func:`glaredet.sources.manifest.usable_source`); only
-    ``names`` where given.
+    """The training sources (role ``train`` or ``both``) of ``manifest``, read and checked
+    (:func:`glaredet.sources.manifest.usable_source`); only ``names`` where given.
 
     Raises:
         GlareDetError: a name that is no such source, or none left.
@@ -216,9 +220,8 @@ def training_reports(
         if unknown:
             raise GlareDetError(f"no training source named {unknown} in {manifest}")
         specs = [s for s in specs if s.name in names]
-    specs = [s for s in specs if s.kind != "video"]
     if not specs:
-        raise GlareDetError(f"{manifest}: no training source of frames (a video adds none)")
+        raise GlareDetError(f"{manifest}: no training source (role train or both)")
     return [usable_source(s, manifest) for s in specs]
 
 
@@ -263,32 +266,72 @@ class FrameTable:
     skipped: list[tuple[str, str]]
 
 
+def _video_frames(report: SourceReport) -> Iterator[tuple[str, np.ndarray, bool]]:
+    """``(id, image, label)`` of every :data:`VIDEO_STRIDE`-th labelled frame of a video
+    source, at most :data:`VIDEO_FRAMES` of them (decoded in order, bad frames skipped)."""
+    from glaredet.video import FrameReader, open_source
+
+    cap = open_source(str(report.video))
+    try:
+        taken = 0
+        for index, image in enumerate(FrameReader(cap)):
+            glare = report.frame_glare(index) if index % VIDEO_STRIDE == 0 else None
+            if glare is None:
+                continue
+            yield f"frame{index}", image, glare
+            taken += 1
+            if taken >= VIDEO_FRAMES:
+                return
+    finally:
+        cap.release()
+
+
+def _labelled(reports: Sequence[SourceReport]) -> Iterator[tuple[str, str, Any]]:
+    """``(source, id, (image, label) or the error)`` of every frame of ``reports``."""
+    for r in reports:
+        if r.video is not None:
+            for frame_id, image, glare in _video_frames(r):
+                yield r.name, frame_id, (image, glare)
+            continue
+        for f in r.frames:
+            try:
+                image = read_image(f.path)
+                yield f.source, f.id, (image, _truth(f, image))
+            except (GlareDetError, OSError) as exc:
+                yield f.source, str(f.path), exc
+
+
+def _count(reports: Sequence[SourceReport]) -> int:
+    """How many frames :func:`_labelled` gives, a video's as its container claims."""
+    videos = [r.counts.get("frames", 0) for r in reports if r.video is not None]
+    sampled = sum(min(VIDEO_FRAMES, -(-n // VIDEO_STRIDE)) for n in videos)
+    return sum(len(r.frames) for r in reports if r.video is None) + sampled
+
+
 def fit_frames(
     detector: Any,
     reports: Sequence[SourceReport],
     candidates: Sequence[DecisionConfig],
-    progress: Callable[[Iterable[Frame], int], Iterable[Frame]] | None = None,
+    progress: Callable[[Iterable[Any], int], Iterable[Any]] | None = None,
 ) -> FrameTable:
     """Every frame of ``reports`` decided under each of ``candidates`` (:func:`frame_flags`),
-    with its label. ``progress`` wraps the frames (e.g. a tqdm bar; it is given their
-    count). A frame that cannot be read, or whose label cannot, is skipped and listed.
+    with its label; of a video source, every :data:`VIDEO_STRIDE`-th labelled frame, at
+    most :data:`VIDEO_FRAMES`. ``progress`` wraps the frames (e.g. a tqdm bar; it is given
+    their count). A frame that cannot be read, or whose label cannot, is skipped and listed.
 
     Raises:
         GlareDetError: no frame could be read.
     """
-    frames = [f for r in reports for f in r.frames]
     wrap = progress or (lambda it, n: it)
     flags, glare, ids, skipped = [], [], [], []
-    for f in wrap(frames, len(frames)):
-        try:
-            image = read_image(f.path)
-            truth = _truth(f, image)
-        except (GlareDetError, OSError) as exc:
-            skipped.append((str(f.path), str(exc)))
+    for source, frame_id, got in wrap(_labelled(reports), _count(reports)):
+        if isinstance(got, Exception):
+            skipped.append((frame_id, str(got)))
             continue
+        image, truth = got
         flags.append(frame_flags(detector, [image], candidates)[0])
         glare.append(truth)
-        ids.append((f.source, f.id))
+        ids.append((source, frame_id))
     if not flags:
         raise GlareDetError("no frame could be read; run glaredet data check on the manifest")
     return FrameTable(np.asarray(flags, bool), np.asarray(glare, bool), ids, skipped)
@@ -297,9 +340,10 @@ def fit_frames(
 def fit_checks(
     detector: Any,
     reports: Sequence[SourceReport],
-    progress: Callable[[Iterable[Frame], int], Iterable[Frame]] | None = None,
+    progress: Callable[[Iterable[Any], int], Iterable[Any]] | None = None,
 ) -> FitResult:
-    """Choose ``detector``'s checks on the frames of ``reports`` (:func:`training_reports`)
+    """Choose ``detector``'s checks on the frames of ``reports`` (:func:`training_reports`;
+    a video's sampled as :func:`fit_frames` says)
     among :func:`candidate_checks` of its decision, by :func:`choose`; ``progress`` as for
     :func:`fit_frames`.
 
@@ -310,6 +354,8 @@ def fit_checks(
     own = detector.decision
     _refuse_unfit(own)
     labels = {f.glare for r in reports for f in r.frames}
+    labels |= {r.video_glare for r in reports if r.video is not None and not r.video_ranges}
+    labels |= {g for r in reports for _, _, g in r.video_ranges}
     if len(labels) == 1 and None not in labels:  # one kind, known before any frame is read
         raise _one_kind(labels == {True})
     candidates = candidate_checks(own)
