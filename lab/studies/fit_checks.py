@@ -16,7 +16,8 @@ and the other way round. Two fits are judged per camera:
   judged on this camera's other half.
 
 And ``left_out``: each camera judged whole by the checks fitted on every other camera's
-frames (a camera the fit never saw, as a shipped decision meets a new one).
+frames (a camera the fit never saw, as a shipped decision meets a new one); ``whole``: in
+sample, each camera's frames under the model's own checks and each of the fitted ones.
 
 ``--release-folds DIR`` adds the release out of fold (each image by the CV's fold model
 that never saw it) as two more cameras: its images (all glare) and its glare-free crops.
@@ -144,6 +145,22 @@ def left_out(flags: np.ndarray, glare: np.ndarray, camera: np.ndarray) -> dict[s
     return out
 
 
+def whole(
+    flags: np.ndarray,
+    glare: np.ndarray,
+    camera: np.ndarray,
+    columns: Mapping[int, Any],
+    candidates: Sequence[Any],
+) -> dict[str, Any]:
+    """In sample: per camera, its rates on all its frames under each of ``columns`` (the
+    model's own checks and the ones the halvings' fits chose), by their description."""
+    out: dict[str, Any] = {}
+    for c in dict.fromkeys(camera.tolist()):
+        at = camera == c
+        out[c] = {describe_checks(candidates[k]): rates(flags[at, k], glare[at]) for k in columns}
+    return out
+
+
 def camera_of(source: str, frame_id: str, kind: str) -> str:
     """A frame's camera: its source, or for a frames source its sub-folder."""
     folder, sep, _ = frame_id.partition("/")
@@ -239,10 +256,9 @@ def main(argv: list[str] | None = None) -> int:
         "frames": {c: int((camera == c).sum()) for c in dict.fromkeys(camera.tolist())},
         "held_out": judged(table.flags, table.glare, camera, groups, args.repeats),
     }
-    doc["fitted_checks"] = {
-        describe_checks(candidates[col]): n
-        for col, n in doc["held_out"].pop("fitted_columns").items()
-    }
+    columns = doc["held_out"].pop("fitted_columns")
+    doc["fitted_checks"] = {describe_checks(candidates[col]): n for col, n in columns.items()}
+    doc["whole"] = whole(table.flags, table.glare, camera, {0: "own", **columns}, candidates)
     doc["held_out"] = doc["held_out"]["cameras"]
     doc["left_out"] = left_out(table.flags, table.glare, camera)
     for row in doc["left_out"].values():
