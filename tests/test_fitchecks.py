@@ -152,6 +152,8 @@ def test_the_fitted_model_folder_loads_with_its_checks(tmp_path):
     assert again.decision == res.decision
     doc = json.loads((out / "fit_checks.json").read_text())
     assert doc["decision"] == res.decision.to_dict() and doc["rows"] == res.rows
+    with pytest.raises(GlareDetError, match="shipped model's folder"):
+        write_fitted(out, res, pretrained_dir("fast"))
     shipped = GlareDetector.load(pretrained_dir("fast"), backend="torch")
     image = np.asarray(Image.open(training_reports(manifest)[0].frames[0].path).convert("RGB"))
     np.testing.assert_array_equal(again.probability(image), shipped.probability(image))

@@ -114,8 +114,7 @@ def choose(flags: np.ndarray, glare: np.ndarray) -> int:
     if g.all() or not g.any():
         raise _one_kind(bool(g.all()))
     f = np.asarray(flags, bool)
-    scores = 0.5 * (f[g].mean(axis=0) + 1.0 - f[~g].mean(axis=0))
-    return int(np.argmax(scores))
+    return int(np.argmax([balanced_accuracy(f[:, j], g) for j in range(f.shape[1])]))
 
 
 def _one_kind(with_glare: bool) -> GlareDetError:
@@ -381,12 +380,19 @@ def write_fitted(
     again so that the config embedded in it says the new decision; without the export
     extra the copy is kept and ``onnx_current`` is False (the directory still loads: the
     file's weights are the same; only that file alone, opened by itself, holds the old
-    decision)."""
+    decision).
+
+    Raises:
+        GlareDetError: ``out`` is a shipped model's folder.
+    """
+    from glaredet.detector import PRETRAINED, pretrained_dir
     from glaredet.io import write_json
     from glaredet.modelio import CONFIG_NAME, WEIGHTS_NAME, read_model_files, set_decision
     from glaredet.onnxexport import ONNX_NAME
 
     src, dest = read_model_files(model_dir).path, Path(out)
+    if dest.resolve() in {Path(pretrained_dir(n)).resolve() for n in PRETRAINED}:
+        raise GlareDetError(f"{dest} is a shipped model's folder; write the fitted copy elsewhere")
     dest.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", dir=dest.parent))
     try:
