@@ -175,6 +175,8 @@ def test_cli_fits_writes_and_refuses_to_overwrite(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "frames with glare and frames without" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()
+    missing = ["fit-checks", str(manifest), "--model", str(tmp_path / "nope"), "--out", str(out)]
+    assert main([*missing, "--force"]) == 2 and "not found" in capsys.readouterr().err
 
 
 def test_a_clear_video_adds_every_tenth_frame(tmp_path):

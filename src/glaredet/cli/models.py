@@ -228,7 +228,8 @@ def _cmd_fit_checks(args: argparse.Namespace) -> int:
     refuse_existing([out], args.force)
     location = model_location(args.model or "default")
     if not location.is_dir():
-        raise Usage(f"--model {location}: give a model directory or a shipped name, not a file")
+        what = "a file" if location.exists() else "not found"
+        raise Usage(f"--model {location}: {what}; give a model directory or a shipped name")
     names = args.sources.split(",") if args.sources else None
     reports = training_reports(args.manifest, names)
     det = detector_from_args(args)
