@@ -23,7 +23,9 @@ def test_area_cut_keeps_the_asked_share(h, w, share, seed):
     rng = np.random.default_rng(seed)
     prob = rng.permutation(h * w).reshape(h, w) / max(h * w - 1, 1)
     t = sa.area_cut(prob, share)
-    want = max(1, int(np.ceil(max(share, sa.SHARE_MIN) * h * w)))
+    # share * n with n = h * w, as the cut computes it (share * h * w rounds otherwise:
+    # 0.025 * 12 * 10 is 3.0000000000000004, 0.025 * 120 is 3.0)
+    want = max(1, int(np.ceil(max(share, sa.SHARE_MIN) * (h * w))))
     assert int(np.count_nonzero(prob >= t)) == min(want, h * w)
 
 
