@@ -47,6 +47,7 @@ from glaredet.fitchecks import (
     describe_checks,
     fit_frames,
     frame_flags,
+    frame_rates,
     training_reports,
 )
 from glaredet.io import write_json
@@ -62,15 +63,6 @@ def halves(groups: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     names = np.unique(groups)
     first = rng.permutation(names)[: len(names) // 2]
     return np.isin(groups, first)
-
-
-def rates(flagged: np.ndarray, glare: np.ndarray) -> dict[str, float | None]:
-    """Recall, false alarms and frames decided right of ``flagged`` against ``glare``."""
-    return {
-        "recall": float(flagged[glare].mean()) if glare.any() else None,
-        "false_alarms": float(flagged[~glare].mean()) if (~glare).any() else None,
-        "accuracy": float((flagged == glare).mean()),
-    }
 
 
 def _mean(rows: Sequence[Mapping[str, float | None]]) -> dict[str, float | None]:
@@ -119,7 +111,7 @@ def judged(
                     continue  # this way round, nothing of the camera to fit on or to judge
                 cols = {"own": 0, "fitted": pooled, "fitted_here": choose(flags[here], glare[here])}
                 for name, col in cols.items():
-                    got[c][name].append(rates(flags[test, col], glare[test]))
+                    got[c][name].append(frame_rates(flags[test, col], glare[test]))
     out: dict[str, Any] = {
         c: {k: _mean(v) for k, v in by.items()} for c, by in got.items() if by["own"]
     }
@@ -138,8 +130,8 @@ def left_out(flags: np.ndarray, glare: np.ndarray, camera: np.ndarray) -> dict[s
             continue
         col = choose(flags[rest], glare[rest])
         out[c] = {
-            "own": rates(flags[here, 0], glare[here]),
-            "fitted_elsewhere": rates(flags[here, col], glare[here]),
+            "own": frame_rates(flags[here, 0], glare[here]),
+            "fitted_elsewhere": frame_rates(flags[here, col], glare[here]),
             "column": col,
         }
     return out
@@ -157,7 +149,9 @@ def whole(
     out: dict[str, Any] = {}
     for c in dict.fromkeys(camera.tolist()):
         at = camera == c
-        out[c] = {describe_checks(candidates[k]): rates(flags[at, k], glare[at]) for k in columns}
+        out[c] = {
+            describe_checks(candidates[k]): frame_rates(flags[at, k], glare[at]) for k in columns
+        }
     return out
 
 

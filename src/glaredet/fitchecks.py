@@ -51,6 +51,7 @@ __all__ = [
     "fit_checks",
     "fit_frames",
     "frame_flags",
+    "frame_rates",
     "training_reports",
     "write_fitted",
 ]
@@ -235,21 +236,25 @@ def _truth(frame: Frame, image: np.ndarray) -> bool:
         return bool(load_mask(frame.mask, (image.shape[1], image.shape[0])).any())
 
 
-def _rates(flagged: np.ndarray, glare: np.ndarray) -> tuple[float | None, float | None]:
-    recall = float(flagged[glare].mean()) if glare.any() else None
-    false_alarms = float(flagged[~glare].mean()) if (~glare).any() else None
-    return recall, false_alarms
+def frame_rates(flagged: np.ndarray, glare: np.ndarray) -> dict[str, float | None]:
+    """``recall`` (``flagged`` among the ``glare`` frames), ``false_alarms`` (among the
+    others; each None without such frames) and ``accuracy`` (frames decided right) of
+    ``flagged`` against ``glare``, ``(n,) bool`` each, n >= 1."""
+    return {
+        "recall": float(flagged[glare].mean()) if glare.any() else None,
+        "false_alarms": float(flagged[~glare].mean()) if (~glare).any() else None,
+        "accuracy": float((flagged == glare).mean()),
+    }
 
 
 def _row(name: str, own: np.ndarray, chosen: np.ndarray, glare: np.ndarray) -> dict[str, Any]:
-    r0, fa0 = _rates(own, glare)
-    r1, fa1 = _rates(chosen, glare)
+    before, after = frame_rates(own, glare), frame_rates(chosen, glare)
     return {
         "source": name,
         "frames": int(glare.size),
         "with_glare": int(glare.sum()),
-        "recall": {"own": r0, "fitted": r1},
-        "false_alarms": {"own": fa0, "fitted": fa1},
+        "recall": {"own": before["recall"], "fitted": after["recall"]},
+        "false_alarms": {"own": before["false_alarms"], "fitted": after["false_alarms"]},
     }
 
 
