@@ -205,6 +205,73 @@ def test_a_lighter_encoder_loads_only_its_blocks_imagenet_weights(tmp_path):
         assert torch.equal(sd[ours], ck[theirs])
 
 
+def test_a_slimmer_encoder_keeps_a_share_of_each_blocks_expanded_channels():
+    assert bb.lite0_mid(16, 6, 0.55) == 56  # 96 * 0.55 = 52.8, to the nearest multiple of 8
+    assert bb.lite0_mid(32, 1, 0.5) == 32  # a block without expansion keeps all
+    assert bb.lite0_mid(24, 6, 1.0) == 144 and bb.lite0_mid(16, 6, 0.125) == 16
+    assert bb.lite0_mid(4, 6, 0.125) == 8  # at least 8
+    slim = replace(LITE, encoder_expand=0.55)
+    assert slim.to_dict()["encoder_expand"] == 0.55
+    assert ModelConfig.from_dict(slim.to_dict()) == slim
+    assert "encoder_expand" not in LITE.to_dict()  # older configs unchanged
+    for bad in (0.1, 1.5, "half"):
+        with pytest.raises(ValueError, match="encoder_expand must be"):
+            replace(LITE, encoder_expand=bad)
+    enc = bb.LiteEncoder(4, ConvBlock(3, 4), expand_share=0.55)
+    mids = [b.depthwise[1].weight.shape[0] for b in enc.blocks]
+    assert mids == [bb.lite0_mid(c, e, 0.55) for c, _o, e, _k, _s in bb.lite0_blocks()]
+    assert mids[:3] == [32, 56, 80]
+
+
+def test_a_slimmer_encoder_keeps_the_channels_that_matter_and_so_its_output(tmp_path):
+    """Where the checkpoint's dropped channels add nothing to a block's output (their
+    projection columns 0), the slim encoder loaded from it computes exactly what the full
+    encoder loaded from it computes; with the columns of the kept ones 0 instead, not."""
+    share = 0.55
+    ck = _fake_checkpoint(tmp_path / "w.pth")
+    g = torch.Generator().manual_seed(1)
+    chosen = {}
+    for i, (cin, _cout, expand, _k, _s) in enumerate(bb.lite0_blocks()):
+        if expand == 1:
+            continue
+        full, mid = cin * expand, bb.lite0_mid(cin, expand, share)
+        dropped = torch.randperm(full, generator=g)[: full - mid]
+        ck[f"_blocks.{i}._project_conv.weight"][:, dropped] = 0.0
+        chosen[i] = sorted(set(range(full)) - set(dropped.tolist()))
+    torch.save(ck, tmp_path / "w.pth")
+    full_enc, slim = _encoder(), bb.LiteEncoder(4, ConvBlock(3, 4), expand_share=share)
+    bb.load_imagenet_weights(full_enc, tmp_path / "w.pth")
+    assert bb.load_imagenet_weights(slim, tmp_path / "w.pth") == 165
+    for i, keep in chosen.items():
+        assert bb.kept_channels(ck, i, len(keep)).tolist() == keep
+    x = torch.rand(1, 3, 32, 48)
+    with torch.no_grad():
+        a, b = full_enc.eval()(x)[1:], slim.eval()(x)[1:]
+    for fa, fb in zip(a, b, strict=True):
+        torch.testing.assert_close(fb, fa, rtol=1e-4, atol=1e-4)
+    # the wrong channels kept: the output changes
+    bad = dict(ck)
+    i = 3
+    w = bad[f"_blocks.{i}._project_conv.weight"].clone()
+    w[:, chosen[i]] = 0.0
+    w[:, [c for c in range(w.shape[1]) if c not in chosen[i]]] = 1.0
+    bad[f"_blocks.{i}._project_conv.weight"] = w
+    torch.save(bad, tmp_path / "bad.pth")
+    other = bb.LiteEncoder(4, ConvBlock(3, 4), expand_share=share)
+    bb.load_imagenet_weights(other, tmp_path / "bad.pth")
+
+    def after_block(enc: bb.LiteEncoder, last: int) -> torch.Tensor:
+        y = enc.eval().stem((x - 127 / 255) / (128 / 255))
+        for block in enc.blocks[: last + 1]:
+            y = block(y)
+        return y
+
+    with torch.no_grad():
+        want, got = after_block(slim, i), after_block(other, i)
+        torch.testing.assert_close(want, after_block(full_enc, i), rtol=1e-4, atol=1e-4)
+    assert not torch.allclose(got, want, rtol=1e-3, atol=1e-3)
+
+
 @pytest.mark.parametrize(("blocks", "depth"), [(8, 4), (5, 3)])
 def test_a_network_with_a_lighter_encoder_takes_any_size(blocks, depth):
     cfg = replace(LITE, encoder_blocks=blocks, depth=depth)

@@ -179,6 +179,91 @@ def test_veiling_glare_is_taught_on_clear_crops_only(tmp_path):
         TrainConfig(veiling=1.5)
 
 
+def test_teacher_only_frames_learn_from_the_teachers_map_alone(tmp_path):
+    """teacher_only: a box frame and a clear frame become "taught": no box, no known pixel,
+    no negative or brightened crop, the teachers' map their only target; the mask frame
+    keeps its mask. A batch of taught crops costs exactly the distillation term."""
+    from glaredet.losses import soft_bce
+    from glaredet.training.data import taught
+    from glaredet.training.loop import loss_of
+
+    model, tc = _tiny(1)
+    reports = training_reports(mixed_sources(tmp_path))
+    items = {p.id: p for p in prepare_sources(reports, 64, progress=False)}
+    free = next(v for k, v in items.items() if k.startswith("free/"))
+    pick = taught([items["boxes/sun"], free, items["masks/a"]])
+    assert [p.kind for p in pick] == ["taught", "taught", "mask"]
+    assert pick[0].boxes is None and pick[0].ignore is None and pick[2] is items["masks/a"]
+    teacher = {}
+    for p in pick:
+        m = np.zeros(p.image.shape[:2], np.float32)
+        m[8:24, 8:24] = 0.9
+        teacher[p.id] = m
+    cfg = replace(
+        tc,
+        crop=64,
+        scale_min=1.0,
+        scale_max=1.0,
+        negative_crops=1.0,  # never for a taught frame: it is always the frame itself
+        overexpose=1.0,
+        veiling=1.0,
+        distill_weight=2.0,
+        teachers="tiny",
+        teacher_only=True,
+    )
+    b = make_batch(pick, model, cfg, augmenter(cfg), np.random.default_rng(0), teacher)
+    assert b.known is not None and b.box_ids is not None and b.dense is not None
+    assert b.dense.tolist() == [False, False, True]
+    assert not b.known[:2].any() and not b.box_ids[:2].any() and not b.y[:2].any()
+    assert b.soft is not None
+    for k in (0, 1):  # the teachers' map, where the teacher put it
+        assert b.soft[k].max() == pytest.approx(0.9) and b.soft[k].sum() > 100
+    plain = replace(cfg, negative_crops=0.0, overexpose=0.0, veiling=0.0)
+    b2 = make_batch(pick[:2], model, plain, augmenter(plain), np.random.default_rng(0), teacher)
+    assert np.array_equal(b.x[:2, :3], b2.x[:, :3])  # untouched by the crops' changes
+    logits = torch.randn(2, 1, 64, 64)
+    want = 2.0 * soft_bce(logits, torch.from_numpy(b2.soft))
+    assert float(loss_of(logits, b2, plain)) == pytest.approx(float(want), rel=1e-6)
+    with pytest.raises(GlareDetError, match="needs their maps"):
+        make_batch(pick, model, cfg, augmenter(cfg), np.random.default_rng(0))
+    with pytest.raises(ValueError, match="teacher_only needs distillation"):
+        TrainConfig(teacher_only=True)
+    assert TrainConfig().identity() == TrainConfig(teacher_only=False).identity()
+
+
+def test_a_teacher_only_student_trains_on_a_manifest(tmp_path):
+    """A student of a trained teacher on a manifest's every source, teacher_only: it trains,
+    says how many frames the teachers alone teach, and resumes bit-identically."""
+    manifest = mixed_sources(tmp_path / "src")
+    model, tc = _tiny(2)
+    teacher = train(manifest, model, replace(tc, epochs=1), tmp_path / "t", progress=False)
+    student = replace(tc, distill_weight=1.0, teachers="tiny", teacher_only=True)
+    said: list[str] = []
+    t = [teacher.out_dir]
+    train(manifest, model, student, tmp_path / "a", progress=False, log=said.append, teacher_dirs=t)
+    assert "teacher_only: 3 of 4 training frames learn from the teachers alone" in said
+
+    def stop_after_first_epoch(msg: str) -> None:
+        if '"epoch": 1' in msg:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(
+            manifest,
+            model,
+            student,
+            tmp_path / "b",
+            False,
+            progress=False,
+            log=stop_after_first_epoch,
+            teacher_dirs=t,
+        )
+    train(manifest, model, student, tmp_path / "b", resume=True, progress=False, teacher_dirs=t)
+    a = load_file(str(tmp_path / "a" / "checkpoint.safetensors"))
+    b = load_file(str(tmp_path / "b" / "checkpoint.safetensors"))
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+
+
 # ------------------------------------------------------------------ training
 def test_validation_holds_out_whole_groups_of_every_kind():
     from glaredet.training import Prepared

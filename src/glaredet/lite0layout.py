@@ -3,7 +3,9 @@ config against it without importing torch; :mod:`glaredet.backbone` builds from 
 
 A lite0 encoder keeps the first ``n`` of the blocks below (``ModelConfig.encoder_blocks``);
 the stride after its last block sets the U-Net's ``depth``: 11 blocks (the default) end at
-stride 16 with 112 channels, 8 at stride 16 with 80, 5 at stride 8 with 40.
+stride 16 with 112 channels, 8 at stride 16 with 80, 5 at stride 8 with 40. A slimmer
+one keeps a share of each block's expanded channels (``ModelConfig.encoder_expand``,
+:func:`lite0_mid`).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ __all__ = [
     "LITE0_STEM",
     "lite0_blocks",
     "lite0_depth",
+    "lite0_mid",
     "lite0_scales",
 ]
 
@@ -61,3 +64,14 @@ def lite0_depth(n: int = LITE0_BLOCKS) -> int:
     """The U-Net ``depth`` an encoder of the first ``n`` blocks serves: log2 of the stride
     after its last block (4 for 6-11 blocks, 3 for 4-5, 2 for 2-3, 1 for one)."""
     return max(lite0_scales(n)).bit_length() - 1
+
+
+def lite0_mid(cin: int, expand: int, share: float = 1.0) -> int:
+    """The expanded channels of a block of ``cin`` input channels and expansion ``expand``
+    that keeps ``share`` in (0, 1] of EfficientNet-Lite0's ``cin * expand``: a multiple of 8
+    (at least 8, at most all), rounded to the nearest; a block without expansion
+    (``expand`` 1) keeps all."""
+    full = cin * expand
+    if expand == 1 or share >= 1.0:
+        return full
+    return min(full, max(8, round(full * share / 8) * 8))

@@ -130,6 +130,7 @@ class MultiBranchUNet(nn.Module):
                     w,
                     ConvBlock(c, w, config.separable) if full else None,
                     config.encoder_blocks,
+                    config.encoder_expand,
                 )
                 if name == "rgb" and config.encoder == "lite0"
                 else Encoder(c, w, d, config.separable)

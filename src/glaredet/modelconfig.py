@@ -55,6 +55,13 @@ class ModelConfig:
             encoder's from-scratch stride-1 block goes too (a U-Net branch still runs its
             first block there, which feeds its pooling): a fifth of a width-8 lite0-only
             network's operations.
+        encoder_expand: the share of the expanded channels that each of the ``"lite0"``
+            encoder's inverted-residual blocks keeps, in [0.125, 1]
+            (:func:`glaredet.lite0layout.lite0_mid`): 1, all of them (every network trained
+            before this field); less, a slimmer encoder whose blocks start from the
+            ImageNet weights of the channels that matter most
+            (:func:`glaredet.backbone.load_imagenet_weights`). Its operations shrink about
+            in proportion.
         members: empty for one network; for an ensemble (:meth:`ensemble`) the member
             networks' configs, whose probabilities are averaged. The ensemble's
             representations are then the union of theirs, ``input_size``, ``window`` and
@@ -73,6 +80,7 @@ class ModelConfig:
     encoder: str = "unet"
     encoder_blocks: int = LITE0_BLOCKS
     decoder_stride: int = 1
+    encoder_expand: float = 1.0
     members: tuple[ModelConfig, ...] = ()
 
     def __post_init__(self) -> None:
@@ -149,6 +157,8 @@ class ModelConfig:
             del d["encoder_blocks"]  # all eleven: the config as before lighter ones existed
         if self.decoder_stride == 1:
             del d["decoder_stride"]  # full resolution: the config as before stride 2 existed
+        if self.encoder_expand == 1.0:
+            del d["encoder_expand"]  # every channel: the config as before slimmer ones existed
         return d
 
     @classmethod
@@ -180,6 +190,7 @@ _RULES = {
     "encoder": Field("str"),
     "encoder_blocks": Field("int", 1, LITE0_BLOCKS),
     "decoder_stride": Field("int", 1, 2),
+    "encoder_expand": Field("number", 0.125, 1.0, "the share of lite0's expanded channels kept"),
 }
 
 

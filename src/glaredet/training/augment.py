@@ -11,6 +11,7 @@ import numpy as np
 
 from glaredet.copypaste import paste_glare
 from glaredet.decision import washed_out_map
+from glaredet.errors import GlareDetError
 from glaredet.model import ModelConfig
 from glaredet.preprocess import network_input
 from glaredet.synthetic import overexposed, veiling_glare
@@ -160,7 +161,7 @@ def _crop_of(
     surround of a boxed crop, then the teachers' map of a crop of the image itself."""
     image, mask = s.image, s.mask
     own = True
-    if rng.random() < train.negative_crops:
+    if s.kind != "taught" and rng.random() < train.negative_crops:
         hard = train.hard_negatives > 0 and rng.random() < train.hard_negatives
         neg = negative_crop(s, train.crop, rng, hard)
         if neg is not None:
@@ -177,6 +178,33 @@ def _crop_of(
     return aug(image=image, mask=mask.astype(np.uint8)), own, boxed
 
 
+def _add_taught(
+    s: Prepared,
+    model: ModelConfig,
+    train: TrainConfig,
+    aug: Any,
+    rng: np.random.Generator,
+    soft: Mapping[str, np.ndarray] | None,
+    lists: tuple[list[Any], ...],
+) -> None:
+    """Append the crop of a ``"taught"`` frame (:attr:`TrainConfig.teacher_only`) to the
+    batch's lists: the frame as the teachers saw it, their map as its only target (no
+    known pixel, no box, no overlap term)."""
+    if soft is None:
+        raise GlareDetError(
+            f"{s.id}: a frame taught by the teachers alone needs their maps (distillation)"
+        )
+    xs, ys, qs, known, ids, dense = lists
+    out, _, _ = _crop_of(s, train, aug, rng, soft)
+    crop = out["mask"].shape
+    xs.append(network_input(out["image"], model, resize=False))
+    ys.append(np.zeros((1, *crop), np.float32))
+    qs.append(np.asarray(out["masks"][-1], np.float32)[None])
+    ids.append(np.zeros(crop, np.int64))
+    known.append(np.zeros((1, *crop), bool))
+    dense.append(False)
+
+
 def make_batch(
     items: Sequence[Prepared],
     model: ModelConfig,
@@ -191,9 +219,18 @@ def make_batch(
     veiled crops (the teachers saw none of those). A box frame's crop always takes the
     teachers' map (its mask says nothing inside the boxes; painted shapes and brightening
     leave what is glare as it was). Box frames' crops carry their boxes; glare is pasted
-    only from mask frames, onto crops of mask and clear frames."""
-    xs, ys, qs, known, ids, dense = [], [], [], [], [], []
+    only from mask frames, onto crops of mask and clear frames. A ``"taught"`` frame's crop
+    (:func:`_add_taught`) is the frame itself with the teachers' map as its only target."""
+    xs: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+    qs: list[np.ndarray] = []
+    known: list[np.ndarray] = []
+    ids: list[np.ndarray] = []
+    dense: list[bool] = []
     for i, s in enumerate(items):
+        if s.kind == "taught":
+            _add_taught(s, model, train, aug, rng, soft, (xs, ys, qs, known, ids, dense))
+            continue
         out, own, boxed = _crop_of(s, train, aug, rng, soft)
         box_ids = out["masks"][0].astype(np.int64) if boxed else None
         near = out["mask"] > 0 if box_ids is None else (out["masks"][1] > 0)

@@ -142,6 +142,12 @@ class TrainConfig:
             glare-free frame) is drawn per epoch (1: once, as every other frame). Mixed
             with a manifest's other sources, the release's masks are a fifth of an epoch;
             repeating them keeps the per-pixel supervision of a masks-only training.
+        teacher_only: the training frames without a drawn mask (box frames, glare-free
+            frames) learn from the teachers' maps alone: their boxes and "no glare" are set
+            aside, and only the distillation term reaches them (no negative, pasted,
+            painted, brightened or veiled crops of them either). A student of a teacher
+            then learns the teacher's maps of every source, not its labels; the validation
+            frames keep their labels. Needs ``distill_weight > 0``.
         blend: the share of the fine-tuned weights in the saved model, the rest the weights
             of the model it started from (``init``): weight-space ensembling, after the
             last epoch; the floor is tuned again on the validation frames and the frame
@@ -185,6 +191,7 @@ class TrainConfig:
     box_classes: str = ""
     frame_score: bool = False
     mask_repeats: int = 1
+    teacher_only: bool = False
     init_recipe: str = ""
     blend: float = 1.0
     seed: int = 0
@@ -241,6 +248,11 @@ class TrainConfig:
             )
         if not 0.0 < self.blend <= 1.0:
             raise ValueError(f"blend must be in (0, 1], got {self.blend}")
+        if self.teacher_only and self.distill_weight <= 0:
+            raise ValueError(
+                "teacher_only needs distillation (distill_weight > 0 and teachers): the "
+                "frames it sets the labels of aside learn from the teachers' maps alone"
+            )
         if (self.distill_weight > 0) != bool(self.teachers):
             raise ValueError(
                 "distill_weight > 0 needs teachers (recipe names joined by '+'), and "
@@ -300,6 +312,7 @@ _NEUTRAL = {
     "box_classes": "",
     "frame_score": False,
     "mask_repeats": 1,
+    "teacher_only": False,
     "init_recipe": "",
     "blend": 1.0,
 }

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -22,6 +22,7 @@ __all__ = [
     "share_of_ids",
     "split_grouped",
     "split_ids",
+    "taught",
 ]
 
 
@@ -32,7 +33,9 @@ class Prepared:
     (which :attr:`TrainConfig.drop_red_masks` reads).
 
     ``kind`` says what the labels are: ``"mask"`` (a drawn mask), ``"clear"`` (a frame
-    without glare: the mask is all False) or ``"boxes"`` (glare boxes, no mask): then
+    without glare: the mask is all False), ``"taught"`` (labels set aside: only the
+    teachers' maps teach it, :attr:`TrainConfig.teacher_only`, :func:`taught`) or
+    ``"boxes"`` (glare boxes, no mask): then
     ``boxes (h, w) uint8`` numbers the boxes' pixels 1, 2, ... (0 outside every box; a
     smaller box drawn over a larger one), ``ignore (h, w) bool`` is where the boxes grown by
     their margin reach (left out of the per-pixel loss), and ``mask`` is all False.
@@ -54,6 +57,16 @@ class Prepared:
         """``(h, w) bool``: where the labels say or may say glare (the mask, the grown
         boxes): what a glare-free crop or a painted look-alike must keep away from."""
         return self.mask if self.ignore is None else self.mask | self.ignore
+
+
+def taught(samples: Sequence[Prepared]) -> list[Prepared]:
+    """``samples`` with every frame that has no drawn mask (boxes, clear) turned into a
+    ``"taught"`` one: its boxes and their surround dropped, its mask all False and
+    unused (:attr:`TrainConfig.teacher_only`); the masked frames as they are."""
+    return [
+        s if s.kind == "mask" else replace(s, kind="taught", boxes=None, ignore=None)
+        for s in samples
+    ]
 
 
 def network_mask(mask: np.ndarray, size: tuple[int, int]) -> np.ndarray:

@@ -39,7 +39,14 @@ from glaredet.training.checkpoints import (
     save_checkpoint,
 )
 from glaredet.training.config import TrainConfig, recipe_trajectory
-from glaredet.training.data import Prepared, prepare, share_of_ids, split_grouped, split_ids
+from glaredet.training.data import (
+    Prepared,
+    prepare,
+    share_of_ids,
+    split_grouped,
+    split_ids,
+    taught,
+)
 from glaredet.training.frames import prepare_sources, training_reports
 from glaredet.training.provenance import lineage
 from glaredet.training.validate import (
@@ -477,6 +484,10 @@ def train_prepared(
         torch.set_num_threads(train.threads)
         cv2.setNumThreads(train.threads)
     tr, va, held = _split_validation(data, train, val_ids)
+    if train.teacher_only:
+        tr = taught(tr)
+        n_taught = sum(d.kind == "taught" for d in tr)
+        say(f"teacher_only: {n_taught} of {len(tr)} training frames learn from the teachers alone")
     fresh = not (resume and ckpt.exists())
     if fresh and train.init_recipe and init is None:
         raise GlareDetError(
