@@ -291,10 +291,10 @@ def test_lite0_network_takes_any_size(hw):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("blocks", "stride"), [(11, 1), (7, 2)])
-def test_lite0_network_exports_and_both_backends_agree(tmp_path, blocks, stride):
+@pytest.mark.parametrize(("blocks", "stride", "expand"), [(11, 1, 1.0), (7, 2, 1.0), (11, 2, 0.55)])
+def test_lite0_network_exports_and_both_backends_agree(tmp_path, blocks, stride, expand):
     torch.manual_seed(3)
-    cfg = replace(LITE, encoder_blocks=blocks, decoder_stride=stride)
+    cfg = replace(LITE, encoder_blocks=blocks, decoder_stride=stride, encoder_expand=expand)
     d = save_model(tmp_path / "model", build_model(cfg), DecisionConfig(p_min=0.5))
     export_onnx(d)
     t = GlareDetector.load(d, backend="torch")
