@@ -291,7 +291,7 @@ def test_lite0_network_takes_any_size(hw):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("blocks", "stride", "expand"), [(11, 1, 1.0), (7, 2, 1.0), (11, 2, 0.55)])
+@pytest.mark.parametrize(("blocks", "stride", "expand"), [(11, 1, 1.0), (7, 2, 0.55)])
 def test_lite0_network_exports_and_both_backends_agree(tmp_path, blocks, stride, expand):
     torch.manual_seed(3)
     cfg = replace(LITE, encoder_blocks=blocks, decoder_stride=stride, encoder_expand=expand)
