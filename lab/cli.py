@@ -64,12 +64,27 @@ def _cmd_set_decision(args: argparse.Namespace) -> int:
         if not 0.0 <= args.p_min <= 1.0:
             raise Usage(f"--p-min must be in [0, 1], got {args.p_min}")
         d = replace(d, p_min=args.p_min)
+    if args.white is not None:
+        d = _with_white(d, args.white)
     path = set_decision(args.model, d)
-    print(
-        f"{path}: decision {d.to_dict()}; now re-export the ONNX file: "
-        f"glaredet export {args.model} --force"
+    from glaredet.onnxexport import restamp_onnx
+
+    onnx_note = (
+        "its model.onnx now embeds it"
+        if restamp_onnx(args.model)
+        else f"now re-export the ONNX file: glaredet export {args.model} --force"
     )
+    print(f"{path}: decision {d.to_dict()}; {onnx_note}")
     return 0
+
+
+def _with_white(d: Any, spec: str) -> Any:
+    """``d`` with its white-clipping check read as ``spec`` says: ``CHANNEL@LEVEL``."""
+    channel, _, level = spec.partition("@")
+    try:
+        return replace(d, saturation_channel=channel, saturation_level=int(level))
+    except ValueError as exc:
+        raise Usage(f"--white {spec!r}: {exc}; give min@LEVEL or max@LEVEL, e.g. max@255") from exc
 
 
 def _cmd_cv(args: argparse.Namespace) -> int:
@@ -270,6 +285,14 @@ def add_set_decision(sub: Subparsers) -> None:
         help="also grow the found regions to the lower level the CV chose for a mean recall "
         "of at least decision.MIN_RECALL (grow_to; needs --floor cv): a mask that misses "
         "less glare, at some cost in precision, with the same frames flagged",
+    )
+    sd.add_argument(
+        "--white",
+        default=None,
+        metavar="CHANNEL@LEVEL",
+        help="then read the white-clipping check on this channel at this level (min@245: "
+        "every channel clipped; max@255: any channel at full scale, as the shipped models' "
+        "checks are, results/study_white_channel.json)",
     )
     sd.set_defaults(func=_cmd_set_decision)
 

@@ -291,10 +291,12 @@ def test_lite0_network_takes_any_size(hw):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("blocks", "stride", "expand"), [(11, 1, 1.0), (7, 2, 0.55)])
-def test_lite0_network_exports_and_both_backends_agree(tmp_path, blocks, stride, expand):
+def test_lite0_network_exports_and_both_backends_agree(tmp_path):
+    """The shipped default's layout (all eleven blocks, the decoder down to full
+    resolution) with slimmed blocks: one export (about 40 s of tracing) covers both. The
+    stride-2 decoder is exported on a small network (tests/test_backends.py)."""
     torch.manual_seed(3)
-    cfg = replace(LITE, encoder_blocks=blocks, decoder_stride=stride, encoder_expand=expand)
+    cfg = replace(LITE, encoder_blocks=11, decoder_stride=1, encoder_expand=0.55)
     d = save_model(tmp_path / "model", build_model(cfg), DecisionConfig(p_min=0.5))
     export_onnx(d)
     t = GlareDetector.load(d, backend="torch")

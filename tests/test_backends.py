@@ -16,13 +16,14 @@ from glaredet.decision import DecisionConfig
 from glaredet.detector import PRETRAINED
 from glaredet.errors import ModelFileError, UnknownNameError
 from glaredet.model import ModelConfig, build_model
-from glaredet.modelio import save_model
+from glaredet.modelio import read_model_files, save_model
 from glaredet.onnxexport import (
     ONNX_NAME,
     ExportCheckError,
     export_onnx,
     onnx_for,
     read_onnx_metadata,
+    restamp_onnx,
     verify_onnx,
     weights_sha256,
 )
@@ -179,6 +180,37 @@ def test_shipped_onnx_is_current(name):
     d = pretrained_dir(name)
     meta = read_onnx_metadata(d / ONNX_NAME)
     assert meta["weights_sha256"] == weights_sha256(d / "model.safetensors")
+    # the config it embeds (what the file decides with when opened alone) is the folder's
+    assert json.loads(meta["glaredet_config"]) == json.loads((d / "config.json").read_text())
+
+
+def test_a_new_decision_is_restamped_into_the_onnx_file_without_an_export(model_dir, tmp_path):
+    import shutil
+
+    from glaredet.modelio import set_decision
+
+    d = tmp_path / "m"
+    shutil.copytree(model_dir, d)
+    graph_before = (d / ONNX_NAME).read_bytes()
+    set_decision(d, DecisionConfig(p_min=0.35, saturation_channel="max", saturation_level=255))
+    assert restamp_onnx(d)
+    meta = read_onnx_metadata(d / ONNX_NAME)
+    assert json.loads(meta["glaredet_config"]) == json.loads((d / "config.json").read_text())
+    assert meta["weights_sha256"] == weights_sha256(d / "model.safetensors")
+    alone = GlareDetector.load(d / ONNX_NAME)  # the file opened by itself decides anew
+    assert alone.decision.p_min == 0.35 and alone.decision.saturation_channel == "max"
+    im = example_scene(160, 120, seed=2)[0]
+    want = GlareDetector.load(d, backend="torch").probability(im)
+    assert np.abs(alone.probability(im) - want).max() <= 1e-4
+    assert len((d / ONNX_NAME).read_bytes()) < len(graph_before) + 4096  # weights not inlined
+    assert not list(d.glob(".*tmp"))
+    # other weights: not current, so nothing is rewritten and an export is needed
+    torch.manual_seed(5)
+    save_model(d, build_model(read_model_files(d).model), DecisionConfig())
+    stale = (d / ONNX_NAME).read_bytes()
+    assert not restamp_onnx(d) and (d / ONNX_NAME).read_bytes() == stale
+    (d / ONNX_NAME).unlink()
+    assert not restamp_onnx(d)
 
 
 @pytest.mark.slow
@@ -244,6 +276,19 @@ def test_torch_backend_layouts_agree(separable):
         a, b = first.probability(x), last.probability(x)
         assert a.shape == b.shape == (h, w) and a.dtype == b.dtype == np.float32
         np.testing.assert_allclose(a, b, atol=1e-5)
+
+
+@pytest.mark.slow
+def test_a_decoder_ending_at_stride_2_exports_and_matches_torch(tmp_path):
+    """Its logits are upsampled to the input's size inside the graph, at any H, W."""
+    torch.manual_seed(4)
+    cfg = ModelConfig(("rgb",), width=2, depth=2, input_size=32, decoder_stride=2)
+    d = save_model(tmp_path / "model", build_model(cfg), DecisionConfig(p_min=0.5))
+    export_onnx(d)
+    t = GlareDetector.load(d, backend="torch")
+    o = GlareDetector.load(d, backend="onnxruntime")
+    for im in _images():
+        assert np.abs(t.detect(im).probability - o.detect(im).probability).max() <= 1e-4
 
 
 @pytest.mark.slow

@@ -151,7 +151,11 @@ def test_shipped_finds_the_sun_in_the_example(shipped):
 
 
 @pytest.mark.parametrize("camera, level", [("limited", 235), ("tinted", 230)])
-def test_a_camera_that_clips_below_255_needs_its_white_level(shipped, camera, level):
+def test_a_camera_that_clips_below_255_is_found_with_its_white_level(shipped, camera, level):
+    """Limited-range video clips every channel at 235: no pixel reaches the shipped
+    checks (a channel at full scale) until the white level says where the camera clips.
+    White balance after clipping leaves highlights tinted, (255, 242, 230): their red
+    channel is still at full scale, so they are found either way."""
     from dataclasses import replace
 
     from glaredet.synthetic import (
@@ -163,12 +167,17 @@ def test_a_camera_that_clips_below_255_needs_its_white_level(shipped, camera, le
 
     cam = limited_range if camera == "limited" else tinted_highlights
     image, truth = example_scene()
-    assert not shipped.detect(cam(image)).has_glare  # no pixel reaches the clipping checks
+    as_shipped = shipped.detect(cam(image))
+    if camera == "limited":
+        assert not as_shipped.has_glare  # no pixel reaches the clipping checks
+    else:
+        assert as_shipped.has_glare and as_shipped.mask[truth].mean() > 0.5
     det = GlareDetector.from_pretrained()
     det.decision = replace(det.decision, white_level=level)
     r = det.detect(cam(image))
     assert r.has_glare and r.mask[truth].mean() > 0.5
     assert not any(det.detect(cam(glare_free_scene(k))).has_glare for k in GLARE_FREE_KINDS)
+    assert not any(shipped.detect(cam(glare_free_scene(k))).has_glare for k in GLARE_FREE_KINDS)
 
 
 def test_a_12bit_mono_camera_file_is_read_and_its_glare_found(shipped, tmp_path):

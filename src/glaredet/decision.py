@@ -8,12 +8,15 @@ washed out, since glare is light that saturates the sensor while a bright sky, a
 wall or snow mostly does not; and the frame has glare only if the glare area is at least
 ``min_area`` (a fraction of the image), otherwise the mask is emptied. "Washed out" is
 ``min(R, G, B) >= saturation_level`` by default (``saturation_channel="min"``: every
-channel clipped, white, as a light source drives a sensor; an orange sunset sky or a
-blue sky saturates one channel only) or ``max(R, G, B) >= saturation_level``
-(``"max"``, the value channel V). A kept region may also have to stand out from its
-surroundings (``max_surround``): a light source is far brighter than what lies around it,
-while a blown-out sky, snow field or white wall of an over-exposed frame is surrounded by
-more of the same.
+channel clipped, white; an orange sunset sky or a blue sky saturates one channel only) or
+``max(R, G, B) >= saturation_level`` (``"max"``, the value channel V). The shipped models
+read ``max`` at 254, a channel within a code value of full scale: a low sun in compressed
+video is often clipped in one or two channels and white in none (most of a road camera's
+sun frames that ``min`` at 245 misses), while the near-white but unclipped highlights of
+an over-exposed clear frame stay below it (docs/RESULTS.md, The white-clipping rule). A
+kept region may also have to stand out from its surroundings (``max_surround``): a light
+source is far brighter than what lies around it, while a blown-out sky, snow field or
+white wall of an over-exposed frame is surrounded by more of the same.
 
 The floor that keeps false regions out also cuts the found ones short. ``grow_to`` (off at
 1.0) grows each kept region into the connected pixels whose probability reaches that lower

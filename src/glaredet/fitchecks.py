@@ -381,9 +381,10 @@ def write_fitted(
     ``out`` as a whole (built beside it, then renamed; an existing ``out`` is replaced),
     with ``fit_checks.json`` (:meth:`FitResult.to_dict`) beside the model's files.
 
-    Returns ``(out, onnx_current)``: its ONNX file (where the model had one) is exported
-    again so that the config embedded in it says the new decision; without the export
-    extra the copy is kept and ``onnx_current`` is False (the directory still loads: the
+    Returns ``(out, onnx_current)``: its ONNX file (where the model had one) is given the
+    new config (its graph kept, or exported again where it was not current) so that the
+    config embedded in it says the new decision; without the export extra the copy is
+    kept and ``onnx_current`` is False (the directory still loads: the
     file's weights are the same; only that file alone, opened by itself, holds the old
     decision).
 
@@ -417,13 +418,14 @@ def write_fitted(
 
 
 def _export_again(model_dir: Path) -> bool:
-    """Export ``model_dir``'s ONNX file again in place; False without the export extra."""
-    from glaredet.onnxexport import ONNX_NAME
-
+    """Give ``model_dir``'s ONNX file the new decision: rewritten in place where only the
+    decision changed (:func:`glaredet.onnxexport.restamp_onnx`), else exported again;
+    False without the export extra."""
     try:
-        from glaredet.onnxexport import export_onnx
+        from glaredet.onnxexport import ONNX_NAME, export_onnx, restamp_onnx
 
-        export_onnx(model_dir, model_dir / ONNX_NAME)
+        if not restamp_onnx(model_dir):
+            export_onnx(model_dir, model_dir / ONNX_NAME)
     except ImportError:
         return False
     return True

@@ -76,8 +76,9 @@ def save_model(
 def set_decision(model_dir: str | os.PathLike[str], decision: DecisionConfig) -> Path:
     """Rewrite the ``decision`` of a model directory's ``config.json`` (atomically).
 
-    The weights are untouched; re-export the ONNX file afterwards (``glaredet export``) so
-    that its embedded config matches.
+    The weights are untouched; afterwards give the ONNX file the new config
+    (:func:`glaredet.onnxexport.restamp_onnx`, or ``glaredet export``) so that its
+    embedded config matches.
     """
     files = read_model_files(model_dir)
     cfg_path = files.path / CONFIG_NAME

@@ -44,6 +44,7 @@ __all__ = [
     "open_current_onnx",
     "open_onnx",
     "read_onnx_metadata",
+    "restamp_onnx",
     "share_weights",
     "verify_onnx",
     "weights_sha256",
@@ -320,6 +321,48 @@ def export_onnx(
     finally:
         tmp.unlink(missing_ok=True)
     return ExportReport(target, worst, n, len(blob))
+
+
+def restamp_onnx(model_dir: str | os.PathLike[str]) -> bool:
+    """Give ``MODEL_DIR/model.onnx`` the ``config.json`` of its folder as it is now, without
+    exporting again, where only what the graph does not hold has changed (the decision,
+    the training record). The graph and its weights (read from ``model.safetensors``) are
+    kept as they are; the file is replaced atomically.
+
+    Returns False, and leaves the file alone, where there is no ``model.onnx`` or it is
+    not current (other weights, another network: :func:`open_current_onnx` would export it
+    again): then call :func:`export_onnx`. Needs onnx and onnxruntime, not torch.
+    """
+    import onnx
+
+    from glaredet.modelio import WEIGHTS_NAME
+
+    d = Path(model_dir)
+    path = d / ONNX_NAME
+    if not path.is_file():
+        return False
+    try:
+        backend = open_onnx(path)
+    except ModelFileError:
+        return False
+    if backend.metadata.get("weights_sha256") != weights_sha256(d / WEIGHTS_NAME):
+        return False
+    if not _same_network(backend, d):
+        return False
+    doc = json.loads((d / "config.json").read_text(encoding="utf-8"))
+    proto = onnx.load(str(path), load_external_data=False)
+    for entry in proto.metadata_props:
+        if entry.key == "glaredet_config":
+            entry.value = json.dumps(doc, sort_keys=True)
+    # beside the file, where its external weights resolve; opened before it replaces it
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_bytes(proto.SerializeToString())
+        open_onnx(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return True
 
 
 def _cache_dir() -> Path:

@@ -1,0 +1,196 @@
+"""Which channel should the white-clipping check read: every channel clipped (white), or
+any channel at full scale?
+
+The checks keep a region of the Otsu + floor mask only if some of its pixels are washed
+out (``glaredet.decision``). Read on min(R, G, B) at 245, a low sun in compressed video,
+yellow or orange at its core, has no washed-out pixel, and the frame is missed; read on
+max(R, G, B) at 255 (a channel at the sensor's full scale), an orange sky can pass. This
+study decides every frame under the model's own checks and under the same checks with
+only the white-clipping rule changed (:data:`RULES`), nothing fitted:
+
+- the frames of ``--sources`` of a manifest by ``--model`` (which never trained on them:
+  the shipped models trained on the release alone), split by camera and, for the box
+  source, by what its boxes hold (a sun, headlights only, nothing);
+- with ``--release-folds``, the release out of fold: each image, and each of its
+  glare-free crops (:func:`lab.glarefree.glare_free_crops`, the 173 that the CV counts),
+  by the CV's fold model that never saw it, under the same decisions (the fold models'
+  networks with ``--model``'s checks); and each image's pixel F1 under each, paired with
+  the CV's own rule (``release_pixel_f1``).
+
+Run: ``python -m lab.studies.white_channel --model default --release-folds
+results/cv_models/default/rgb+photometric --out results/study_white_channel.json``
+(about 3 minutes on 2 cores); ``--model fast --out results/study_white_channel_fast.json``
+without fold models.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from glaredet.cli.common import model_location
+from glaredet.decision import DecisionConfig
+from glaredet.detector import GlareDetector
+from glaredet.fitchecks import fit_frames, frame_flags, frame_rates, training_reports
+from glaredet.io import write_json
+from lab.studies.fit_checks import camera_of
+from lab.studies.frame_rule import _kind
+
+ROOT = Path(__file__).resolve().parents[2]
+
+# (name, the white-clipping fields changed) — every other field is the model's own
+RULES: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("own", {}),
+    ("min@245", {"saturation_channel": "min", "saturation_level": 245}),
+    ("min@235", {"saturation_channel": "min", "saturation_level": 235}),
+    ("max@250", {"saturation_channel": "max", "saturation_level": 250}),
+    ("max@254", {"saturation_channel": "max", "saturation_level": 254}),
+    ("max@255", {"saturation_channel": "max", "saturation_level": 255}),
+)
+
+
+def decisions(own: DecisionConfig) -> list[DecisionConfig]:
+    """``own`` under each rule of :data:`RULES`, in order."""
+    return [replace(own, **fields) for _, fields in RULES]
+
+
+def frame_kinds(reports: Sequence[Any]) -> dict[tuple[str, str], str]:
+    """``(source, frame id) -> camera:kind``: the camera (a frames source's sub-folder) and
+    what the frame's labels hold (``sun``, ``headlights``, ``clear``)."""
+    out = {}
+    for rep in reports:
+        for f in rep.frames:
+            kind = _kind(f) if rep.kind != "frames" else "clear"
+            out[(rep.name, f.id)] = f"{camera_of(rep.name, f.id, rep.kind)}:{kind}"
+    return out
+
+
+def release_flags(
+    fold_models: Path, folds_file: Path, data: Path, candidates: list[DecisionConfig]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(images (199, k) bool, crops (n, k) bool, f1 (199, k) float)``: the release's
+    images and glare-free crops, each decided under every candidate by the fold model that
+    never saw it, and each image's pixel F1 under it (the mask at the image's size against
+    its drawn mask, :func:`glaredet.metrics.scores`)."""
+    from glaredet.decision import decide
+    from glaredet.metrics import counts, scores
+    from glaredet.preprocess import resize_long_side
+    from lab.glarefree import glare_free_crops, held_out_pairs
+
+    folds = json.loads(folds_file.read_text(encoding="utf-8"))["folds"]
+    images, crops, f1 = [], [], []
+    for k, ids in enumerate(tqdm(folds, desc="release folds", unit="fold")):
+        det = GlareDetector.load(fold_models / f"fold_{k}")
+        pairs = held_out_pairs(data, ids)
+        for image, truth in pairs:
+            small = resize_long_side(image, det.config.input_size)
+            prob = det._probability(small)
+            size = (image.shape[1], image.shape[0])
+            found = [decide(prob, c, size, with_regions=False, image=small) for c in candidates]
+            images.append([r.has_glare for r in found])
+            f1.append([scores(counts(r.mask, truth))["f1"] for r in found])
+        cut = [c for im, m in pairs for c in glare_free_crops(im, m)]
+        crops.append(frame_flags(det, cut, candidates))
+    return np.array(images, bool), np.concatenate(crops), np.array(f1)
+
+
+def paired_f1(f1: np.ndarray) -> dict[str, Any]:
+    """Per rule: the images' mean F1, and its paired difference from ``min@245`` (the CV's
+    own rule) with the standard error of that mean."""
+    ref = f1[:, [r for r, _ in RULES].index("min@245")]
+    out = {}
+    for j, (r, _) in enumerate(RULES):
+        d = f1[:, j] - ref
+        out[r] = {
+            "f1": round(float(f1[:, j].mean()), 4),
+            "minus_min245": round(float(d.mean()), 4),
+            "se": round(float(d.std(ddof=1) / np.sqrt(len(d))), 4),
+        }
+    return out
+
+
+def rates_by_group(flags: np.ndarray, glare: np.ndarray, groups: Sequence[str]) -> dict[str, Any]:
+    """Per group: its frame count and, per rule, ``frame_rates`` of its frames."""
+    names = np.asarray(groups)
+    out: dict[str, Any] = {}
+    for g in dict.fromkeys(groups):
+        at = names == g
+        rates = {r: frame_rates(flags[at, j], glare[at]) for j, (r, _) in enumerate(RULES)}
+        out[g] = {"frames": int(at.sum()), "rules": rates}
+    return out
+
+
+def markdown(res: dict[str, Any]) -> str:
+    """Frames flagged per group and rule (recall for glare groups, false alarms for clear)."""
+    rules = [r for r, _ in RULES]
+    lines = [
+        "| group | frames | " + " | ".join(rules) + " |",
+        "|---|---:|" + "---:|" * len(rules),
+    ]
+    for g, row in res["groups"].items():
+        cells = []
+        for r in rules:
+            rate = row["rules"][r]
+            v = rate["recall"] if rate["recall"] is not None else rate["false_alarms"]
+            cells.append(f"{100 * v:.1f}%")
+        lines.append(f"| {g} | {row['frames']} | " + " | ".join(cells) + " |")
+    if "release_pixel_f1" in res:
+        f1 = res["release_pixel_f1"]
+        cells = [
+            f"{f1[r]['f1']:.4f} ({f1[r]['minus_min245']:+.4f} ± {f1[r]['se']:.4f})" for r in rules
+        ]
+        lines.append("| release: pixel F1 (against min@245) | 199 | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--manifest", default=str(ROOT / "data" / "shared.toml"))
+    ap.add_argument("--model", default="default")
+    ap.add_argument("--sources", default="headlights-sun,glare-free")
+    ap.add_argument("--release-folds", default=None, help="the CV's kept fold models")
+    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "glare-dataset"))
+    ap.add_argument("--folds-file", default=str(ROOT / "results" / "folds.json"))
+    ap.add_argument("--out", default=str(ROOT / "results" / "study_white_channel.json"))
+    args = ap.parse_args(argv)
+
+    det = GlareDetector.load(model_location(args.model))
+    candidates = decisions(det.decision)
+    reports = training_reports(args.manifest, args.sources.split(","))
+    bar = lambda frames, n: tqdm(frames, total=n, desc="frames", unit="frame")  # noqa: E731
+    table = fit_frames(det, reports, candidates, progress=bar)
+    kinds = frame_kinds(reports)
+    flags, glare = table.flags, table.glare
+    groups = [kinds[(s, i)] for s, i in table.ids]
+    if args.release_folds:
+        images, crops, f1 = release_flags(
+            Path(args.release_folds), Path(args.folds_file), Path(args.data), candidates
+        )
+        flags = np.concatenate([flags, images, crops])
+        glare = np.concatenate([glare, np.ones(len(images), bool), np.zeros(len(crops), bool)])
+        groups += ["release:glare"] * len(images) + ["release crops:clear"] * len(crops)
+    res = {
+        "model": args.model,
+        "own_checks": det.decision.to_dict(),
+        "rules": dict(RULES),
+        "release_folds": args.release_folds,
+        "groups": rates_by_group(flags, glare, groups),
+    }
+    if args.release_folds:
+        res["release_pixel_f1"] = paired_f1(f1)
+    res["markdown"] = markdown(res)
+    write_json(args.out, res)
+    print(res["markdown"])
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
