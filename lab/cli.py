@@ -291,8 +291,8 @@ def add_set_decision(sub: Subparsers) -> None:
         default=None,
         metavar="CHANNEL@LEVEL",
         help="then read the white-clipping check on this channel at this level (min@245: "
-        "every channel clipped; max@255: any channel at full scale, as the shipped models' "
-        "checks are, results/study_white_channel.json)",
+        "every channel clipped; max@254: a channel within a code value of full scale, as "
+        "the shipped models read it, results/study_white_channel.json)",
     )
     sd.set_defaults(func=_cmd_set_decision)
 
