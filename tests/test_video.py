@@ -263,3 +263,26 @@ def test_stream_status_reads_the_glare_found_before_growth():
     # without growth the same: the status never read the halo
     res = list(stream(Fixed(replace(decision, grow_to=1.0)), frames, fps=30))
     assert not any(r.has_glare for r in res) and res[-1].mask.sum() == 16
+
+
+@pytest.mark.parametrize(
+    ("peak", "white_level", "hinted"),
+    [(235, 255, True), (250, 255, True), (254, 255, False), (255, 255, False), (120, 255, False),
+     (230, 235, True), (235, 235, False)],
+)  # fmt: skip
+def test_the_summary_suggests_a_white_level_when_no_pixel_reaches_the_checks(
+    peak, white_level, hinted
+):
+    """A video whose brightest value stays under what the shipped checks need (a channel
+    at 254, scaled by the white level), but is not dark, gets the --white-level hint."""
+    from glaredet.decision import rescale_white
+    from glaredet.detector import pretrained_dir
+    from glaredet.modelio import read_model_files
+    from glaredet.video import VideoSummary
+
+    level = read_model_files(pretrained_dir()).decision.saturation_level
+    frame = np.full((1, 1, 3), peak, np.uint8)
+    reaches = int(rescale_white(frame, white_level).max()) >= level
+    text = VideoSummary(frames=10, peak=peak, white_level=white_level).to_text()
+    assert ("pass --white-level" in text) == hinted
+    assert not (hinted and reaches)  # never told to change a level that already works

@@ -124,8 +124,8 @@ class FrameReader:
 
 # a video whose brightest value stays in this range (at white_level 255) looks like a
 # camera that clips below 255 (limited-range video: 235), whose glare never reaches the
-# shipped clipping checks (min(R, G, B) >= 245): the summary suggests --white-level
-CLIPPED_HINT = (192, 245)
+# shipped clipping checks (a channel at 254 or more): the summary suggests --white-level
+CLIPPED_HINT = (192, 254)
 
 
 @dataclass
