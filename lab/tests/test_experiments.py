@@ -437,10 +437,10 @@ def test_committed_cv_files_match_their_recipes_as_committed(doc):
 
 def test_the_committed_cv_files_are_found():
     # the shipped default's (and its CV again, fold models kept), its finished students'
-    # (results/cv_student_*) and the 128-px one's network without a teacher, fast's, the
-    # 15 of the Table I ablation, and RGB and HSV under the first ablation recipe
-    # (results/cv)
-    assert len(_committed_cv_files()) == 28
+    # (results/cv_student_*) and the 128-px one's network without a teacher, fast's (and
+    # its CV again, fold models kept), the 15 of the Table I ablation, and RGB and HSV under
+    # the first ablation recipe (results/cv)
+    assert len(_committed_cv_files()) == 29
 
 
 def test_cv_without_a_validation_set_trains_on_every_training_image(setup, tmp_path):
