@@ -31,7 +31,7 @@ deciding 1,134 frames and crops 151 times). Writes
 from __future__ import annotations
 
 import argparse
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -175,23 +175,32 @@ def _table(path: str | None, det: Any, reports: Sequence[Any], candidates: list[
     return table
 
 
-def release_out_of_fold(
-    fold_models: Path, folds_file: Path, data: Path, candidates: list[Any]
-) -> tuple[np.ndarray, np.ndarray]:
-    """The release's images and their glare-free crops (:func:`lab.glarefree.glare_free_crops`,
-    the 173 that the CV counts), each decided under every candidate by the fold model
-    (``fold_models/fold_k``) that never saw it: ``(images (199, k), crops (n, k)) bool``."""
+def release_folds(
+    fold_models: Path, folds_file: Path, data: Path
+) -> Iterator[tuple[GlareDetector, list[tuple[np.ndarray, np.ndarray]], list[np.ndarray]]]:
+    """Per fold of ``folds_file``: the CV's fold model (``fold_models/fold_k``), the
+    ``(image, mask)`` pairs it never saw, and their glare-free crops
+    (:func:`lab.glarefree.glare_free_crops`, the 173 that the CV counts in all)."""
     import json
 
     from lab.glarefree import glare_free_crops, held_out_pairs
 
     folds = json.loads(folds_file.read_text(encoding="utf-8"))["folds"]
-    images, crops = [], []
     for k, ids in enumerate(tqdm(folds, desc="release folds", unit="fold")):
-        det = GlareDetector.load(fold_models / f"fold_{k}")
         pairs = held_out_pairs(data, ids)
+        crops = [c for im, m in pairs for c in glare_free_crops(im, m)]
+        yield GlareDetector.load(fold_models / f"fold_{k}"), pairs, crops
+
+
+def release_out_of_fold(
+    fold_models: Path, folds_file: Path, data: Path, candidates: list[Any]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The release's images and their glare-free crops (:func:`release_folds`), each
+    decided under every candidate by the fold model that never saw it: ``(images (199, k),
+    crops (n, k)) bool``."""
+    images, crops = [], []
+    for det, pairs, cut in release_folds(fold_models, folds_file, data):
         images.append(frame_flags(det, [im for im, _ in pairs], candidates))
-        cut = [c for im, m in pairs for c in glare_free_crops(im, m)]
         crops.append(frame_flags(det, cut, candidates))
     return np.concatenate(images), np.concatenate(crops)
 

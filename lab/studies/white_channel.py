@@ -26,7 +26,6 @@ without fold models.
 from __future__ import annotations
 
 import argparse
-import json
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -40,7 +39,7 @@ from glaredet.decision import DecisionConfig
 from glaredet.detector import GlareDetector
 from glaredet.fitchecks import fit_frames, frame_flags, frame_rates, training_reports
 from glaredet.io import write_json
-from lab.studies.fit_checks import camera_of
+from lab.studies.fit_checks import camera_of, release_folds
 from lab.studies.frame_rule import _kind
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -76,19 +75,16 @@ def release_flags(
     fold_models: Path, folds_file: Path, data: Path, candidates: list[DecisionConfig]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(images (199, k) bool, crops (n, k) bool, f1 (199, k) float)``: the release's
-    images and glare-free crops, each decided under every candidate by the fold model that
-    never saw it, and each image's pixel F1 under it (the mask at the image's size against
-    its drawn mask, :func:`glaredet.metrics.scores`)."""
+    images and glare-free crops (:func:`lab.studies.fit_checks.release_folds`), each decided
+    under every candidate by the fold model that never saw it, and each image's pixel F1
+    under it (the mask at the image's size against its drawn mask,
+    :func:`glaredet.metrics.scores`)."""
     from glaredet.decision import decide
     from glaredet.metrics import counts, scores
     from glaredet.preprocess import resize_long_side
-    from lab.glarefree import glare_free_crops, held_out_pairs
 
-    folds = json.loads(folds_file.read_text(encoding="utf-8"))["folds"]
     images, crops, f1 = [], [], []
-    for k, ids in enumerate(tqdm(folds, desc="release folds", unit="fold")):
-        det = GlareDetector.load(fold_models / f"fold_{k}")
-        pairs = held_out_pairs(data, ids)
+    for det, pairs, cut in release_folds(fold_models, folds_file, data):
         for image, truth in pairs:
             small = resize_long_side(image, det.config.input_size)
             prob = det._probability(small)
@@ -96,7 +92,6 @@ def release_flags(
             found = [decide(prob, c, size, with_regions=False, image=small) for c in candidates]
             images.append([r.has_glare for r in found])
             f1.append([scores(counts(r.mask, truth))["f1"] for r in found])
-        cut = [c for im, m in pairs for c in glare_free_crops(im, m)]
         crops.append(frame_flags(det, cut, candidates))
     return np.array(images, bool), np.concatenate(crops), np.array(f1)
 

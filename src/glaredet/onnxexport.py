@@ -297,9 +297,8 @@ def export_onnx(
 
     files = read_model_files(model_dir)
     network = load_network(files)
-    doc = json.loads((files.path / "config.json").read_text(encoding="utf-8"))
     meta = {
-        "glaredet_config": json.dumps(doc, sort_keys=True),
+        "glaredet_config": _embedded_config(files.path),
         "weights_sha256": weights_sha256(files.path / WEIGHTS_NAME),
         "pad_multiple": str(2**files.model.depth),
     }
@@ -321,6 +320,13 @@ def export_onnx(
     finally:
         tmp.unlink(missing_ok=True)
     return ExportReport(target, worst, n, len(blob))
+
+
+def _embedded_config(model_dir: Path) -> str:
+    """The ``glaredet_config`` metadata an ONNX file of ``model_dir`` holds: its whole
+    ``config.json``, keys sorted."""
+    doc = json.loads((model_dir / "config.json").read_text(encoding="utf-8"))
+    return json.dumps(doc, sort_keys=True)
 
 
 def restamp_onnx(model_dir: str | os.PathLike[str]) -> bool:
@@ -345,15 +351,12 @@ def restamp_onnx(model_dir: str | os.PathLike[str]) -> bool:
         backend = open_onnx(path)
     except ModelFileError:
         return False
-    if backend.metadata.get("weights_sha256") != weights_sha256(d / WEIGHTS_NAME):
+    if not _current(backend, d, weights_sha256(d / WEIGHTS_NAME)):
         return False
-    if not _same_network(backend, d):
-        return False
-    doc = json.loads((d / "config.json").read_text(encoding="utf-8"))
     proto = onnx.load(str(path), load_external_data=False)
     for entry in proto.metadata_props:
         if entry.key == "glaredet_config":
-            entry.value = json.dumps(doc, sort_keys=True)
+            entry.value = _embedded_config(d)
     # beside the file, where its external weights resolve; opened before it replaces it
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
@@ -402,6 +405,12 @@ def _same_network(backend: Any, model_dir: Path) -> bool:
     return stored == current.to_dict() and channels in (None, wanted)
 
 
+def _current(backend: Any, model_dir: Path, digest: str) -> bool:
+    """Whether an opened ONNX file was made from ``model_dir``'s weights (SHA-256
+    ``digest``) and the network its config.json describes now."""
+    return backend.metadata.get("weights_sha256") == digest and _same_network(backend, model_dir)
+
+
 def open_current_onnx(model_dir: str | os.PathLike[str], threads: int | None = None) -> Any:
     """:func:`onnx_for`, opened: the :class:`~glaredet.backends.OnnxBackend` of the current
     ONNX file (the session that checked the file is the one returned)."""
@@ -418,7 +427,7 @@ def open_current_onnx(model_dir: str | os.PathLike[str], threads: int | None = N
                 backend = open_onnx(cand, threads)
             except ModelFileError:
                 continue  # corrupt or foreign: rebuild below
-            if backend.metadata.get("weights_sha256") == digest and _same_network(backend, d):
+            if _current(backend, d, digest):
                 return backend
     if "torch" not in available_backends():
         why = "is stale (made from other weights)" if local.is_file() else "is missing"
