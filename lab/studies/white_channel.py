@@ -44,8 +44,10 @@ from lab.studies.frame_rule import _kind
 
 ROOT = Path(__file__).resolve().parents[2]
 
+Rules = tuple[tuple[str, dict[str, Any]], ...]
+
 # (name, the white-clipping fields changed) — every other field is the model's own
-RULES: tuple[tuple[str, dict[str, Any]], ...] = (
+RULES: Rules = (
     ("own", {}),
     ("min@245", {"saturation_channel": "min", "saturation_level": 245}),
     ("min@235", {"saturation_channel": "min", "saturation_level": 235}),
@@ -53,11 +55,13 @@ RULES: tuple[tuple[str, dict[str, Any]], ...] = (
     ("max@254", {"saturation_channel": "max", "saturation_level": 254}),
     ("max@255", {"saturation_channel": "max", "saturation_level": 255}),
 )
+# the rule the paired F1 differences are taken against: the CV's own
+REFERENCE = "min@245"
 
 
-def decisions(own: DecisionConfig) -> list[DecisionConfig]:
-    """``own`` under each rule of :data:`RULES`, in order."""
-    return [replace(own, **fields) for _, fields in RULES]
+def decisions(own: DecisionConfig, rules: Rules = RULES) -> list[DecisionConfig]:
+    """``own`` under each of ``rules``, in order."""
+    return [replace(own, **fields) for _, fields in rules]
 
 
 def frame_kinds(reports: Sequence[Any]) -> dict[tuple[str, str], str]:
@@ -96,35 +100,46 @@ def release_flags(
     return np.array(images, bool), np.concatenate(crops), np.array(f1)
 
 
-def paired_f1(f1: np.ndarray) -> dict[str, Any]:
-    """Per rule: the images' mean F1, and its paired difference from ``min@245`` (the CV's
-    own rule) with the standard error of that mean."""
-    ref = f1[:, [r for r, _ in RULES].index("min@245")]
+def minus_key(reference: str) -> str:
+    """The key of a rule's paired difference from ``reference``: ``minus_min245``."""
+    return "minus_" + "".join(ch for ch in reference if ch.isalnum())
+
+
+def paired_f1(f1: np.ndarray, rules: Rules = RULES, reference: str = REFERENCE) -> dict[str, Any]:
+    """Per rule: the images' mean F1 (``f1 (n, len(rules))``), and its paired difference
+    from the rule ``reference`` with the standard error of that mean."""
+    ref = f1[:, [r for r, _ in rules].index(reference)]
     out = {}
-    for j, (r, _) in enumerate(RULES):
+    for j, (r, _) in enumerate(rules):
         d = f1[:, j] - ref
         out[r] = {
             "f1": round(float(f1[:, j].mean()), 4),
-            "minus_min245": round(float(d.mean()), 4),
+            minus_key(reference): round(float(d.mean()), 4),
             "se": round(float(d.std(ddof=1) / np.sqrt(len(d))), 4),
         }
     return out
 
 
-def rates_by_group(flags: np.ndarray, glare: np.ndarray, groups: Sequence[str]) -> dict[str, Any]:
-    """Per group: its frame count and, per rule, ``frame_rates`` of its frames."""
+def rates_by_group(
+    flags: np.ndarray, glare: np.ndarray, groups: Sequence[str], rules: Rules = RULES
+) -> dict[str, Any]:
+    """Per group: its frame count and, per rule, ``frame_rates`` of its frames (``flags
+    (n, len(rules))``)."""
     names = np.asarray(groups)
     out: dict[str, Any] = {}
     for g in dict.fromkeys(groups):
         at = names == g
-        rates = {r: frame_rates(flags[at, j], glare[at]) for j, (r, _) in enumerate(RULES)}
+        rates = {r: frame_rates(flags[at, j], glare[at]) for j, (r, _) in enumerate(rules)}
         out[g] = {"frames": int(at.sum()), "rules": rates}
     return out
 
 
 def markdown(res: dict[str, Any]) -> str:
-    """Frames flagged per group and rule (recall for glare groups, false alarms for clear)."""
-    rules = [r for r, _ in RULES]
+    """Frames flagged per group and rule (recall for glare groups, false alarms for clear);
+    the rules are ``res["rules"]`` (default :data:`RULES`), in order."""
+    rules = list(res.get("rules", dict(RULES)))
+    reference = res.get("reference", REFERENCE)
+    minus = minus_key(reference)
     lines = [
         "| group | frames | " + " | ".join(rules) + " |",
         "|---|---:|" + "---:|" * len(rules),
@@ -138,26 +153,49 @@ def markdown(res: dict[str, Any]) -> str:
         lines.append(f"| {g} | {row['frames']} | " + " | ".join(cells) + " |")
     if "release_pixel_f1" in res:
         f1 = res["release_pixel_f1"]
-        cells = [
-            f"{f1[r]['f1']:.4f} ({f1[r]['minus_min245']:+.4f} ± {f1[r]['se']:.4f})" for r in rules
-        ]
-        lines.append("| release: pixel F1 (against min@245) | 199 | " + " | ".join(cells) + " |")
+        cells = [f"{f1[r]['f1']:.4f} ({f1[r][minus]:+.4f} ± {f1[r]['se']:.4f})" for r in rules]
+        n = res.get("release_images", 199)
+        head = f"| release: pixel F1 (against {reference}) | {n} | "
+        lines.append(head + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    return run_study(argv, __doc__, RULES, REFERENCE, "study_white_channel.json")
+
+
+def run_study(
+    argv: Sequence[str] | None, doc: str | None, rules: Rules, reference: str, out: str
+) -> int:
+    """Every frame of ``--sources`` (and with ``--release-folds`` the release out of fold)
+    decided under ``--model``'s checks changed by each of ``rules``; writes ``--out``
+    (default ``results/<out>``) and prints the table."""
+    args = _parser(doc, out).parse_args(argv)
+    det = GlareDetector.load(model_location(args.model))
+    res = _run(args, det, rules, reference)
+    write_json(args.out, res)
+    print(res["markdown"])
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _parser(doc: str | None, out: str) -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=(doc or "").split("\n\n")[0])
     ap.add_argument("--manifest", default=str(ROOT / "data" / "shared.toml"))
     ap.add_argument("--model", default="default")
     ap.add_argument("--sources", default="headlights-sun,glare-free")
     ap.add_argument("--release-folds", default=None, help="the CV's kept fold models")
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "glare-dataset"))
     ap.add_argument("--folds-file", default=str(ROOT / "results" / "folds.json"))
-    ap.add_argument("--out", default=str(ROOT / "results" / "study_white_channel.json"))
-    args = ap.parse_args(argv)
+    ap.add_argument("--out", default=str(ROOT / "results" / out))
+    return ap
 
-    det = GlareDetector.load(model_location(args.model))
-    candidates = decisions(det.decision)
+
+def _run(
+    args: argparse.Namespace, det: GlareDetector, rules: Rules, reference: str
+) -> dict[str, Any]:
+    """The study's document: rates per group and rule, and the release's paired F1."""
+    candidates = decisions(det.decision, rules)
     reports = training_reports(args.manifest, args.sources.split(","))
     bar = lambda frames, n: tqdm(frames, total=n, desc="frames", unit="frame")  # noqa: E731
     table = fit_frames(det, reports, candidates, progress=bar)
@@ -174,17 +212,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     res = {
         "model": args.model,
         "own_checks": det.decision.to_dict(),
-        "rules": dict(RULES),
+        "rules": dict(rules),
+        "reference": reference,
         "release_folds": args.release_folds,
-        "groups": rates_by_group(flags, glare, groups),
+        "groups": rates_by_group(flags, glare, groups, rules),
     }
     if args.release_folds:
-        res["release_pixel_f1"] = paired_f1(f1)
+        res["release_images"] = len(images)
+        res["release_pixel_f1"] = paired_f1(f1, rules, reference)
     res["markdown"] = markdown(res)
-    write_json(args.out, res)
-    print(res["markdown"])
-    print(f"wrote {args.out}")
-    return 0
+    return res
 
 
 if __name__ == "__main__":

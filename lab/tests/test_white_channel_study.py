@@ -1,5 +1,7 @@
 """lab.studies.white_channel on hand-made flags and scores."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -43,3 +45,71 @@ def test_paired_f1_against_the_cvs_own_rule():
     assert got["max@254"]["f1"] == 0.55 and got["max@254"]["minus_min245"] == 0.05
     # the differences 0.1, 0, 0.2, -0.1: std (n-1) 0.1291, over sqrt(4)
     assert got["max@254"]["se"] == pytest.approx(0.0645, abs=1e-4)
+
+
+def test_each_check_study_takes_out_one_check_at_a_time():
+    from lab.studies.each_check import REFERENCE
+    from lab.studies.each_check import RULES as CHECKS
+
+    own = DecisionConfig(
+        p_min=0.6, max_surround=240, grow_to=0.3, saturation_channel="max", saturation_level=254
+    )
+    got = decisions(own, CHECKS)
+    assert got[0] == own and CHECKS[0][0] == REFERENCE
+    named = dict(zip([r for r, _ in CHECKS], got, strict=True))
+    assert named["no white clipping"] == replace(own, min_saturated=0.0)
+    assert named["no surround"] == replace(own, max_surround=256)
+    assert named["no growth"] == replace(own, grow_to=1.0)
+    none = named["none"]
+    assert (none.min_saturated, none.max_surround, none.min_area, none.grow_to) == (0, 256, 0, 1)
+    assert (none.p_min, none.saturation_level) == (own.p_min, own.saturation_level)
+
+
+def test_each_check_decides_a_frame_as_its_rule_says():
+    # a bright, unclipped blob of 2% of the map: the white check removes it, the others not
+    from glaredet.decision import decide
+    from lab.studies.each_check import RULES as CHECKS
+
+    prob = np.zeros((50, 50), np.float32)
+    prob[10:17, 10:17] = 0.95
+    image = np.full((50, 50, 3), 40, np.uint8)
+    image[10:17, 10:17] = 230
+    own = DecisionConfig(
+        p_min=0.6, max_surround=240, saturation_channel="max", saturation_level=254
+    )
+    found = {
+        r: decide(prob, d, image=image).has_glare
+        for (r, _), d in zip(CHECKS, decisions(own, CHECKS), strict=True)
+    }
+    assert found == {
+        "own": False,
+        "no white clipping": True,
+        "no surround": False,
+        "minimum area 0.5%": False,
+        "no minimum area": False,
+        "no growth": False,
+        "none": True,
+    }
+
+
+def test_paired_f1_and_table_against_another_reference():
+    from lab.studies.each_check import REFERENCE
+    from lab.studies.each_check import RULES as CHECKS
+
+    f1 = np.zeros((2, len(CHECKS)))
+    f1[:, 0] = [0.4, 0.6]
+    f1[:, -1] = [0.5, 0.5]
+    got = paired_f1(f1, CHECKS, REFERENCE)
+    assert got["own"] == {"f1": 0.5, "minus_own": 0.0, "se": 0.0}
+    assert got["none"]["minus_own"] == 0.0 and got["none"]["se"] == pytest.approx(0.1)
+    groups = rates_by_group(np.ones((1, len(CHECKS)), bool), np.array([True]), ["c:sun"], CHECKS)
+    res = {
+        "groups": groups,
+        "rules": dict(CHECKS),
+        "reference": REFERENCE,
+        "release_pixel_f1": got,
+        "release_images": 2,
+    }
+    table = markdown(res)
+    assert "| group | frames | own | no white clipping |" in table
+    assert "| release: pixel F1 (against own) | 2 | 0.5000 (+0.0000 ± 0.0000)" in table
