@@ -96,7 +96,8 @@ bench: $(STAMP)
 		--candidate student-in128 --candidate student-lite0-128 --candidate student-rgb8-192-release \
 		--candidate student-lite0-192-release --candidate student-lite0-w8-release \
 		--candidate student-rgb8-release --candidate student-rgb8-s2-208-release \
-		--candidate student-rgb8-s2-x55-release --out results/bench_candidates.json
+		--candidate student-rgb8-s2-x55-release --candidate student-rgb8-s2-b9-232-release \
+		--out results/bench_candidates.json
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_lean.py
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_flops.py --recipe default --recipe fast \
 		--recipe student-lite0-w8-release --recipe student-rgb8-192-release \
