@@ -90,6 +90,19 @@ def test_each_check_decides_a_frame_as_its_rule_says():
         "no growth": False,
         "none": True,
     }
+    # a clipped blob of 0.64% of the map: only the rules under the 1% minimum area keep it
+    prob[:] = 0.0
+    prob[30:34, 30:34] = 0.95
+    image[30:34, 30:34] = 255
+    small = {
+        r: decide(prob, d, image=image).has_glare
+        for (r, _), d in zip(CHECKS, decisions(own, CHECKS), strict=True)
+    }
+    assert [r for r, kept in small.items() if kept] == [
+        "minimum area 0.5%",
+        "no minimum area",
+        "none",
+    ]
 
 
 def test_paired_f1_and_table_against_another_reference():
