@@ -37,7 +37,13 @@ from tqdm import tqdm
 from glaredet.cli.common import model_location
 from glaredet.decision import DecisionConfig
 from glaredet.detector import GlareDetector
-from glaredet.fitchecks import fit_frames, frame_flags, frame_rates, training_reports
+from glaredet.fitchecks import (
+    decide_each,
+    fit_frames,
+    frame_flags,
+    frame_rates,
+    training_reports,
+)
 from glaredet.io import write_json
 from lab.studies.fit_checks import camera_of, release_folds
 from lab.studies.frame_rule import _kind
@@ -83,17 +89,12 @@ def release_flags(
     under every candidate by the fold model that never saw it, and each image's pixel F1
     under it (the mask at the image's size against its drawn mask,
     :func:`glaredet.metrics.scores`)."""
-    from glaredet.decision import decide
     from glaredet.metrics import counts, scores
-    from glaredet.preprocess import resize_long_side
 
     images, crops, f1 = [], [], []
     for det, pairs, cut in release_folds(fold_models, folds_file, data):
         for image, truth in pairs:
-            small = resize_long_side(image, det.config.input_size)
-            prob = det._probability(small)
-            size = (image.shape[1], image.shape[0])
-            found = [decide(prob, c, size, with_regions=False, image=small) for c in candidates]
+            found = decide_each(det, image, candidates, (image.shape[1], image.shape[0]))
             images.append([r.has_glare for r in found])
             f1.append([scores(counts(r.mask, truth))["f1"] for r in found])
         crops.append(frame_flags(det, cut, candidates))

@@ -77,11 +77,14 @@ def test_each_check_decides_a_frame_as_its_rule_says():
     own = DecisionConfig(
         p_min=0.6, max_surround=240, saturation_channel="max", saturation_level=254
     )
-    found = {
-        r: decide(prob, d, image=image).has_glare
-        for (r, _), d in zip(CHECKS, decisions(own, CHECKS), strict=True)
-    }
-    assert found == {
+
+    def found() -> dict[str, bool]:
+        return {
+            r: decide(prob, d, image=image).has_glare
+            for (r, _), d in zip(CHECKS, decisions(own, CHECKS), strict=True)
+        }
+
+    assert found() == {
         "own": False,
         "no white clipping": True,
         "no surround": False,
@@ -94,11 +97,7 @@ def test_each_check_decides_a_frame_as_its_rule_says():
     prob[:] = 0.0
     prob[30:34, 30:34] = 0.95
     image[30:34, 30:34] = 255
-    small = {
-        r: decide(prob, d, image=image).has_glare
-        for (r, _), d in zip(CHECKS, decisions(own, CHECKS), strict=True)
-    }
-    assert [r for r, kept in small.items() if kept] == [
+    assert [r for r, kept in found().items() if kept] == [
         "minimum area 0.5%",
         "no minimum area",
         "none",

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from glaredet.dataset import load_mask
-from glaredet.decision import DecisionConfig, decide
+from glaredet.decision import DecisionConfig, GlareResult, decide
 from glaredet.errors import GlareDetError
 from glaredet.io import read_image
 from glaredet.preprocess import resize_long_side
@@ -47,6 +47,7 @@ __all__ = [
     "balanced_accuracy",
     "candidate_checks",
     "choose",
+    "decide_each",
     "describe_checks",
     "fit_checks",
     "fit_frames",
@@ -146,13 +147,22 @@ def frame_flags(
     """``(n frames, k candidates) bool``: whether each of ``images`` (``(H, W, 3) uint8``
     RGB) has glare under each candidate. The network runs once per frame; each candidate
     decides at network scale, as :meth:`GlareDetector.detect` does."""
-    rows = []
-    for image in images:
-        small = resize_long_side(image, detector.config.input_size)
-        prob = detector._probability(small)
-        found = [decide(prob, c, with_regions=False, image=small) for c in candidates]
-        rows.append([r.has_glare for r in found])
+    rows = [[r.has_glare for r in decide_each(detector, image, candidates)] for image in images]
     return np.asarray(rows, bool).reshape(len(rows), len(candidates))
+
+
+def decide_each(
+    detector: Any,
+    image: np.ndarray,
+    candidates: Sequence[DecisionConfig],
+    out_size: tuple[int, int] | None = None,
+) -> list[GlareResult]:
+    """``image`` (``(H, W, 3) uint8`` RGB) decided under each candidate, the network run
+    once: at network scale, as :meth:`GlareDetector.detect` does, each mask brought to
+    ``out_size`` (``(width, height)``; None: the map's own size), without regions."""
+    small = resize_long_side(image, detector.config.input_size)
+    prob = detector._probability(small)
+    return [decide(prob, c, out_size, with_regions=False, image=small) for c in candidates]
 
 
 @dataclass(frozen=True)
