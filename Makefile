@@ -97,13 +97,13 @@ bench: $(STAMP)
 		--candidate student-lite0-192-release --candidate student-lite0-w8-release \
 		--candidate student-rgb8-release --candidate student-rgb8-s2-208-release \
 		--candidate student-rgb8-s2-x55-release --candidate student-rgb8-s2-b9-232-release \
-		--out results/bench_candidates.json
+		--candidate student-rgb8-s2-b9-256-release --out results/bench_candidates.json
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_lean.py
 	PYTHONPATH=. $(BIN)/python benchmarks/bench_flops.py --recipe default --recipe fast \
 		--recipe student-lite0-w8-release --recipe student-rgb8-192-release \
 		--recipe student-rgb8-b7-s2-release --recipe student-rgb8-s2-208-release \
 		--recipe student-rgb8-s2-x55-release --recipe student-rgb8-s2-b9-232-release \
-		--sizes 128,192,208,224,232,256
+		--recipe student-rgb8-s2-b9-256-release --sizes 128,192,208,224,232,256
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache .ruff_cache .mypy_cache

@@ -19,6 +19,9 @@ random weights (what a network of that shape costs: the same operations and netw
 as trained; e.g. a student before it is trained), named ``RECIPE (untrained)``. Its random
 map finds no glare, so its decision is the cheap one of a frame without glare: its
 frames/s is an upper bound, and ``network_vs_paper_unet`` compares the networks alone.
+``--model DIR`` (repeatable) adds a trained model folder that is not shipped (a config,
+weights and its ``model.onnx``), named by its folder: its real map and decision, so its
+frames/s is the one a user would see on this frame.
 
 Each round measures the matrix rate and every model one after the other, so a slow phase
 of the host slows all of them. Writes ``results/bench_efficiency.json``.
@@ -80,6 +83,13 @@ def main() -> None:
         metavar="RECIPE",
         help="also a recipe's network with random weights (repeatable)",
     )
+    ap.add_argument(
+        "--model",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="also a trained model folder with its model.onnx, named by the folder (repeatable)",
+    )
     a = ap.parse_args()
     width, sep, height = a.frame.partition("x")
     if not (sep and width.isdigit() and height.isdigit()) or min(int(width), int(height)) < 1:
@@ -94,6 +104,8 @@ def main() -> None:
         )
         for c in a.candidate:
             folders[Path(c).stem + UNTRAINED] = untrained_model(Path(tmp), c)
+        for m in a.model:
+            folders[Path(m).name] = Path(m)
         dets = {n: GlareDetector.load(f, "onnxruntime", a.threads) for n, f in folders.items()}
         flops = {n: flops_per_frame(f, frame) for n, f in folders.items()}
         rate: list[float] = []
