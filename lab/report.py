@@ -63,6 +63,7 @@ REPORTED_RESULTS = (
     "results/cv_student_rgb8_s2_208_d3_release",
     "results/cv_student_rgb8_s2_x55_release",
     "results/cv_student_rgb8_s2_b9_232_release",
+    "results/cv_student_rgb8_s2_b9_256_release",
     "results/cv_fast_rerun",
     "results/cv_fast_kept",
     "results/cv_ablation",

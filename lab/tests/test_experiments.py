@@ -440,7 +440,7 @@ def test_the_committed_cv_files_are_found():
     # (results/cv_student_*) and the 128-px one's network without a teacher, fast's (and
     # its CV again, fold models kept), the 15 of the Table I ablation, and RGB and HSV under
     # the first ablation recipe (results/cv)
-    assert len(_committed_cv_files()) == 30
+    assert len(_committed_cv_files()) == 31
 
 
 def test_cv_without_a_validation_set_trains_on_every_training_image(setup, tmp_path):
