@@ -205,7 +205,7 @@ def release_out_of_fold(
     return np.concatenate(images), np.concatenate(crops)
 
 
-def _with_release(table: FrameTable, images: np.ndarray, crops: np.ndarray) -> FrameTable:
+def with_release(table: FrameTable, images: np.ndarray, crops: np.ndarray) -> FrameTable:
     """``table`` with the release's images (glare) and crops (clear) as two more cameras."""
     ids = table.ids + [("release", f"image{i}") for i in range(len(images))]
     ids += [("release crops", f"crop{i}") for i in range(len(crops))]
@@ -247,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
         made = release_out_of_fold(
             Path(args.release_folds), Path(args.folds_file), Path(args.data), candidates
         )
-        table = _with_release(table, *made)
+        table = with_release(table, *made)
     groups = np.asarray([f"{s}/{group_of.get((s, i), i)}" for s, i in table.ids])
     camera = np.asarray([camera_of(s, i, kind.get(s, "")) for s, i in table.ids])
     doc = {

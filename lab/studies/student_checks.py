@@ -56,7 +56,7 @@ from glaredet.fitchecks import (
     training_reports,
 )
 from glaredet.io import write_json
-from lab.studies.fit_checks import _with_release, camera_of, release_out_of_fold
+from lab.studies.fit_checks import camera_of, release_out_of_fold, with_release
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -162,10 +162,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise RuntimeError("the student's and the teacher's frames differ; a frame failed to read?")
     if args.student_folds:
         paths = Path(args.folds_file), Path(args.data)
-        s_table = _with_release(
+        s_table = with_release(
             s_table, *release_out_of_fold(Path(args.student_folds), *paths, candidates)
         )
-        t_table = _with_release(
+        t_table = with_release(
             t_table, *release_out_of_fold(Path(args.teacher_folds), *paths, [teacher.decision])
         )
     kind = {r.name: r.kind for r in reports}

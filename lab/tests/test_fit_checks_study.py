@@ -55,12 +55,12 @@ def test_a_left_out_camera_is_judged_by_the_checks_fitted_on_the_others():
 
 def test_the_release_joins_as_two_cameras_of_glare_and_clear_crops():
     from glaredet.fitchecks import FrameTable
-    from lab.studies.fit_checks import _with_release
+    from lab.studies.fit_checks import with_release
 
     table = FrameTable(
         np.zeros((2, 3), bool), np.array([True, False]), [("s", "a"), ("s", "b")], []
     )
-    out = _with_release(table, np.ones((3, 3), bool), np.zeros((1, 3), bool))
+    out = with_release(table, np.ones((3, 3), bool), np.zeros((1, 3), bool))
     assert out.flags.shape == (6, 3) and out.glare.tolist() == [
         True,
         False,
