@@ -29,7 +29,7 @@ Judged by the labels, per camera (a source, or a sub-folder of a frames source):
 frames decided by its own left-out fit). Run: ``python -m lab.studies.student_checks
 --student runs/student-rgb8-s2-b9-232-release-cv-checks --student-folds
 runs/cv/student-rgb8-s2-b9-232-release/rgb --teacher-folds
-results/cv_models/default/rgb+photometric`` (about 10 minutes on 2 cores). Writes
+results/cv_models/default/rgb+photometric`` (about 20 minutes on 2 cores). Writes
 ``results/study_student_checks.json``.
 """
 
