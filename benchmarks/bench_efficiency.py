@@ -94,6 +94,11 @@ def main() -> None:
     width, sep, height = a.frame.partition("x")
     if not (sep and width.isdigit() and height.isdigit()) or min(int(width), int(height)) < 1:
         ap.error(f"--frame {a.frame!r}: expected WIDTHxHEIGHT, e.g. 1920x1080")
+    taken = {*PRETRAINED, PAPER, *(Path(c).stem + UNTRAINED for c in a.candidate)}
+    for m in a.model:
+        if Path(m).name in taken:
+            ap.error(f"--model {m}: a model named {Path(m).name!r} is already in the run")
+        taken.add(Path(m).name)
     frame = example_scene(int(width), int(height))[0]
     with tempfile.TemporaryDirectory() as tmp:
         from glaredet.detector import pretrained_dir
